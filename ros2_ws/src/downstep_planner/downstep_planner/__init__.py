@@ -1,0 +1,1 @@
+"""Human-derived CoM and GRF reference surfaces, H-LIP stepping and downstep handling for Cassie."""

@@ -1,0 +1,249 @@
+#!/usr/bin/env python3
+"""The main job: start bridge, planner, controller and recorder, run a scenario, summarise the bag.
+
+Exit codes: 0 the robot is walking (or standing, with --stand) at the end; 3 it fell;
+2 bad arguments; 4 the graph did not come up or stalled; 1 any other error.
+"""
+
+from __future__ import annotations
+
+import argparse
+from datetime import datetime
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import sys
+import time
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from graph_launch import REPO_ROOT, ProcessGroup, node_executable, ros_args, share_file  # noqa: E402
+import run_summary  # noqa: E402
+
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_FELL, EXIT_STALLED = 0, 1, 2, 3, 4
+MAX_DEPTH_M = 0.3
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog='scripts/run_downstep.sh',
+        description='Run Cassie through a downstep scenario in the ROS 2 graph and record it to '
+        "MCAP. With no arguments: the paper's headline case, an unplanned 10 cm downstep at "
+        '0.6 m/s.',
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument('--scenario', choices=('flat', 'planned', 'unplanned'), default='unplanned')
+    p.add_argument(
+        '--height', type=float, default=0.10, help='downstep depth, positive = down [m]'
+    )
+    p.add_argument('--speed', type=float, default=0.6, help='commanded forward speed [m/s]')
+    p.add_argument(
+        '--duration',
+        type=float,
+        default=10.0,
+        help='sim seconds of walking after walking starts [s]',
+    )
+    p.add_argument(
+        '--at',
+        type=float,
+        default=None,
+        help='sim time of the downstep event [s] (default: 3 s after walking starts)',
+    )
+    p.add_argument(
+        '--length',
+        type=float,
+        default=float('nan'),
+        help='lowered section length [m]; default one step, "inf" for a curb',
+    )
+    p.add_argument(
+        '--bag', type=Path, default=None, help='MCAP file to write (default runs/<stamp>)'
+    )
+    p.add_argument('--realtime', action='store_true', help='bridge steps on the wall clock')
+    p.add_argument(
+        '--no-force-embedding',
+        action='store_true',
+        help='turn off the GRF band constraint in the TSC (for comparison)',
+    )
+    p.add_argument('--release-after', type=float, default=1.0, help='pelvis hold time [s]')
+    p.add_argument(
+        '--walk-start',
+        type=float,
+        default=2.0,
+        help='sim time walking starts [s]',
+    )
+    p.add_argument('--stand', action='store_true', help='stand only, no walking')
+    p.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID (default: from pid)')
+    p.add_argument(
+        '--stall-timeout',
+        type=float,
+        default=30.0,
+        help='wall seconds without sim progress before the run is declared stalled [s]',
+    )
+    args = p.parse_args(argv)
+    errors = []
+    if not (0.0 <= args.height <= MAX_DEPTH_M) or math.isnan(args.height):
+        errors.append(f'--height must be in [0, {MAX_DEPTH_M}] m, got {args.height}')
+    if not (-1.5 <= args.speed <= 1.5):
+        errors.append(f'--speed must be in [-1.5, 1.5] m/s, got {args.speed}')
+    if not (args.duration > 0):
+        errors.append(f'--duration must be > 0 s, got {args.duration}')
+    if not (math.isnan(args.length) or args.length > 0):
+        errors.append(f'--length must be > 0 m or inf, got {args.length}')
+    if args.scenario == 'flat' and args.at is not None:
+        errors.append('--at has no meaning with --scenario flat')
+    if errors:
+        p.error('; '.join(errors))
+    if args.stand:
+        args.walk_start = math.inf
+    if args.at is None:
+        args.at = (args.release_after if args.stand else args.walk_start) + 3.0
+    return args
+
+
+def default_bag(scenario: str) -> Path:
+    stamp = datetime.now().strftime('%Y%m%d-%H%M%S')
+    return REPO_ROOT / 'runs' / f'{stamp}-{scenario}' / f'{scenario}.mcap'
+
+
+def sim_end_time(args) -> float:
+    start = args.release_after if args.stand else args.walk_start
+    return start + args.duration
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    bag = (args.bag or default_bag(args.scenario)).resolve()
+    if bag.exists():
+        print(f'run_downstep: {bag} exists; choose another --bag', file=sys.stderr)
+        return EXIT_USAGE
+    run_dir = bag.parent
+    run_dir.mkdir(parents=True, exist_ok=True)
+    log_dir = run_dir / f'{bag.stem}-logs'
+
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(
+        args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
+    )
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_LOG_DIR'] = str(log_dir / 'ros')
+    os.environ.update(
+        {k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOG_DIR')}
+    )
+
+    group = ProcessGroup(log_dir=log_dir, env=env)
+    t_wall0 = time.monotonic()
+    interrupted = {'flag': False}
+
+    def on_signal(signum, _frame):
+        interrupted['flag'] = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+
+    from run_monitor import RunMonitor  # rclpy import after the environment is set
+
+    monitor = None
+    outcome = 'error'
+    try:
+        group.start(
+            'recorder',
+            [sys.executable, REPO_ROOT / 'scripts' / 'record_bag.py', '--all', '--output', bag],
+        )
+        time.sleep(1.0)  # the recorder discovers topics as they appear
+        group.start(
+            'bridge',
+            [
+                node_executable('cassie_mujoco_bridge', 'bridge_node'),
+                *ros_args(
+                    share_file('cassie_mujoco_bridge', 'config', 'bridge.yaml'),
+                    {
+                        'mode': 'realtime' if args.realtime else 'lockstep',
+                        'release_after_s': args.release_after,
+                    },
+                ),
+            ],
+        )
+        group.start(
+            'planner',
+            [
+                node_executable('downstep_planner', 'planner_node'),
+                *ros_args(
+                    share_file('downstep_planner', 'config', 'planner.yaml'),
+                    {
+                        'use_sim_time': True,
+                        'velocity_x': args.speed,
+                        'walk_start_s': (1e9 if math.isinf(args.walk_start) else args.walk_start),
+                    },
+                ),
+            ],
+        )
+        group.start(
+            'controller',
+            [
+                node_executable('downstep_controller', 'controller_node'),
+                *ros_args(
+                    share_file('downstep_controller', 'config', 'controller.yaml'),
+                    {'use_sim_time': True, 'force_embedding': not args.no_force_embedding},
+                ),
+            ],
+        )
+        event = None
+        if args.scenario != 'flat':
+            event = {
+                'kind': args.scenario,
+                'depth': args.height,
+                'length': args.length,
+                'at': args.at,
+            }
+        monitor = RunMonitor(event=event, t_end_s=sim_end_time(args))
+        outcome = monitor.run(
+            stop=lambda: interrupted['flag'],
+            dead=group.dead,
+            stall_timeout_s=args.stall_timeout,
+        )
+    except FileNotFoundError as exc:
+        print(f'run_downstep: {exc}', file=sys.stderr)
+        outcome = 'error'
+    finally:
+        if monitor is not None:
+            monitor.close()
+        codes = group.stop()
+    wall_s = time.monotonic() - t_wall0
+
+    for proc in group.processes:
+        if codes.get(proc.name, 0) not in (0, -2, 130) and outcome != 'interrupted':
+            print(
+                f'--- {proc.name} exited with {codes[proc.name]}; last lines of '
+                f'{proc.log_path}:\n{proc.log_tail()}',
+                file=sys.stderr,
+            )
+    if not bag.exists():
+        print(f'run_downstep: no bag was written ({outcome}); logs in {log_dir}', file=sys.stderr)
+        return EXIT_STALLED if outcome == 'stalled' else EXIT_ERROR
+
+    summary = run_summary.summarise(
+        bag,
+        scenario=args.scenario,
+        speed=args.speed,
+        walk_start_s=args.walk_start,
+        wall_s=wall_s,
+        stand=args.stand,
+    )
+    summary['outcome'] = outcome
+    summary_path = bag.with_suffix('.json')
+    summary_path.write_text(json.dumps(summary, indent=2, sort_keys=True))
+    print(run_summary.one_line(summary))
+    print(f'bag: {bag}\nsummary: {summary_path}\nlogs: {log_dir}')
+    if outcome == 'stalled':
+        return EXIT_STALLED
+    if outcome in ('error',):
+        return EXIT_ERROR
+    if summary['fell']:
+        return EXIT_FELL
+    return EXIT_OK
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,138 @@
+"""Summary of a run from its MCAP bag alone: fall, distance, speed, touchdowns, TSC timing.
+
+Reads only standard readers' output (mcap + mcap_ros2 decoding with the schemas in the bag), so
+it judges the run from the recorded ground truth, never from the controller's own belief.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+import math
+from pathlib import Path
+
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import numpy as np
+
+FALL_HEIGHT_M = 0.55  # pelvis below this height: fallen [m]
+CONTACT_FZ_N = 30.0  # vertical foot force above which a foot is in contact [N]
+DEBOUNCE_S = 0.05  # a touchdown needs the foot off the ground this long before [s]
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def read_topics(bag: Path, topics: set[str]) -> dict:
+    """Decoded messages per topic, in log-time order: {topic: [(t_log_s, msg), ...]}."""
+    out = defaultdict(list)
+    with open(bag, 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _schema, channel, message, decoded in reader.iter_decoded_messages(
+            topics=list(topics)
+        ):
+            out[channel.topic].append((message.log_time * 1e-9, decoded))
+    return out
+
+
+def yaw_of(q) -> float:
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def touchdowns(times: np.ndarray, fz: np.ndarray) -> np.ndarray:
+    """Times of contact onsets of one foot: fz rises above CONTACT_FZ_N after the foot was off
+    the ground for at least DEBOUNCE_S."""
+    on = fz > CONTACT_FZ_N
+    out, t_off = [], None
+    for i in range(1, len(on)):
+        if on[i - 1] and not on[i]:
+            t_off = times[i]
+        elif on[i] and not on[i - 1] and t_off is not None and times[i] - t_off >= DEBOUNCE_S:
+            out.append(times[i])
+    return np.array(out)
+
+
+def summarise(
+    bag: Path, scenario: str, speed: float, walk_start_s: float, wall_s: float, stand: bool = False
+) -> dict:
+    data = read_topics(
+        bag,
+        {
+            '/cassie/odom',
+            '/cassie/foot_wrench/left',
+            '/cassie/foot_wrench/right',
+            '/controller/status',
+        },
+    )
+    odom = data.get('/cassie/odom', [])
+    summary: dict = {
+        'scenario': scenario,
+        'speed_command_mps': speed,
+        'wall_time_s': wall_s,
+        'bag': str(bag),
+    }
+    if not odom:
+        summary.update(fell=True, error='no /cassie/odom in the bag', sim_time_s=0.0)
+        return summary
+    t = np.array([_stamp(m) for _, m in odom])
+    p = np.array(
+        [[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for _, m in odom]
+    )
+    yaw = np.array([yaw_of(m.pose.pose.orientation) for _, m in odom])
+    sim_s = float(t[-1])
+    fell_idx = np.flatnonzero(p[:, 2] < FALL_HEIGHT_M)
+    walk_t0 = walk_start_s if not stand and math.isfinite(walk_start_s) else t[0]
+    walking = t >= walk_t0
+    if walking.sum() < 2:
+        walking = np.ones_like(t, dtype=bool)
+    tw, pw = t[walking], p[walking]
+    distance = float(pw[-1, 0] - pw[0, 0])
+    duration = float(tw[-1] - tw[0])
+    summary.update(
+        sim_time_s=sim_s,
+        real_time_factor=sim_s / wall_s if wall_s > 0 else math.nan,
+        fell=bool(fell_idx.size),
+        fall_time_s=float(t[fell_idx[0]]) if fell_idx.size else None,
+        pelvis_height_min_m=float(p[:, 2].min()),
+        pelvis_height_end_m=float(p[-1, 2]),
+        distance_m=distance,
+        lateral_drift_m=float(pw[-1, 1] - pw[0, 1]),
+        mean_speed_mps=distance / duration if duration > 0 else 0.0,
+        heading_change_rad=float(np.unwrap(yaw[walking])[-1] - np.unwrap(yaw[walking])[0]),
+    )
+    n_td = 0
+    for side in ('left', 'right'):
+        w = data.get(f'/cassie/foot_wrench/{side}', [])
+        if w:
+            tt = np.array([_stamp(m) for _, m in w])
+            fz = np.array([m.wrench.force.z for _, m in w])
+            n_td += int(touchdowns(tt, fz).size)
+    summary['touchdowns'] = n_td
+    status = data.get('/controller/status', [])
+    if status:
+        solve = np.array([m.qp_solve_time for _, m in status])
+        tick = np.array([m.tick_time for _, m in status])
+        summary.update(
+            tsc_solve_time_median_us=float(np.median(solve) * 1e6),
+            tsc_solve_time_p99_us=float(np.percentile(solve, 99) * 1e6),
+            tsc_tick_time_median_us=float(np.median(tick) * 1e6),
+            tsc_tick_time_p99_us=float(np.percentile(tick, 99) * 1e6),
+            qp_failures=int(sum(1 for _, m in status if m.qp_status != 1)),
+            backup_ticks=int(sum(1 for _, m in status if m.backup_in_use)),
+            fallback_ticks=int(sum(1 for _, m in status if m.fallback_in_use)),
+            status_messages=len(status),
+        )
+    return summary
+
+
+def one_line(s: dict) -> str:
+    state = 'FELL' if s.get('fell') else 'ok'
+    return (
+        f'[{state}] {s.get("scenario")}: sim {s.get("sim_time_s", 0):.1f} s, '
+        f'wall {s.get("wall_time_s", 0):.1f} s (RTF {s.get("real_time_factor", 0):.2f}), '
+        f'distance {s.get("distance_m", 0):.2f} m, mean speed {s.get("mean_speed_mps", 0):.2f}'
+        f' m/s (cmd {s.get("speed_command_mps", 0):.2f}), touchdowns {s.get("touchdowns", 0)}, '
+        f'TSC solve median/p99 {s.get("tsc_solve_time_median_us", math.nan):.0f}/'
+        f'{s.get("tsc_solve_time_p99_us", math.nan):.0f} us, QP failures '
+        f'{s.get("qp_failures", "n/a")}'
+    )

@@ -41,7 +41,10 @@ FOOT_BODIES = {side: f'{side}-foot' for side in SIDES}
 
 # Closed chains: the MJCF's `connect` equalities (body1, body2) per side.
 CLOSED_CHAINS = {
-    side: ((f'{side}-plantar-rod', f'{side}-foot'), (f'{side}-achilles-rod', f'{side}-heel-spring'))
+    side: (
+        (f'{side}-plantar-rod', f'{side}-foot'),
+        (f'{side}-achilles-rod', f'{side}-heel-spring'),
+    )
     for side in SIDES
 }
 
@@ -51,7 +54,9 @@ HOME_KEYFRAME = 'home'
 def joint_name(side: str, joint: str) -> str:
     """MJCF name of a leg joint, e.g. joint_name('left', 'knee') == 'left-knee'."""
     if side not in SIDES or joint not in LEG_JOINTS:
-        raise ValueError(f'unknown leg joint {side!r}/{joint!r}; sides {SIDES}, joints {LEG_JOINTS}')
+        raise ValueError(
+            f'unknown leg joint {side!r}/{joint!r}; sides {SIDES}, joints {LEG_JOINTS}'
+        )
     return f'{side}-{joint}'
 
 
@@ -114,7 +119,8 @@ class CassieIndices:
             capsules = [
                 g
                 for g in range(model.ngeom)
-                if model.geom_bodyid[g] == b and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
+                if model.geom_bodyid[g] == b
+                and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
             ]
             if len(capsules) != 1:
                 raise ValueError(f'body {body!r} must have exactly one capsule (its contact geom)')

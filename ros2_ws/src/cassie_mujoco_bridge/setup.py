@@ -1,4 +1,4 @@
-"""ament_python package cassie_mujoco_bridge; data folders (config, models, data) install to share/."""
+"""ament_python package cassie_mujoco_bridge; config/, models/ and data/ install to share/."""
 
 from glob import glob
 import os

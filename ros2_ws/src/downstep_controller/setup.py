@@ -1,4 +1,4 @@
-"""ament_python package downstep_controller; data folders (config, models, data) install to share/."""
+"""ament_python package downstep_controller; config/, models/ and data/ install to share/."""
 
 from glob import glob
 import os

@@ -1,0 +1,305 @@
+"""bridge_node as a separate process, driven by a fake lockstep controller in this test.
+
+Claims: state at 2 kHz of sim time (tick +1, stamps 0.5 ms apart) with a monotonic /clock and
+the ground-truth topics at their rate; a bad /downstep/inject event is rejected and nothing
+changes; two lockstep runs fed the same commands give identical states; the watchdog damps and a
+fresh command resumes; realtime follows the wall clock; /cassie/release releases; SIGINT and
+SIGTERM end the node cleanly (exit 0). Processes, domains and test nodes come from the shared
+harness (tests/harness.py via tests/conftest.py): per-test ROS_DOMAIN_ID, process groups,
+SIGINT/SIGTERM/SIGKILL cleanup also on failure.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+rclpy = pytest.importorskip('rclpy')
+from downstep_msgs.msg import (  # noqa: E402
+    CassieState,
+    DownstepEvent,
+    TerrainState,
+    TorqueCommand,
+)
+from geometry_msgs.msg import WrenchStamped  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Empty  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+BRIDGE = ROOT / 'ros2_ws/install/cassie_mujoco_bridge/lib/cassie_mujoco_bridge/bridge_node'
+PARAMS = ROOT / 'ros2_ws/src/cassie_mujoco_bridge/config/bridge.yaml'
+DT_NS = 500_000
+
+
+def qos(depth, transient_local=False):
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
+                                  else DurabilityPolicy.VOLATILE))
+
+
+class Bridge:
+    """The bridge process, started and stopped by the harness's ProcessGroup."""
+
+    def __init__(self, processes, name: str, *params: str):
+        if not BRIDGE.is_file():
+            pytest.fail(f'{BRIDGE} is not built: run scripts/setup.sh', pytrace=False)
+        cmd = [str(BRIDGE), '--ros-args', '--params-file', str(PARAMS)]
+        for p in params:
+            cmd += ['-p', p]
+        self.processes = processes
+        self.proc = processes.start(cmd, name=name)
+
+    def output(self) -> str:
+        return self.proc.log()
+
+    def stop(self, first=signal.SIGINT, timeout=15.0) -> int:
+        """`first` signal to the group; the harness escalates to SIGTERM and SIGKILL."""
+        if first != signal.SIGINT and self.proc.running:
+            self.proc.send_signal(first)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                pass
+        return self.processes.stop(self.proc, sigint_timeout=timeout)
+
+
+class FakeController:
+    """Answers every /cassie/state with a TorqueCommand of the same tick (lockstep) and records
+    every topic of the bridge. Built on the harness's RosTestNode."""
+
+    def __init__(self, test_node, torque_of_tick=None, stop_at_tick=None):
+        self.test_node = test_node
+        self.torque_of_tick = torque_of_tick or (lambda k: [0.0] * 10)
+        self.stop_at_tick = stop_at_tick
+        self.states, self.clock_ns = [], []
+        self.low, self.odom, self.joints, self.terrain, self.announce = [], [], [], [], []
+        self.wrench = {'left': [], 'right': []}
+        n = test_node.node
+        self.pub_cmd = n.create_publisher(TorqueCommand, '/cassie/torque_command', qos(1))
+        self.pub_inject = n.create_publisher(DownstepEvent, '/downstep/inject', qos(10))
+        self.pub_release = n.create_publisher(Empty, '/cassie/release', qos(1))
+        n.create_subscription(CassieState, '/cassie/state', self.on_state, qos(1))
+        n.create_subscription(Clock, '/clock',
+                              lambda m: self.clock_ns.append(m.clock.sec * 10**9
+                                                             + m.clock.nanosec), qos(1))
+        n.create_subscription(CassieState, '/cassie/state/low_rate', self.low.append, qos(10))
+        n.create_subscription(Odometry, '/cassie/odom', self.odom.append, qos(10))
+        n.create_subscription(JointState, '/cassie/joint_states', self.joints.append, qos(10))
+        for side in ('left', 'right'):
+            n.create_subscription(WrenchStamped, f'/cassie/foot_wrench/{side}',
+                                  self.wrench[side].append, qos(10))
+        n.create_subscription(TerrainState, '/downstep/terrain', self.terrain.append, qos(10))
+        n.create_subscription(DownstepEvent, '/downstep/announce', self.announce.append,
+                              qos(10, transient_local=True))
+        self.cmd = TorqueCommand()
+
+    def on_state(self, m: CassieState):
+        self.states.append((m.tick, m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                            np.array(m.qpos), np.array(m.qvel), m.mode,
+                            m.left_foot_wrench.force.z))
+        if self.stop_at_tick is not None and m.tick >= self.stop_at_tick:
+            return
+        self.cmd.header.stamp = m.header.stamp
+        self.cmd.tick = m.tick
+        self.cmd.torque = np.asarray(self.torque_of_tick(m.tick), dtype=float)
+        self.pub_cmd.publish(self.cmd)
+
+    def spin_until(self, cond, timeout_s: float, bridge: Bridge) -> bool:
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            self.test_node.spin_once(0.01)
+            if cond():
+                return True
+            if not bridge.proc.running:
+                raise AssertionError(f'the bridge exited (rc {bridge.proc.poll()}):\n'
+                                     + bridge.output()[-3000:])
+        return False
+
+    def last_tick(self) -> int:
+        return self.states[-1][0] if self.states else -1
+
+    def close(self):
+        self.test_node.close()
+
+
+@pytest.fixture
+def graph(processes, ros_node):
+    """Factory: start a bridge and a fake controller on this test's domain (the harness stops
+    and closes them at teardown)."""
+    count = [0]
+
+    def start(*params, torque_of_tick=None, stop_at_tick=None):
+        count[0] += 1
+        bridge = Bridge(processes, f'bridge{count[0]}', *params)
+        ctl = FakeController(ros_node(f'fake_controller{count[0]}'), torque_of_tick,
+                             stop_at_tick)
+        return bridge, ctl
+
+    return start
+
+
+def test_state_at_2khz_with_monotonic_clock_and_ground_truth(graph):
+    n = 2000  # 1 s of sim time
+    bridge, ctl = graph('release_after_s:=0.5')
+    assert ctl.spin_until(lambda: ctl.last_tick() >= n, 120.0, bridge), \
+        f'only reached tick {ctl.last_tick()}:\n{bridge.output()[-2000:]}'
+    ctl.spin_until(lambda: False, 0.3, bridge)  # collect the low-rate stragglers
+    ticks = np.array([s[0] for s in ctl.states])
+    stamps = np.array([s[1] for s in ctl.states])
+    # Discovery may repeat state 0; after that every tick exactly once, in order.
+    first = int(np.argmax(ticks > 0))
+    assert (ticks[:first] == 0).all()
+    np.testing.assert_array_equal(np.diff(ticks[first - 1:]), 1)
+    np.testing.assert_array_equal(stamps, ticks * DT_NS)  # 0.5 ms of sim time per tick
+    clock = np.array(ctl.clock_ns)
+    assert (np.diff(clock) >= 0).all() and clock[-1] >= n * DT_NS
+    assert (np.diff(clock[clock > 0]) > 0).all()  # strictly increasing once stepping
+    # The hold is released at 0.5 s of sim time.
+    modes = {s[0]: s[4] for s in ctl.states}
+    assert modes[500] == CassieState.MODE_HELD and modes[1002] == CassieState.MODE_RUNNING
+    # 200 Hz topics: every 10 ticks, stamped on multiples of 5 ms.
+    k_last = ctl.last_tick()
+    for name, msgs in (('low_rate', ctl.low), ('odom', ctl.odom), ('joints', ctl.joints),
+                       ('wrench left', ctl.wrench['left']),
+                       ('wrench right', ctl.wrench['right'])):
+        st = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs])
+        st = np.unique(st)  # discovery repeats tick 0
+        assert len(st) >= k_last // 10 - 1, name
+        np.testing.assert_array_equal(st % (10 * DT_NS), 0, err_msg=name)
+        np.testing.assert_array_equal(np.diff(st), 10 * DT_NS, err_msg=name)
+    assert ctl.odom[-1].header.frame_id == 'world'
+    assert len(ctl.joints[-1].name) == len(ctl.joints[-1].position) > 10
+    # The ground pushes up on the standing feet.
+    assert ctl.wrench['left'][-1].wrench.force.z > 0.0 or ctl.states[-1][5] > 0.0
+    assert len(ctl.terrain) >= 10  # 10 Hz of sim time over 1 s
+    # SIGINT ends the node cleanly.
+    rc = bridge.stop()
+    assert rc == 0, bridge.output()[-2000:]
+    assert 'done:' in bridge.output()
+
+
+def _event(kind, depth, length=0.0, x_start=math.nan):
+    e = DownstepEvent()
+    e.kind, e.depth, e.length, e.x_start = kind, depth, length, x_start
+    return e
+
+
+def test_bad_inject_is_rejected_and_nothing_changes(graph):
+    bridge, ctl = graph()
+    assert ctl.spin_until(lambda: ctl.last_tick() >= 200, 60.0, bridge)
+    assert ctl.spin_until(lambda: ctl.pub_inject.get_subscription_count() > 0, 10.0, bridge)
+    bad = [_event(0, math.nan), _event(0, -0.05), _event(0, 0.5), _event(9, 0.1),
+           _event(0, 0.1, length=-1.0)]
+    n_terrain = len(ctl.terrain)
+    for e in bad:
+        ctl.pub_inject.publish(e)
+    ctl.spin_until(lambda: bridge.output().count('REJECTED') >= len(bad), 10.0, bridge)
+    out = bridge.output()
+    assert out.count('REJECTED') == len(bad), out[-3000:]
+    for why in ('depth must be finite', 'depth must be >= 0', 'exceeds max_depth_m',
+                'unknown kind', 'length must be'):
+        assert why in out
+    t_stop = ctl.last_tick() + 400  # 0.2 s of sim time: two 10 Hz terrain messages
+    assert ctl.spin_until(lambda: ctl.last_tick() >= t_stop, 60.0, bridge)
+    assert len(ctl.terrain) > n_terrain
+    assert all(not t.active and t.current_depth == 0.0 for t in ctl.terrain)
+    assert ctl.announce == []
+    # A good planned event is accepted and announced with its placement; a second one while it
+    # is under way is rejected.
+    ctl.pub_inject.publish(_event(0, 0.1, length=0.4, x_start=0.6))
+    assert ctl.spin_until(lambda: len(ctl.announce) == 1 and ctl.terrain[-1].active, 20.0, bridge)
+    a = ctl.announce[0]
+    assert (a.kind, a.depth, a.x_start) == (0, 0.1, 0.6) and a.length == pytest.approx(0.4)
+    assert ctl.terrain[-1].current_depth == 0.1 and ctl.terrain[-1].x_end == pytest.approx(1.0)
+    ctl.pub_inject.publish(_event(1, 0.05, x_start=3.0))
+    ctl.spin_until(lambda: 'under way' in bridge.output(), 10.0, bridge)
+    assert 'under way' in bridge.output()
+    assert ctl.terrain[-1].x_start == 0.6 and len(ctl.announce) == 1
+
+
+def _torques(k: int):
+    """A deterministic, non-trivial command sequence [N m]."""
+    return [5.0 * math.sin(0.01 * k + j) for j in range(10)]
+
+
+def test_two_lockstep_runs_fed_the_same_commands_are_identical(graph):
+    n = 1200
+    runs = []
+    for _ in range(2):
+        bridge, ctl = graph('release_after_s:=0.2', torque_of_tick=_torques, stop_at_tick=n)
+        assert ctl.spin_until(lambda c=ctl: c.last_tick() >= n, 120.0, bridge)
+        by_tick = {}
+        for tick, _stamp, q, v, _mode, _fz in ctl.states:
+            by_tick.setdefault(tick, (q, v))  # discovery duplicates of tick 0 are equal anyway
+        runs.append(by_tick)
+        ctl.close()
+        assert bridge.stop() == 0
+    a, b = runs
+    assert set(a) == set(b) and len(a) == n + 1
+    for k in range(n + 1):
+        assert np.array_equal(a[k][0], b[k][0]) and np.array_equal(a[k][1], b[k][1]), k
+    # the commands did something: the state moved away from the start
+    assert not np.array_equal(a[0][0], a[n][0])
+
+
+def test_watchdog_damps_when_commands_stop_and_a_fresh_command_resumes(graph):
+    bridge, ctl = graph('watchdog_lockstep_s:=0.3', stop_at_tick=400)
+    assert ctl.spin_until(lambda: ctl.last_tick() >= 400, 60.0, bridge)
+    # No answer to tick 400: after 0.3 s of wall time the bridge damps and steps on its own.
+    assert ctl.spin_until(lambda: ctl.last_tick() >= 600, 20.0, bridge), bridge.output()[-2000:]
+    modes = {s[0]: s[4] for s in ctl.states}
+    assert modes[399] == CassieState.MODE_HELD
+    # (keep_last 1: a slow subscriber may miss states while the bridge steps on its own)
+    damped = [k for k in modes if 400 < k < 600]
+    assert len(damped) > 20 and all(modes[k] == CassieState.MODE_DAMPING for k in damped)
+    assert 'watchdog: no command for' in bridge.output()
+    # The controller answers again: damping ends, lockstep resumes.
+    ctl.stop_at_tick = None
+    k_resume = ctl.last_tick()
+    assert ctl.spin_until(lambda: any(s[4] == CassieState.MODE_HELD and s[0] > k_resume
+                                      for s in ctl.states[-50:]), 20.0, bridge)
+    assert 'leaving damping mode' in bridge.output()
+    k = ctl.last_tick()
+    assert ctl.spin_until(lambda: ctl.last_tick() >= k + 200, 30.0, bridge)
+    ticks = [s[0] for s in ctl.states if s[0] > k]
+    assert ticks == list(range(k + 1, k + 1 + len(ticks)))
+    assert bridge.stop() == 0
+
+
+def test_realtime_mode_follows_the_wall_clock(graph):
+    bridge, ctl = graph('mode:=realtime', 'watchdog_realtime_s:=0.5')
+    assert ctl.spin_until(lambda: ctl.last_tick() >= 1, 60.0, bridge)
+    t0, k0 = time.monotonic(), ctl.last_tick()
+    ctl.spin_until(lambda: False, 2.0, bridge)
+    wall, ticks = time.monotonic() - t0, ctl.last_tick() - k0
+    rate = ticks * 0.0005 / wall
+    assert 0.2 < rate < 1.05, f'sim/wall = {rate:.2f}'  # never faster than real time
+    seq = [s[0] for s in ctl.states]
+    assert all(b > a for a, b in zip(seq, seq[1:], strict=False) if a > 0)
+    assert bridge.stop(first=signal.SIGTERM) == 0  # SIGTERM ends it cleanly too
+    assert 'signal SIGTERM: shutting down' in bridge.output()
+    assert 'late_ticks' in bridge.output()
+
+
+def test_release_topic_releases_the_pelvis(graph):
+    bridge, ctl = graph('release_after_s:=-1.0')  # never by time
+    assert ctl.spin_until(lambda: ctl.last_tick() >= 300, 60.0, bridge)
+    assert ctl.spin_until(lambda: ctl.pub_release.get_subscription_count() > 0, 10.0, bridge)
+    assert all(s[4] == CassieState.MODE_HELD for s in ctl.states)
+    ctl.pub_release.publish(Empty())
+    assert ctl.spin_until(lambda: ctl.states[-1][4] == CassieState.MODE_RUNNING, 20.0, bridge)
+    assert '(/cassie/release)' in bridge.output()
+    k = ctl.last_tick()
+    assert ctl.spin_until(lambda: ctl.last_tick() >= k + 100, 20.0, bridge)
+    assert all(s[4] == CassieState.MODE_RUNNING for s in ctl.states if s[0] >= k)

@@ -1,1 +1,1 @@
-"""Human-derived CoM and GRF reference surfaces, H-LIP stepping and downstep handling for Cassie."""
+"""Human-derived CoM/GRF reference surfaces, H-LIP stepping and downstep handling for Cassie."""

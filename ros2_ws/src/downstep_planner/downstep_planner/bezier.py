@@ -1,0 +1,143 @@
+"""Bezier curves (value, 1st and 2nd derivative) and the swing-foot profiles built from them.
+
+A Bezier curve of degree n over s in [0, 1] with control points P_0..P_n:
+    b(s) = sum_i C(n, i) s^i (1 - s)^(n - i) P_i,
+    b'(s) = n sum_i (P_{i+1} - P_i) B_{i,n-1}(s),
+    b''(s) = n (n - 1) sum_i (P_{i+2} - 2 P_{i+1} + P_i) B_{i,n-2}(s).
+The swing foot follows x_sw(s), y_sw(s), z_sw(s) with s = tau / t_ssp (Sec. IV-A); time
+derivatives are d/dt = (1 / t_ssp) d/ds.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+from math import comb
+
+import numpy as np
+
+
+def bernstein_matrix(n: int, s: float, order: int = 0) -> np.ndarray:
+    """Row vector (n+1,) with d^order/ds^order of the Bernstein basis B_{i,n} at s."""
+    row = np.zeros(n + 1)
+    if order > n:
+        return row
+    m = n - order
+    # derivative of order r: n!/(n-r)! sum_j B_{j,m}(s) Delta^r P_j
+    scale = 1.0
+    for k in range(order):
+        scale *= n - k
+    for j in range(m + 1):
+        bj = comb(m, j) * s**j * (1.0 - s) ** (m - j)
+        # forward difference: Delta^order P_j = sum_r (-1)^(order-r) C(order, r) P_{j+r}
+        for r in range(order + 1):
+            row[j + r] += scale * bj * comb(order, r) * (-1.0) ** (order - r)
+    return row
+
+
+def bezier_eval(ctrl: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(b(s), b'(s), b''(s)) for control points of shape (n+1,) or (n+1, d)."""
+    P = np.asarray(ctrl, dtype=float)
+    n = P.shape[0] - 1
+    return tuple(bernstein_matrix(n, s, k) @ P for k in range(3))
+
+
+def bezier_power_coefficients(ctrl: np.ndarray) -> np.ndarray:
+    """Monomial coefficients c (n+1, ...) with b(s) = sum_k c_k s^k (for fast evaluation)."""
+    P = np.asarray(ctrl, dtype=float)
+    n = P.shape[0] - 1
+    M = np.zeros((n + 1, n + 1))
+    for i in range(n + 1):
+        for k in range(i, n + 1):
+            M[k, i] = comb(n, k) * comb(k, i) * (-1.0) ** (k - i)
+    return M @ P
+
+
+def bezier_fit(n: int, constraints: list[tuple[float, int, float]]) -> np.ndarray:
+    """Control points of a degree-n Bezier meeting (s, derivative order, value) constraints.
+
+    Requires exactly n + 1 independent constraints (derivatives with respect to s).
+    """
+    if len(constraints) != n + 1:
+        raise ValueError(f'degree {n} needs {n + 1} constraints, got {len(constraints)}')
+    M = np.array([bernstein_matrix(n, s, k) for s, k, _ in constraints])
+    rhs = np.array([v for _, _, v in constraints])
+    return np.linalg.solve(M, rhs)
+
+
+class SwingProfile(IntEnum):
+    """Vertical swing profile (Sec. IV-A: own profiles for the steps after a downstep)."""
+
+    NOMINAL = 0  # flat ground: apex `clearance` above the higher end
+    DOWNSTEP = 1  # onto a known lower ground (planned n_ds = 0): long descent
+    AFTER_DOWNSTEP = 2  # n_ds = 1: the other foot passes over the lowered section
+    STEP_UP = 3  # n_ds = 2 (or any rise): from the lowered ground back up, late apex, extra margin
+
+
+def swing_horizontal_ctrl(p0: float, pf: float) -> np.ndarray:
+    """Quintic [p0, p0, p0, pf, pf, pf]: zero velocity and acceleration at both ends."""
+    return np.array([p0, p0, p0, pf, pf, pf], dtype=float)
+
+
+def swing_vertical_ctrl(
+    z0_m: float,
+    zf_m: float,
+    t_ssp_s: float,
+    clearance_m: float,
+    v_touchdown_mps: float = 0.0,
+    profile: SwingProfile = SwingProfile.NOMINAL,
+    step_up_margin_m: float = 0.03,
+) -> np.ndarray:
+    """Quintic z: z(0)=z0, z'(0)=0, apex z_a with z'=0 at s_a, z(1)=zf, zdot(1)=-v_td.
+
+    v_touchdown_mps >= 0 is the downward speed at touchdown [m/s]. Profile choices:
+    NOMINAL s_a = 0.5, z_a = max(z0, zf) + clearance; DOWNSTEP s_a = 0.45, z_a = z0 + clearance
+    (a long descent to the lower ground that stays above the lift-off level until s ~ 0.75, when
+    the foot is ~90 % of the way, past the edge); AFTER_DOWNSTEP s_a = 0.5, z_a = max +
+    clearance + step_up_margin / 2 (the other foot passes over the edge with the CoM lowered);
+    STEP_UP s_a = 0.6, z_a = max + clearance + step_up_margin.
+    """
+    if not t_ssp_s > 0.0:
+        raise ValueError(f't_ssp_s must be > 0, got {t_ssp_s}')
+    top = max(z0_m, zf_m)
+    if profile == SwingProfile.DOWNSTEP:
+        s_a, z_a = 0.45, z0_m + clearance_m
+    elif profile == SwingProfile.AFTER_DOWNSTEP:
+        s_a, z_a = 0.5, top + clearance_m + 0.5 * step_up_margin_m
+    elif profile == SwingProfile.STEP_UP:
+        s_a, z_a = 0.6, top + clearance_m + step_up_margin_m
+    else:
+        s_a, z_a = 0.5, top + clearance_m
+    dz_ds_end = -v_touchdown_mps * t_ssp_s
+    return bezier_fit(
+        5,
+        [(0.0, 0, z0_m), (0.0, 1, 0.0), (s_a, 0, z_a), (s_a, 1, 0.0), (1.0, 0, zf_m),
+         (1.0, 1, dz_ds_end)],
+    )
+
+
+def descent_ctrl(
+    z_now_m: float,
+    vz_now_mps: float,
+    descent_speed_mps: float,
+    t_window_s: float,
+    t_blend_s: float = 0.05,
+) -> np.ndarray:
+    """Quintic z over a window T from (z, vz) now into a steady descent at `descent_speed_mps`.
+
+    Used when the swing foot has not touched down at the end of the SSP (late touchdown or an
+    unplanned downstep): the foot keeps going down below the expected ground instead of stopping.
+    Constraints (s = tau / T): z(0) = z_now, zdot(0) = vz_now, zddot(0) = 0; at s = 1 the foot is
+    where a blend over t_blend_s followed by the steady descent would be, with zdot = -speed and
+    zddot = 0.
+    """
+    T = t_window_s
+    if not T > 0.0:
+        raise ValueError(f't_window_s must be > 0, got {T}')
+    v_end = -abs(descent_speed_mps)
+    tb = min(t_blend_s, T)
+    z_end = z_now_m + 0.5 * (vz_now_mps + v_end) * tb + v_end * (T - tb)
+    return bezier_fit(
+        5,
+        [(0.0, 0, z_now_m), (0.0, 1, vz_now_mps * T), (0.0, 2, 0.0), (1.0, 0, z_end),
+         (1.0, 1, v_end * T), (1.0, 2, 0.0)],
+    )

@@ -1,0 +1,137 @@
+"""The planner's parameters: one frozen, validated dataclass, loadable from config/planner.yaml."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+import math
+from pathlib import Path
+
+import yaml
+
+#: Cassie's total mass in the reference MJCF (agility_cassie/scene.xml, body_subtreemass[0]).
+CASSIE_MASS_KG = 33.312
+#: The human subject's mass used by the authors of the data set (data README).
+HUMAN_MASS_KG = 66.5138
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """Gait, stepping, swing and downstep parameters (units in every comment)."""
+
+    # --- robot / model
+    mass_kg: float = CASSIE_MASS_KG  # total robot mass [kg]
+    g_mps2: float = 9.81  # gravity [m/s^2]
+    foot_height_m: float = 0.02  # foot point (capsule centre) above ground at contact [m]
+
+    # --- gait (H-LIP)
+    z_com_m: float = 0.85  # nominal walking CoM height above the stance ground, H-LIP z0 [m]
+    t_ssp_s: float = 0.35  # single-support duration [s]
+    t_dsp_s: float = 0.1  # double-support duration [s]
+    step_width_m: float = 0.27  # nominal lateral foot distance (P2 orbit) [m]
+    vx_mps: float = 0.4  # commanded forward speed (heading frame) [m/s]
+    vy_mps: float = 0.0  # commanded lateral speed (heading frame) [m/s]
+    heading_rad: float = 0.0  # walking heading, world yaw [rad]
+    accel_mps2: float = 0.5  # ramp of the commanded speed from 0 after walking starts [m/s^2]
+    max_step_x_m: float = 0.6  # |sagittal step size| limit [m]
+    min_width_m: float = 0.12  # lateral foot distance limits [m]
+    max_width_m: float = 0.45  # [m]
+
+    # --- start-up
+    t_walk_start_s: float = 2.0  # sim time walking starts (stand before) [s]; inf: stand
+    t_stand_after_release_s: float = 0.8  # ... but at least this long after the release [s]
+    first_stance_leg: str = 'left'  # stance leg of the first step: 'left' or 'right'
+    t_weight_shift_s: float = 0.3  # STAND: GRF moves onto the first stance leg over this [s]
+    stand_shift_m: float = 0.09  # STAND: CoM target shift towards the first stance foot [m]
+    t_stand_shift_s: float = 0.8  # ... during the last this long before walking [s]
+    t_stand_ramp_s: float = 0.5  # STAND: z_com ramps from its start value to z_com_m [s]
+    t_publish_ahead_s: float = 0.15  # publish the first step this long before it starts [s]
+    stand_republish_s: float = 0.25  # STAND: re-publish the stand reference this often [s]
+
+    # --- swing foot
+    swing_clearance_m: float = 0.1  # apex above the higher end of the swing [m]
+    step_up_margin_m: float = 0.03  # extra apex when stepping up [m]
+    v_touchdown_mps: float = 0.05  # downward swing-foot speed at touchdown [m/s]
+    replan_threshold_m: float = 0.005  # re-publish when the swing target moved this much [m]
+    replan_min_interval_s: float = 0.02  # at most one H-LIP re-plan per this [s]
+    freeze_phase: float = 0.85  # no horizontal re-plan after this SSP phase [-]
+
+    # --- touchdown handling
+    early_touchdown_min_phase: float = 0.5  # swing contact after this SSP phase ends the SSP [-]
+    max_extension_s: float = 0.25  # late touchdown: SSP extended at most this long [s]
+    descent_speed_mps: float = 0.8  # swing foot keeps descending at this speed when late [m/s]
+    descent_blend_s: float = 0.03  # blend from the swing velocity to the descent [s]
+
+    # --- downsteps
+    penetration_threshold_m: float = 0.015  # unplanned detection: foot below expected ground [m]
+    max_depth_m: float = 0.2  # deepest downstep believed [m]
+    surface_extrapolate_m: float = 0.125  # surfaces: linear past 10 cm up to this, then clamp [m]
+    unplanned_section_length_m: float = 0.2  # assumed length of a detected lowered section [m]
+    default_section_length_m: float = 0.35  # planned section length when announced as NaN/0 [m]
+    section_margin_m: float = 0.08  # planned: keep the foot this far inside the section [m]
+    detect_blend_s: float = 0.08  # unplanned: blend from the nominal to the surfaces [s]
+    knot_spacing_s: float = 0.02  # Hermite knot spacing of the surface parts [s]
+    use_surfaces: bool = True  # z_com / GRF from the human surfaces during downsteps [-]
+    surfaces_file: str = ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
+
+    def __post_init__(self) -> None:
+        positive = (
+            'mass_kg', 'g_mps2', 'z_com_m', 't_ssp_s', 'step_width_m', 'accel_mps2',
+            'max_step_x_m', 'max_width_m', 't_weight_shift_s', 't_stand_ramp_s', 't_stand_shift_s',
+            'stand_republish_s',
+            'swing_clearance_m', 'replan_min_interval_s', 'max_extension_s', 'descent_speed_mps',
+            'descent_blend_s', 'penetration_threshold_m', 'max_depth_m', 'surface_extrapolate_m',
+            'unplanned_section_length_m', 'default_section_length_m', 'detect_blend_s',
+            'knot_spacing_s',
+        )
+        for name in positive:
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ValueError(f'{name} must be a finite number > 0, got {v!r}')
+        non_negative = ('foot_height_m', 't_dsp_s', 't_stand_after_release_s', 'step_up_margin_m',
+                        'v_touchdown_mps', 'replan_threshold_m', 't_publish_ahead_s',
+                        'min_width_m', 'stand_shift_m', 'section_margin_m')
+        for name in non_negative:
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ValueError(f'{name} must be a finite number >= 0, got {v!r}')
+        if not (self.t_walk_start_s >= 0.0):  # inf allowed: stand for ever
+            raise ValueError(f't_walk_start_s must be >= 0 (inf: never walk), got '
+                             f'{self.t_walk_start_s!r}')
+        for name in ('freeze_phase', 'early_touchdown_min_phase'):
+            v = getattr(self, name)
+            if not 0.0 < v <= 1.0:
+                raise ValueError(f'{name} must be in (0, 1], got {v!r}')
+        if self.first_stance_leg not in ('left', 'right'):
+            raise ValueError(f"first_stance_leg must be 'left' or 'right', got "
+                             f'{self.first_stance_leg!r}')
+        if self.min_width_m >= self.max_width_m:
+            raise ValueError(f'min_width_m ({self.min_width_m}) must be < max_width_m '
+                             f'({self.max_width_m})')
+        if not self.min_width_m <= self.step_width_m <= self.max_width_m:
+            raise ValueError(f'step_width_m must lie in [min_width_m, max_width_m], got '
+                             f'{self.step_width_m}')
+        if not 0.3 <= self.z_com_m <= 1.2:
+            raise ValueError(f'z_com_m must be in [0.3, 1.2] m for Cassie, got {self.z_com_m}')
+
+    @classmethod
+    def from_dict(cls, values: dict) -> PlannerParams:
+        """Build from a mapping; unknown keys are an error naming the accepted ones."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise ValueError(f'unknown planner parameters {sorted(unknown)}; accepted: '
+                             f'{sorted(known)}')
+        return cls(**values)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> PlannerParams:
+        """Load `planner:` (or the top level) of a YAML file."""
+        with open(path) as f:
+            data = yaml.safe_load(f) or {}
+        for key in ('planner_node', 'planner', '/**'):
+            if key in data:
+                data = data[key]
+                break
+        data = dict(data.get('ros__parameters', data))
+        data.pop('use_sim_time', None)
+        return cls.from_dict(data)

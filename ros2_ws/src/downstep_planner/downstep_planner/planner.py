@@ -1,0 +1,803 @@
+"""The planner core (pure): stand, time-based SSP/DSP stepping with H-LIP placement, downsteps.
+
+`Planner(params).update(obs)` is called at the low state rate (200 Hz) and returns the
+StepReferences to publish now (often none). Step k runs SSP [t_k, t_k + T_SSP) on `stance_leg`,
+then DSP [.., t_k + T_SSP + T_DSP) moving the weight to the other foot; step k+1 starts at its
+end on the other leg. Its reference is published early (when step k's swing passes
+`freeze_phase`, again at touchdown) with t_step_start in the future.
+
+- Swing target (Sec. III-B, IV-A): u = u^H-LIP + K_db (x - x^H-LIP) per axis in the heading
+  frame, x the pre-impact state predicted from the measured CoM by the H-LIP flow; P1 orbit in
+  the sagittal plane, P2 in the coronal plane; re-planned during the SSP until `freeze_phase`.
+- Early touchdown: swing contact after `early_touchdown_min_phase` -> the SSP ends now (DSP).
+- Late touchdown: no contact at the end of the SSP -> the SSP continues (a re-based reference,
+  t_step_start = now) with the swing foot descending at `descent_speed_mps` below the expected
+  ground, up to `max_extension_s`; then DSP regardless.
+- Downsteps: planned (`announce`) and unplanned (detection.py, swing-foot penetration), see
+  README.md; z_com^d and F^d follow the human-derived surfaces (surfaces.py) when enabled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+import math
+
+import numpy as np
+
+from downstep_planner.bezier import (
+    SwingProfile,
+    descent_ctrl,
+    swing_horizontal_ctrl,
+    swing_vertical_ctrl,
+)
+from downstep_planner.detection import PenetrationDetector
+from downstep_planner.hlip import Hlip, slope_from_depth
+from downstep_planner.params import PlannerParams
+from downstep_planner.reference import (
+    DOWNSTEP_DETECTED,
+    DOWNSTEP_NONE,
+    DOWNSTEP_PLANNED,
+    MODE_STAND,
+    MODE_WALK,
+    StepReference,
+    evaluate,
+    hermite,
+)
+from downstep_planner.reference_sample import Leg
+from downstep_planner.surfaces import CassieSurfaces, HumanSurfaces, default_surfaces_path
+
+
+@dataclass
+class PlannerObservation:
+    """What the planner needs from one robot state (world frame)."""
+
+    t_s: float  # sim time [s]
+    p_com_in_world: np.ndarray  # CoM position [m]
+    v_com_in_world: np.ndarray  # CoM velocity [m/s]
+    p_left_foot_in_world: np.ndarray  # left foot point (contact-capsule centre) [m]
+    p_right_foot_in_world: np.ndarray  # right foot point [m]
+    left_contact: bool  # left foot touches the terrain [-]
+    right_contact: bool  # right foot touches the terrain [-]
+    running: bool = True  # the robot is free (bridge MODE_RUNNING), not held [-]
+
+    def foot(self, leg: Leg) -> np.ndarray:
+        return np.asarray(self.p_left_foot_in_world if leg == Leg.LEFT
+                          else self.p_right_foot_in_world, dtype=float)
+
+    def contact(self, leg: Leg) -> bool:
+        return bool(self.left_contact if leg == Leg.LEFT else self.right_contact)
+
+
+@dataclass
+class Section:
+    """A lowered terrain section along world x (planned: announced; unplanned: detected)."""
+
+    x_start_m: float  # [m]
+    x_end_m: float  # [m] (inf: a curb)
+    depth_m: float  # > 0 down [m]
+    planned: bool  # announced in advance [-]
+
+
+@dataclass
+class _Step:
+    """Mutable planner bookkeeping of one step (SSP + following DSP)."""
+
+    index: int
+    stance: Leg
+    t_start: float
+    t_ssp: float
+    t_dsp: float
+    p_stance: np.ndarray  # stance foot point [m]
+    p_liftoff: np.ndarray  # swing foot point at lift-off [m]
+    p_target: np.ndarray  # swing foot touchdown target (foot point) [m]
+    z_ground_stance: float  # ground under the stance foot [m]
+    z_ground_target: float  # expected ground under the swing target [m]
+    profile: SwingProfile = SwingProfile.NOMINAL
+    n_ds: int = -1  # steps since the downstep step (0 = the downstep itself), -1 none
+    slope_rad: float = 0.0
+    downstep_status: int = DOWNSTEP_NONE
+    depth_m: float = 0.0
+    touched: bool = False
+    t_touch: float = math.nan
+    ext_start: float = math.nan  # sim time the late-touchdown extension started [s]
+    ext_z0: float = 0.0
+    ext_vz0: float = 0.0
+    last_pub_t: float = -math.inf
+    last_pub_target: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    ref: StepReference | None = None
+    section: Section | None = None  # the planned section this step lands in (n_ds = 0)
+
+    @property
+    def swing(self) -> Leg:
+        return self.stance.other
+
+    @property
+    def t_ssp_end(self) -> float:
+        return self.t_start + self.t_ssp
+
+    @property
+    def t_end(self) -> float:
+        return self.t_start + self.t_ssp + self.t_dsp
+
+    @property
+    def extending(self) -> bool:
+        return not math.isnan(self.ext_start)
+
+
+@dataclass
+class _Episode:
+    """One downstep window: from the VLO before the downstep step (n_ds = 0) to the VLO of the
+    step n_ds = 2, five phases SSP1 DSP1 SSP2 DSP2 SSP3 as in the human data."""
+
+    planned: bool
+    depth_m: float
+    k0: int  # step index of the downstep step
+    leg_a: Leg  # stance leg at the first VLO (leg B meets the downstep)
+    t_vlo: float  # sim time of the first VLO [s]
+    durations: np.ndarray  # Cassie phase durations (5,) [s]
+    t_td1: float = math.nan  # actual touchdown on the lowered ground [s]
+    t_td2: float = math.nan  # actual touchdown of the step n_ds = 1 [s]
+    t_detect: float = math.nan  # unplanned: detection time (blend start) [s]
+    t_td1_pred: float = math.nan  # unplanned, before touchdown: the extension end [s]
+    blend: np.ndarray | None = None  # unplanned: nominal - surface at t_detect (6 channels)
+    section: Section | None = None  # planned: the announced section
+
+    def bounds(self, t_now: float = -math.inf) -> np.ndarray:
+        """The 6 phase boundary times [s]; an unknown touchdown is predicted (>= t_now)."""
+        D = self.durations
+        b0 = self.t_vlo
+        if math.isfinite(self.t_td1):
+            b1 = self.t_td1
+        elif math.isfinite(self.t_td1_pred):
+            b1 = max(b0 + D[0], self.t_td1_pred)
+        else:
+            b1 = max(b0 + D[0], t_now + 0.05) if not self.planned else b0 + D[0]
+        b2 = b1 + D[1]
+        b3 = self.t_td2 if math.isfinite(self.t_td2) else b2 + D[2]
+        b4 = b3 + D[3]
+        return np.array([b0, b1, b2, b3, b4, b4 + D[4]])
+
+
+def _rot(heading: float) -> np.ndarray:
+    c, s = math.cos(heading), math.sin(heading)
+    return np.array([[c, -s], [s, c]])
+
+
+class Planner:
+    """Stand, then walk with H-LIP stepping; handles early/late touchdown and downsteps."""
+
+    def __init__(self, params: PlannerParams | None = None, surfaces=None) -> None:
+        self.p = params or PlannerParams()
+        p = self.p
+        self.hlip = Hlip(p.z_com_m, p.t_ssp_s, p.t_dsp_s, p.g_mps2)
+        self._hlips = {(p.t_ssp_s, p.t_dsp_s): self.hlip}
+        if surfaces is None and p.use_surfaces:
+            path = p.surfaces_file or default_surfaces_path()
+            human = HumanSurfaces.load(path)
+            human.h_extrapolate_m = p.surface_extrapolate_m
+            surfaces = CassieSurfaces.for_cassie(human, p.z_com_m, p.mass_kg)
+        self.surfaces: CassieSurfaces | None = surfaces
+        self.detector = PenetrationDetector(p.penetration_threshold_m, p.max_depth_m)
+        self.episode: _Episode | None = None
+        self._t_now = 0.0
+        self.sections: list[Section] = []
+        self.log: list[tuple[float, str]] = []  # (sim time, event) for tests and the node's log
+        self._z_ground0: float | None = None
+        self._prev_step_size = 0.0  # sagittal size of the last completed step [m]
+        self._stand_ref: StepReference | None = None
+        self._shift_sent = False
+        self._t_released = math.nan  # first sim time the robot was free [s]
+        self._t_walk = p.t_walk_start_s  # effective walking start [s]
+        self._t_stand_pub = -math.inf  # last time a STAND reference went out [s]
+        self._cur: _Step | None = None
+        self._next: _Step | None = None
+        self._R = _rot(p.heading_rad)
+        self._weight = p.mass_kg * p.g_mps2
+
+    # ---- public API -------------------------------------------------------------------------
+
+    @property
+    def walking(self) -> bool:
+        return self._cur is not None
+
+    @property
+    def current_step(self) -> _Step | None:
+        return self._cur
+
+    def announce(self, depth_m: float, x_start_m: float, length_m: float = math.nan) -> None:
+        """A planned downstep (/downstep/announce): section [x_start, x_start + length).
+
+        length NaN or 0: `default_section_length_m`; inf: a curb.
+        """
+        if not depth_m > 0.0 or not math.isfinite(x_start_m):
+            raise ValueError(
+                f'need depth_m > 0 and a finite x_start_m, got {depth_m}, {x_start_m}')
+        if not (length_m > 0.0):  # NaN or 0: one step
+            length_m = self.p.default_section_length_m
+        depth = min(depth_m, self.p.max_depth_m)
+        for sec in self.sections:
+            if sec.planned and abs(sec.x_start_m - x_start_m) < 1e-6:
+                return  # transient_local re-delivery of the same event
+        self.sections.append(Section(x_start_m, x_start_m + length_m, depth, planned=True))
+        self.log.append((self._t_now, f'announce depth {depth:.3f} x [{x_start_m:.3f}, '
+                                      f'{x_start_m + length_m:.3f})'))
+
+    def ground_at(self, x_m: float) -> float:
+        """Expected ground height at world x [m] (base ground minus known sections)."""
+        z = self._z_ground0 if self._z_ground0 is not None else 0.0
+        for s in self.sections:
+            if s.x_start_m <= x_m < s.x_end_m:
+                return z - s.depth_m
+        return z
+
+    def _section_at(self, x_m: float) -> Section | None:
+        for s in self.sections:
+            if s.x_start_m <= x_m < s.x_end_m:
+                return s
+        return None
+
+    def update(self, obs: PlannerObservation) -> list[StepReference]:
+        """Advance the plan to obs.t_s; return the references to publish now."""
+        out: list[StepReference] = []
+        t = obs.t_s
+        self._t_now = t
+        if self._z_ground0 is None:
+            feet_z = min(obs.p_left_foot_in_world[2], obs.p_right_foot_in_world[2])
+            self._z_ground0 = float(feet_z - self.p.foot_height_m)
+            self._stand_ref = self._make_stand_ref(obs, shift=False)
+            out.append(self._stand_ref)
+        if self._cur is None:
+            if obs.running and math.isnan(self._t_released):
+                self._t_released = t
+                self._t_walk = max(self.p.t_walk_start_s, t + self.p.t_stand_after_release_s)
+                if self._t_walk > self.p.t_walk_start_s:
+                    self.log.append((t, f'released at {t:.3f} s: walking from '
+                                        f'{self._t_walk:.3f} s'))
+            if t - self._t_stand_pub >= self.p.stand_republish_s and not out:
+                out.append(self._stand_ref)  # again: a controller that joined late gets it
+            if out:
+                self._t_stand_pub = t
+            if math.isnan(self._t_released):
+                return out  # held: stand
+            if not self._shift_sent and t >= self._t_walk - self.p.t_stand_shift_s:
+                self._stand_ref = self._make_stand_ref(obs, shift=True)
+                self._shift_sent = True
+                out.append(self._stand_ref)
+            if t >= self._t_walk - self.p.t_publish_ahead_s:
+                self._cur = self._first_step(obs)
+                out.append(self._publish(self._cur, t))
+            return out
+        cur = self._cur
+        if t < cur.t_start:
+            return out
+        if t >= cur.t_end and cur.touched:
+            self._advance(obs)
+            cur = self._cur
+            out.append(self._publish(cur, t))  # fresh measured stance/lift-off positions
+        self._step_logic(cur, obs, out)
+        return out
+
+    # ---- step logic -------------------------------------------------------------------------
+
+    def _step_logic(self, cur: _Step, obs: PlannerObservation, out: list) -> None:
+        p, t = self.p, obs.t_s
+        if cur.touched:
+            if self._next is not None:
+                self._replan_target(self._next, obs)
+                if self._target_moved(self._next, t):
+                    out.append(self._publish(self._next, t))
+            return
+        swing_contact = obs.contact(cur.swing)
+        if self._detect(cur, obs, out):
+            return
+        if not cur.extending:
+            phase = (t - cur.t_start) / cur.t_ssp
+            if t < cur.t_ssp_end:
+                if swing_contact and phase >= p.early_touchdown_min_phase:
+                    if cur.t_ssp_end - t > 0.006:  # more than about one planner period early
+                        self.log.append(
+                            (t, f'step {cur.index}: early touchdown at phase {phase:.2f}'))
+                    cur.t_ssp = t - cur.t_start
+                    self._touchdown(cur, obs, out)
+                    return
+                if phase < p.freeze_phase:
+                    self._replan_target(cur, obs)
+                    if self._target_moved(cur, t):
+                        out.append(self._publish(cur, t))
+                elif self._next is None:
+                    self._next = self._plan_next(cur, obs, preliminary=True)
+                    out.append(self._publish(self._next, t))
+                return
+            if swing_contact:
+                self._touchdown(cur, obs, out)
+                return
+            self._start_extension(cur, obs)
+            out.append(self._publish(cur, t))
+            self._push_next(cur, t, out)
+            self.log.append((t, f'step {cur.index}: late touchdown, SSP extended'))
+        # extending: wait for contact, up to max_extension_s after the nominal SSP end; the
+        # horizontal target follows the H-LIP for an impact now (the "reflex" of the late step)
+        if not swing_contact:
+            self._replan_target(cur, obs)
+            if self._target_moved(cur, t, min_interval=0.0):  # every tick while falling
+                out.append(self._publish(cur, t))
+        if swing_contact:
+            cur.t_ssp = t - cur.t_start
+            self._touchdown(cur, obs, out)
+        elif t - cur.ext_start >= p.max_extension_s:
+            self.log.append((t, f'step {cur.index}: no touchdown after the extension; DSP anyway'))
+            cur.t_ssp = t - cur.t_start
+            self._touchdown(cur, obs, out)
+
+    def _push_next(self, cur: _Step, t: float, out: list) -> None:
+        """The current SSP lasts longer: the next step must not start meanwhile."""
+        if self._next is not None:
+            self._next.t_start = max(self._next.t_start, t + self.p.max_extension_s + cur.t_dsp)
+            out.append(self._publish(self._next, t))
+
+    def _detect(self, cur: _Step, obs: PlannerObservation, out: list) -> bool:
+        """Unplanned-downstep detection on the swing foot (detection.py); True if handled."""
+        p, t = self.p, obs.t_s
+        if cur.downstep_status == DOWNSTEP_PLANNED:
+            return False
+        was = self.detector.state.detected
+        if not was:
+            if self.episode is not None:  # one episode at a time; late touchdown still works
+                return False
+            if not cur.extending and t < cur.t_start + 0.5 * cur.t_ssp:
+                return False  # only in the descending half of the swing
+            # the foot may be as low as the lower of lift-off and target ground
+            self._z_expected0 = min(cur.p_target[2], cur.p_liftoff[2])
+        u = float(np.hypot(*(cur.p_target[:2] - cur.p_stance[:2])))
+        z_foot = float(obs.foot(cur.swing)[2])
+        contact = obs.contact(cur.swing)
+        last_depth = self.detector.state.depth_m
+        st = self.detector.update(t, z_foot, self._z_expected0, contact, u)
+        if not st.detected:
+            return False
+        if not was:
+            self.log.append((t, f'step {cur.index}: unplanned downstep detected, depth '
+                                f'{st.depth_m:.3f} m'))
+            if not cur.extending:
+                self._start_extension(cur, obs)
+                self._push_next(cur, t, out)
+            cur.downstep_status, cur.n_ds = DOWNSTEP_DETECTED, 0
+            self._set_detected_depth(cur, st.depth_m)
+            self._start_episode(cur, planned=False, t_detect=t)
+            self.episode.t_td1_pred = cur.ext_start + p.max_extension_s
+            out.append(self._publish(cur, t))
+            return True
+        changed = abs(st.depth_m - last_depth) > 0.005 and (
+            t - cur.last_pub_t >= p.replan_min_interval_s)
+        if st.final:
+            self._set_detected_depth(cur, st.depth_m)
+            self.log.append((t, f'step {cur.index}: touchdown on the downstep, measured depth '
+                                f'{st.depth_m:.3f} m'))
+            cur.t_ssp = t - cur.t_start
+            self._touchdown(cur, obs, out)
+            return True
+        if changed:
+            self._set_detected_depth(cur, st.depth_m)
+            out.append(self._publish(cur, t))
+        return False
+
+    def _set_detected_depth(self, cur: _Step, depth: float) -> None:
+        p = self.p
+        cur.depth_m = depth
+        base = self._z_ground0
+        x = float(cur.p_target[0])
+        sec = next((s for s in self.sections if not s.planned and s.x_start_m <= x < s.x_end_m),
+                   None)
+        if sec is None:
+            half = 0.5 * p.unplanned_section_length_m
+            sec = Section(x - half, x + half, depth, planned=False)
+            self.sections.append(sec)
+        sec.depth_m = depth
+        cur.z_ground_target = base - depth
+        cur.p_target[2] = cur.z_ground_target + p.foot_height_m
+        cur.slope_rad = slope_from_depth(depth, float(np.hypot(*(cur.p_target[:2]
+                                                                   - cur.p_stance[:2]))))
+        if self.episode is not None and self.episode.k0 == cur.index:
+            self.episode.depth_m = depth
+            self.episode.durations = self._durations(False, depth)
+
+    def _touchdown(self, cur: _Step, obs: PlannerObservation, out: list) -> None:
+        cur.touched = True
+        cur.t_touch = obs.t_s
+        ep = self.episode
+        if ep is not None:
+            if cur.index == ep.k0:
+                ep.t_td1 = obs.t_s
+                cur.t_dsp = float(ep.durations[1])
+            elif cur.index == ep.k0 + 1:
+                ep.t_td2 = obs.t_s
+                cur.t_dsp = float(ep.durations[3])
+        out.append(self._publish(cur, obs.t_s))
+        self._next = self._plan_next(cur, obs, preliminary=False)
+        out.append(self._publish(self._next, obs.t_s))
+
+    def _advance(self, obs: PlannerObservation) -> None:
+        cur = self._cur
+        self._prev_step_size = float(abs((self._R.T @ (cur.p_target[:2] - cur.p_stance[:2]))[0]))
+        nxt = self._next if self._next is not None else self._plan_next(cur, obs, False)
+        ep = self.episode
+        if ep is not None and ep.planned and ep.k0 == nxt.index:
+            ep.t_vlo = nxt.t_start + 0.5 * self.p.t_ssp_s  # the actual start of the step
+        # measured positions at the start of the SSP
+        nxt.p_stance = obs.foot(nxt.stance)
+        nxt.p_liftoff = obs.foot(nxt.swing)
+        # the terrain model (announced / measured sections), not the noisy foot height
+        nxt.z_ground_stance = self.ground_at(float(nxt.p_stance[0]))
+        self.detector.reset()
+        self._replan_target(nxt, obs)
+        self._cur, self._next = nxt, None
+        if self.episode is not None and nxt.index > self.episode.k0 + 2:
+            self.log.append((obs.t_s, f'downstep episode of step {self.episode.k0} done'))
+            self.episode = None
+
+    def _first_step(self, obs: PlannerObservation) -> _Step:
+        p = self.p
+        stance = Leg.LEFT if p.first_stance_leg == 'left' else Leg.RIGHT
+        t0 = max(self._t_walk, obs.t_s)
+        step = _Step(
+            index=0, stance=stance, t_start=t0, t_ssp=p.t_ssp_s, t_dsp=p.t_dsp_s,
+            p_stance=obs.foot(stance), p_liftoff=obs.foot(stance.other),
+            p_target=obs.foot(stance.other), z_ground_stance=self._z_ground0,
+            z_ground_target=self._z_ground0,
+        )
+        self._replan_target(step, obs)
+        self.log.append((obs.t_s, f'walking starts at {t0:.3f} s on the {stance.side} leg'))
+        return step
+
+    def _plan_next(self, cur: _Step, obs: PlannerObservation, preliminary: bool) -> _Step:
+        p = self.p
+        stance = cur.swing
+        p_stance = cur.p_target.copy() if preliminary else obs.foot(stance)
+        nxt = _Step(
+            index=cur.index + 1, stance=stance, t_start=cur.t_end, t_ssp=p.t_ssp_s,
+            t_dsp=p.t_dsp_s, p_stance=p_stance, p_liftoff=obs.foot(cur.stance),
+            p_target=obs.foot(cur.stance), z_ground_stance=cur.z_ground_target,
+            z_ground_target=cur.z_ground_target,
+        )
+        ep = self.episode
+        if ep is not None and ep.k0 < nxt.index <= ep.k0 + 2:
+            nxt.n_ds = nxt.index - ep.k0
+            nxt.downstep_status = DOWNSTEP_PLANNED if ep.planned else DOWNSTEP_DETECTED
+            nxt.depth_m = ep.depth_m
+            b = ep.bounds(obs.t_s)
+            nxt.t_start = cur.t_end
+            if nxt.n_ds == 1:
+                nxt.t_ssp, nxt.t_dsp = float(ep.durations[2]), float(ep.durations[3])
+            else:
+                nxt.t_ssp = max(0.05, float(b[5] - nxt.t_start) + 0.5 * p.t_ssp_s)
+        self._replan_target(nxt, obs)
+        return nxt
+
+    # ---- downstep episodes ------------------------------------------------------------------
+
+    def _durations(self, planned: bool, depth: float) -> np.ndarray:
+        p = self.p
+        if self.surfaces is None:  # no surfaces: nominal timing
+            return np.array([0.5 * p.t_ssp_s, p.t_dsp_s, p.t_ssp_s, p.t_dsp_s, 0.5 * p.t_ssp_s])
+        return self.surfaces.phase_durations(0 if planned else 1, depth)
+
+    def _start_episode(self, step: _Step, planned: bool, t_detect: float = math.nan) -> None:
+        p = self.p
+        ep = _Episode(planned=planned, depth_m=step.depth_m, k0=step.index, leg_a=step.stance,
+                      t_vlo=step.t_start + 0.5 * p.t_ssp_s,
+                      durations=self._durations(planned, step.depth_m), t_detect=t_detect)
+        self.episode = ep
+        if not planned and self.surfaces is not None:
+            ep.blend = None
+            nominal = np.array(self._nominal_vertical(step, t_detect))
+            surf = np.array(self._surface_vertical(step, t_detect, ep))
+            ep.blend = nominal - surf
+        self.log.append((self._t_now, f'downstep episode ({"planned" if planned else "unplanned"}'
+                                      f', {step.depth_m:.3f} m) on step {step.index}'))
+
+    def _maybe_planned_downstep(self, step: _Step) -> None:
+        """Designate `step` as the planned downstep step (n_ds = 0) if its target is in an
+        announced section; decided before its VLO, the target is then kept inside the section
+        and its SSP/DSP take the scaled human timing."""
+        p = self.p
+        ep = self.episode
+        if ep is not None:
+            if ep.planned and ep.k0 == step.index and step.n_ds < 0:  # a re-made step object
+                self._designate(step, ep.section, ep)
+            return
+        if step.n_ds >= 0:
+            return
+        for sec in self.sections:
+            if sec.planned and sec.x_start_m - p.section_margin_m <= step.p_target[0] < \
+                    sec.x_end_m:
+                self._designate(step, sec, None)
+                self.log.append((self._t_now, f'step {step.index}: planned downstep of '
+                                              f'{sec.depth_m:.3f} m'))
+                return
+
+    def _designate(self, step: _Step, sec: Section, ep: _Episode | None) -> None:
+        step.n_ds, step.downstep_status, step.depth_m = 0, DOWNSTEP_PLANNED, sec.depth_m
+        step.section = sec
+        D = self._durations(True, sec.depth_m)
+        step.t_ssp = 0.5 * self.p.t_ssp_s + float(D[0])
+        step.t_dsp = float(D[1])
+        if ep is None:
+            self._start_episode(step, planned=True)
+            self.episode.section = sec
+
+    # ---- H-LIP placement --------------------------------------------------------------------
+
+    def _hlip_for(self, step: _Step) -> Hlip:
+        key = (round(step.t_ssp, 4), round(step.t_dsp, 4))
+        h = self._hlips.get(key)
+        if h is None:
+            h = Hlip(self.p.z_com_m, max(0.05, key[0]), max(0.0, key[1]), self.p.g_mps2)
+            if len(self._hlips) > 64:
+                self._hlips.clear()
+            self._hlips[key] = h
+        return h
+
+    def _v_cmd(self, t: float) -> tuple[float, float]:
+        """Commanded (vx, vy) in the heading frame, ramped up from 0 at the walking start."""
+        p = self.p
+        ramp = max(0.0, t - self._t_walk) * p.accel_mps2
+        vx = math.copysign(min(abs(p.vx_mps), ramp), p.vx_mps)
+        vy = math.copysign(min(abs(p.vy_mps), ramp), p.vy_mps)
+        return vx, vy
+
+    def predicted_pre_impact(self, step: _Step, obs: PlannerObservation) -> np.ndarray:
+        """H-LIP prediction of [[p_x, v_x], [p_y, v_y]] (heading frame) at the SSP end."""
+        R = self._R
+        rel = R.T @ (np.asarray(obs.p_com_in_world[:2]) - step.p_stance[:2])
+        vel = R.T @ np.asarray(obs.v_com_in_world[:2])
+        t = obs.t_s
+        if t < step.t_start:  # the DSP before this step: constant velocity
+            rel = rel + vel * (step.t_start - t)
+            t_rem = step.t_ssp
+        else:
+            t_rem = max(0.0, step.t_ssp_end - t)
+        hl = self._hlip_for(step)
+        return np.array([hl.predict_pre_impact([rel[i], vel[i]], t_rem) for i in (0, 1)])
+
+    def _replan_target(self, step: _Step, obs: PlannerObservation) -> None:
+        """u = u^H-LIP + K_db (x - x^H-LIP) per axis (P1 sagittal, P2 coronal)."""
+        p = self.p
+        # (while extending, the SSP end has passed: the prediction is "impact now")
+        x_pre = self.predicted_pre_impact(step, obs)
+        hl = self._hlip_for(step)
+        vx, vy = self._v_cmd(step.t_ssp_end)
+        o1 = hl.orbit_p1(vx)
+        ux = hl.step_size(x_pre[0], o1.x_pre, o1.u_m)
+        ux = float(np.clip(ux, -p.max_step_x_m, p.max_step_x_m))
+        o2 = hl.orbit_p2(vy, p.step_width_m)
+        if step.stance == Leg.RIGHT:  # the left foot lands: u = y_left - y_right > 0
+            uy = hl.step_size(x_pre[1], o2.x_pre_stance_right, o2.u_left_m)
+            uy = float(np.clip(uy, p.min_width_m, p.max_width_m))
+        else:
+            uy = hl.step_size(x_pre[1], o2.x_pre_stance_left, o2.u_right_m)
+            uy = float(np.clip(uy, -p.max_width_m, -p.min_width_m))
+        xy = step.p_stance[:2] + self._R @ np.array([ux, uy])
+        step.p_target = np.array([xy[0], xy[1], step.p_target[2]])
+        if step.index == 0 or step.t_start > self._t_now or (
+                self._t_now < step.t_start + 0.5 * step.t_ssp):
+            self._maybe_planned_downstep(step)  # decided before the VLO at the latest
+        sec = step.section
+        if step.n_ds == 0 and step.downstep_status == DOWNSTEP_PLANNED and sec is not None:
+            lo = sec.x_start_m + p.section_margin_m
+            hi = sec.x_end_m - p.section_margin_m
+            if lo < hi:
+                step.p_target[0] = float(np.clip(step.p_target[0], lo, hi))
+        if step.extending:
+            return  # the foot keeps descending; the expected ground is known or being measured
+        self._set_vertical_target(step)
+
+    def _set_vertical_target(self, step: _Step) -> None:
+        """Expected ground at the target, slope theta, swing profile."""
+        p = self.p
+        z_lift = step.p_liftoff[2] - p.foot_height_m
+        z_ground = self.ground_at(step.p_target[0])
+        if step.downstep_status == DOWNSTEP_DETECTED and step.n_ds == 0:
+            z_ground = min(z_ground, step.z_ground_target)  # keep the measured depth
+        step.z_ground_target = z_ground
+        step.p_target[2] = z_ground + p.foot_height_m
+        rise = z_ground - z_lift
+        if rise < -0.01:
+            step.profile = SwingProfile.DOWNSTEP
+        elif rise > 0.01:
+            step.profile = SwingProfile.STEP_UP
+        elif step.n_ds == 1:
+            step.profile = SwingProfile.AFTER_DOWNSTEP
+        else:
+            step.profile = SwingProfile.NOMINAL
+        if abs(rise) > 0.01:
+            if step.n_ds == 0 and step.downstep_status == DOWNSTEP_PLANNED:
+                # planned: theta from the PREVIOUS step size and the known depth (Sec. III-B)
+                u = self._prev_step_size if self._prev_step_size > 0 else self.p.vx_mps * (
+                    self.p.t_ssp_s + self.p.t_dsp_s)
+            else:
+                u = float(np.hypot(*(step.p_target[:2] - step.p_stance[:2])))
+            step.slope_rad = slope_from_depth(-rise, u)
+        else:
+            step.slope_rad = 0.0
+
+    def _target_moved(self, step: _Step, t: float, min_interval: float | None = None) -> bool:
+        dt_min = self.p.replan_min_interval_s if min_interval is None else min_interval
+        if t - step.last_pub_t < dt_min:
+            return False
+        d = np.abs(step.p_target - step.last_pub_target)
+        return bool(np.any(~np.isfinite(d)) or np.max(d) > self.p.replan_threshold_m)
+
+    # ---- late touchdown ----------------------------------------------------------------------
+
+    def _start_extension(self, cur: _Step, obs: PlannerObservation) -> None:
+        ref = cur.ref
+        z_end = cur.p_target[2]
+        vz_end = -self.p.v_touchdown_mps
+        if ref is not None:
+            s = evaluate(replace(ref), obs.t_s)
+            if s.domain == 1:
+                z_end, vz_end = float(s.p_swing[2]), float(s.v_swing[2])
+        cur.ext_start = obs.t_s
+        cur.ext_z0, cur.ext_vz0 = z_end, min(vz_end, 0.0)
+
+    # ---- vertical references (z_com^d, F^d) -----------------------------------------------
+
+    def _nominal_vertical(self, step: _Step, t: float):
+        """Flat H-LIP height over the stance ground; F = m g in SSP, smoothstep in the DSP."""
+        W = self._weight
+        z = step.z_ground_stance + self.p.z_com_m
+        t_td = step.t_start + step.t_ssp
+        if step.extending and not step.touched:
+            t_td = step.ext_start + self.p.max_extension_s
+        if t < t_td or step.t_dsp <= 0.0:
+            return z, 0.0, W, 0.0, 0.0, 0.0
+        phi = min(1.0, (t - t_td) / step.t_dsp)
+        w, dw = 3 * phi**2 - 2 * phi**3, (6 * phi - 6 * phi**2) / step.t_dsp
+        return z, 0.0, W * (1 - w), -W * dw, W * w, W * dw
+
+    def _surface_vertical(self, step: _Step, t: float, ep: _Episode):
+        """z_com^d and F^d from the Cassie-scaled surfaces at time t of the episode."""
+        b = ep.bounds(self._t_now)
+        i = int(np.clip(np.searchsorted(b, t, side='right') - 1, 0, 4))
+        T = max(1e-3, b[i + 1] - b[i])
+        phi = float(np.clip((t - b[i]) / T, 0.0, 1.0))
+        v = self.surfaces.sample_phase(0 if ep.planned else 1, i, phi, ep.depth_m, T)
+        z = self._z_ground0 + self.p.z_com_m + v['dz_offset']
+        if step.stance == ep.leg_a:
+            fs, dfs, fw, dfw = v['fa'], v['dfa'], v['fb'], v['dfb']
+        else:
+            fs, dfs, fw, dfw = v['fb'], v['dfb'], v['fa'], v['dfa']
+        out = np.array([z, v['ddz_offset'], fs, dfs, fw, dfw])
+        if ep.blend is not None and math.isfinite(ep.t_detect) and t >= ep.t_detect:
+            Tb = self.p.detect_blend_s
+            x = min(1.0, (t - ep.t_detect) / Tb)
+            w, dw = 1 - (3 * x**2 - 2 * x**3), -(6 * x - 6 * x**2) / Tb
+            out[0::2] += ep.blend[0::2] * w
+            out[1::2] += ep.blend[1::2] * w + ep.blend[0::2] * dw
+        return tuple(out)
+
+    def _in_window(self, step: _Step, t: float) -> bool:
+        ep = self.episode
+        if ep is None or self.surfaces is None or not ep.k0 <= step.index <= ep.k0 + 2:
+            return False
+        if not ep.planned and not (math.isfinite(ep.t_detect) and t >= ep.t_detect):
+            return False
+        b = ep.bounds(self._t_now)
+        return bool(b[0] <= t <= b[5])
+
+    def _vertical_knots(self, step: _Step, t0: float, t_ssp_ref: float):
+        """Knots (step clock from t0) and the six channels for a step's reference."""
+        T = t_ssp_ref + step.t_dsp
+        taus = {0.0, t_ssp_ref, T}
+        if self.episode is not None and self._in_window_any(step, t0, t0 + T):
+            b = self.episode.bounds(self._t_now)
+            lo = max(t0, b[0], self.episode.t_detect if not self.episode.planned else -math.inf)
+            hi = min(t0 + T, b[5])
+            n = max(2, int(math.ceil((hi - lo) / self.p.knot_spacing_s)) + 1)
+            taus.update(float(v - t0) for v in np.linspace(lo, hi, n))
+            taus.update(float(v - t0) for v in b if t0 <= v <= t0 + T)
+        knots = np.array(sorted(taus))
+        knots = knots[np.concatenate([[True], np.diff(knots) > 1e-4])]
+        vals = np.array([self._vertical(step, t0 + k) for k in knots])
+        return knots, vals
+
+    def _in_window_any(self, step: _Step, ta: float, tb: float) -> bool:
+        """The episode's surface window overlaps [ta, tb] for this step."""
+        ep = self.episode
+        if ep is None or self.surfaces is None or not ep.k0 <= step.index <= ep.k0 + 2:
+            return False
+        b = ep.bounds(self._t_now)
+        lo = b[0] if ep.planned else max(b[0], ep.t_detect)
+        return bool(math.isfinite(lo) and lo <= tb and ta <= b[5])
+
+    def _vertical(self, step: _Step, t: float):
+        if self._in_window(step, t):
+            return self._surface_vertical(step, t, self.episode)
+        return self._nominal_vertical(step, t)
+
+    # ---- references --------------------------------------------------------------------------
+
+    def _make_stand_ref(self, obs: PlannerObservation, shift: bool) -> StepReference:
+        """STAND references (both feet down, C1 knots).
+
+        hold (shift=False): z_com ramps from its measured value to the walking height over
+        t_stand_ramp_s, CoM xy target over the middle of the feet, each foot m g / 2.
+        shift (published t_stand_shift_s before walking): the CoM xy target moves (quintic) by
+        stand_shift_m towards the first stance foot and, over the last t_weight_shift_s, the GRF
+        moves onto that foot, so that the first SSP starts near the H-LIP's P2 orbit.
+        """
+        p = self.p
+        t0 = obs.t_s
+        stance = Leg.LEFT if p.first_stance_leg == 'left' else Leg.RIGHT
+        mid = 0.5 * (obs.p_left_foot_in_world[:2] + obs.p_right_foot_in_world[:2])
+        z1 = self._z_ground0 + p.z_com_m
+        W = self._weight
+        if not shift:
+            z0 = float(obs.p_com_in_world[2])
+            knots = np.array([0.0, p.t_stand_ramp_s])
+            z, gs, gw = np.array([z0, z1]), np.full(2, W / 2), np.full(2, W / 2)
+            ctrl, t_ssp = np.array([mid]), p.t_stand_ramp_s
+        else:
+            to_stance = obs.foot(stance)[:2] - mid
+            d = min(p.stand_shift_m, float(np.linalg.norm(to_stance)))
+            shifted = mid + to_stance / max(1e-9, float(np.linalg.norm(to_stance))) * d
+            D = max(1e-3, self._t_walk - t0)
+            t_w0 = max(0.0, D - p.t_weight_shift_s)
+            knots = np.array([0.0, t_w0, D]) if t_w0 > 0.0 else np.array([0.0, D])
+            n = len(knots)
+            z_now = evaluate(self._stand_ref, t0).z_com if self._stand_ref else z1
+            z = np.array([z_now] + [z1] * (n - 1))
+            gs = np.array([W / 2] * (n - 1) + [W])
+            gw = np.array([W / 2] * (n - 1) + [0.0])
+            ctrl, t_ssp = np.array([mid, mid, mid, shifted, shifted, shifted]), D
+        ref = StepReference(
+            stamp=t0, step_index=0, stance_leg=stance, mode=MODE_STAND, t_step_start=t0,
+            t_ssp=t_ssp, t_dsp=p.t_dsp_s, knot_tau=knots, z_com=z, dz_com=np.zeros(len(knots)),
+            grf_stance=gs, dgrf_stance=np.zeros(len(knots)), grf_swing=gw,
+            dgrf_swing=np.zeros(len(knots)), heading=p.heading_rad, ground_height=self._z_ground0,
+            p_com_xy_stand=np.asarray(ctrl, dtype=float),
+        )
+        ref.validate()
+        return ref
+
+    def _publish(self, step: _Step, t: float) -> StepReference:
+        """Build the StepReference of a step as planned now (and remember what was sent)."""
+        p = self.p
+        if step.extending:  # re-based at the extension start: a descent window
+            t0 = step.ext_start
+            t_ssp_ref = (max(1e-3, step.t_touch - t0) if step.touched else p.max_extension_s)
+            cz = descent_ctrl(step.ext_z0, step.ext_vz0, p.descent_speed_mps,
+                              p.max_extension_s, p.descent_blend_s)
+            if step.touched:  # keep the curve's shape over the (shorter) SSP that happened
+                cz = descent_ctrl(step.ext_z0, step.ext_vz0, p.descent_speed_mps, t_ssp_ref,
+                                  p.descent_blend_s)
+            cx = np.array([step.p_target[0]])
+            cy = np.array([step.p_target[1]])
+        else:
+            t0 = step.t_start
+            t_ssp_ref = step.t_ssp
+            cx = swing_horizontal_ctrl(step.p_liftoff[0], step.p_target[0])
+            cy = swing_horizontal_ctrl(step.p_liftoff[1], step.p_target[1])
+            cz = swing_vertical_ctrl(
+                step.p_liftoff[2], step.p_target[2], step.t_ssp, p.swing_clearance_m,
+                p.v_touchdown_mps, step.profile, p.step_up_margin_m)
+        knots, V = self._vertical_knots(step, t0, t_ssp_ref)
+        z, dz, gs, dgs, gw, dgw = (V[:, i].copy() for i in range(6))
+        vx, vy = self._v_cmd(step.t_ssp_end)
+        ref = StepReference(
+            stamp=t, step_index=step.index, stance_leg=step.stance, mode=MODE_WALK,
+            t_step_start=t0, t_ssp=t_ssp_ref, t_dsp=step.t_dsp,
+            swing_bezier_x=cx, swing_bezier_y=cy, swing_bezier_z=cz,
+            knot_tau=knots, z_com=z, dz_com=dz, grf_stance=gs, dgrf_stance=dgs,
+            grf_swing=gw, dgrf_swing=dgw, heading=p.heading_rad, velocity_x=vx, velocity_y=vy,
+            ground_height=step.z_ground_target, slope=step.slope_rad,
+            downstep_status=step.downstep_status, downstep_depth=step.depth_m,
+            steps_since_downstep=step.n_ds,
+        )
+        ref.validate()
+        step.ref = ref
+        step.last_pub_t = t
+        step.last_pub_target = step.p_target.copy()
+        return ref
+
+__all__ = ['Planner', 'PlannerObservation', 'Section', 'hermite']

@@ -1,0 +1,281 @@
+"""Per-step trajectory parameters (StepReference), cheaply evaluated into a ReferenceSample.
+
+`StepReference` mirrors downstep_msgs/PlannerReference field for field (same names), so
+`conversions.py` copies it to and from the message. `evaluate(ref, t)` is called by the
+controller every 2 kHz tick:
+- domain: MODE_STAND -> STAND; otherwise tau = t - t_step_start < t_ssp -> SSP, else DSP;
+- swing foot: Bezier over s = clip(tau / t_ssp, 0, 1) (bezier.py), d/dt = (1/t_ssp) d/ds;
+- z_com and the vertical GRFs: cubic Hermite through (knot_tau, value, derivative), C1; at the
+  knots themselves the stored derivative; before the first knot / after the last one the value
+  is held with zero derivative.
+In MODE_STAND, `p_com_xy_stand` holds Bezier control points (n+1, 2) of the horizontal CoM
+target over s = clip(tau / t_ssp, 0, 1) (t_ssp = the stand duration until walking starts); the
+message carries them as swing_bezier_x / swing_bezier_y (and an empty swing_bezier_z), see
+conversions.py. The planner uses it to shift the CoM towards the first stance foot.
+A StepReference is treated as immutable once evaluated (its fast-evaluation cache is built on
+first use); build a new one (dataclasses.replace) to change it.
+"""
+
+from __future__ import annotations
+
+from bisect import bisect_right
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from downstep_planner.bezier import bezier_power_coefficients
+from downstep_planner.reference_sample import Domain, Leg, ReferenceSample
+
+MODE_STAND = 0
+MODE_WALK = 1
+DOWNSTEP_NONE = 0
+DOWNSTEP_PLANNED = 1
+DOWNSTEP_DETECTED = 2
+
+
+def _empty() -> np.ndarray:
+    return np.zeros(0)
+
+
+@dataclass
+class StepReference:
+    """Trajectory parameters of one step (mirror of downstep_msgs/PlannerReference)."""
+
+    stamp: float = 0.0  # sim time the reference was computed [s]
+    step_index: int = 0  # index of the step since walking started [-]
+    stance_leg: Leg = Leg.LEFT  # stance leg of the SSP [-]
+    mode: int = MODE_STAND  # MODE_STAND / MODE_WALK [-]
+    t_step_start: float = 0.0  # sim time the SSP (or the stand) started [s]
+    t_ssp: float = 0.35  # SSP duration [s]
+    t_dsp: float = 0.1  # DSP duration [s]
+    swing_bezier_x: np.ndarray = field(default_factory=_empty)  # world [m], over s in [0, 1]
+    swing_bezier_y: np.ndarray = field(default_factory=_empty)  # world [m]
+    swing_bezier_z: np.ndarray = field(default_factory=_empty)  # world [m] (foot point)
+    knot_tau: np.ndarray = field(default_factory=_empty)  # knot times of the step clock [s]
+    z_com: np.ndarray = field(default_factory=_empty)  # CoM height, world [m]
+    dz_com: np.ndarray = field(default_factory=_empty)  # [m/s]
+    grf_stance: np.ndarray = field(default_factory=_empty)  # vertical GRF, stance foot [N]
+    dgrf_stance: np.ndarray = field(default_factory=_empty)  # [N/s]
+    grf_swing: np.ndarray = field(default_factory=_empty)  # vertical GRF, swing foot [N]
+    dgrf_swing: np.ndarray = field(default_factory=_empty)  # [N/s]
+    heading: float = 0.0  # pelvis / hip yaw heading [rad]
+    velocity_x: float = 0.0  # commanded forward speed [m/s]
+    velocity_y: float = 0.0  # commanded lateral speed [m/s]
+    ground_height: float = 0.0  # expected ground height under the swing foot [m]
+    slope: float = 0.0  # H-LIP slope theta of this step [rad]
+    downstep_status: int = DOWNSTEP_NONE  # DOWNSTEP_* [-]
+    downstep_depth: float = 0.0  # known / estimated depth, > 0 down [m]
+    steps_since_downstep: int = -1  # n_ds [-]
+    p_com_xy_stand: np.ndarray = field(default_factory=lambda: np.zeros((1, 2)))  # STAND, [m]
+
+    @property
+    def t_ssp_end(self) -> float:
+        """Sim time the SSP ends [s]."""
+        return self.t_step_start + self.t_ssp
+
+    @property
+    def t_step_end(self) -> float:
+        """Sim time the DSP ends, i.e. the next step's start [s]."""
+        return self.t_step_start + self.t_ssp + self.t_dsp
+
+    def validate(self) -> None:
+        """Raise ValueError if the arrays are inconsistent."""
+        n = len(self.knot_tau)
+        for name in ('z_com', 'dz_com', 'grf_stance', 'dgrf_stance', 'grf_swing', 'dgrf_swing'):
+            if len(getattr(self, name)) != n:
+                raise ValueError(
+                    f'{name} has {len(getattr(self, name))} entries, knot_tau has {n}')
+        if n and np.any(np.diff(self.knot_tau) <= 0.0):
+            raise ValueError('knot_tau must be strictly increasing')
+        if self.mode == MODE_WALK:
+            if not self.t_ssp > 0.0 or not self.t_dsp >= 0.0:
+                raise ValueError(f'need t_ssp > 0 and t_dsp >= 0, got {self.t_ssp}, {self.t_dsp}')
+            if not (len(self.swing_bezier_x) and len(self.swing_bezier_y)
+                    and len(self.swing_bezier_z)):
+                raise ValueError('MODE_WALK needs swing Bezier control points in x, y and z')
+
+
+class _Fast:
+    """Precomputed, pure-Python data for `evaluate` (power-basis swing polynomials, knots)."""
+
+    __slots__ = ('px', 'py', 'pz', 'knots', 'z', 'dz', 'fs', 'dfs', 'fw', 'dfw', 'xy_stand')
+
+    def __init__(self, ref: StepReference) -> None:
+        self.px = _poly(ref.swing_bezier_x)
+        self.py = _poly(ref.swing_bezier_y)
+        self.pz = _poly(ref.swing_bezier_z)
+        self.knots = [float(v) for v in ref.knot_tau]
+        self.z = [float(v) for v in ref.z_com]
+        self.dz = [float(v) for v in ref.dz_com]
+        self.fs = [float(v) for v in ref.grf_stance]
+        self.dfs = [float(v) for v in ref.dgrf_stance]
+        self.fw = [float(v) for v in ref.grf_swing]
+        self.dfw = [float(v) for v in ref.dgrf_swing]
+        xy = np.asarray(ref.p_com_xy_stand, dtype=float).reshape(-1, 2)
+        self.xy_stand = (_poly(xy[:, 0]), _poly(xy[:, 1]))
+
+
+def _poly(ctrl: np.ndarray) -> tuple[list[float], list[float], list[float]]:
+    """Power coefficients of b, b', b'' (pure-Python lists, lowest order first)."""
+    if len(ctrl) == 0:
+        return [0.0], [0.0], [0.0]
+    c = [float(v) for v in bezier_power_coefficients(ctrl)]
+    d = [k * c[k] for k in range(1, len(c))] or [0.0]
+    dd = [k * d[k] for k in range(1, len(d))] or [0.0]
+    return c, d, dd
+
+
+def _horner(c: list[float], s: float) -> float:
+    acc = 0.0
+    for coef in reversed(c):
+        acc = acc * s + coef
+    return acc
+
+
+def hermite(knots: list[float], y: list[float], dy: list[float], tau: float):
+    """Cubic Hermite (value, first, second derivative) at tau; held constant outside the knots."""
+    n = len(knots)
+    if n == 0:
+        return math.nan, 0.0, 0.0
+    if tau < knots[0] or n == 1:
+        return y[0], 0.0, 0.0
+    if tau > knots[-1]:
+        return y[-1], 0.0, 0.0
+    i = min(bisect_right(knots, tau) - 1, n - 2)
+    h = knots[i + 1] - knots[i]
+    u = (tau - knots[i]) / h
+    y0, y1, m0, m1 = y[i], y[i + 1], dy[i] * h, dy[i + 1] * h
+    u2 = u * u
+    u3 = u2 * u
+    val = (2 * u3 - 3 * u2 + 1) * y0 + (u3 - 2 * u2 + u) * m0 + (-2 * u3 + 3 * u2) * y1 + (
+        u3 - u2
+    ) * m1
+    d1 = (6 * u2 - 6 * u) * y0 + (3 * u2 - 4 * u + 1) * m0 + (-6 * u2 + 6 * u) * y1 + (
+        3 * u2 - 2 * u
+    ) * m1
+    d2 = (12 * u - 6) * y0 + (6 * u - 4) * m0 + (-12 * u + 6) * y1 + (6 * u - 2) * m1
+    return val, d1 / h, d2 / (h * h)
+
+
+_TEMPLATE = ReferenceSample().__dict__
+_ARRAYS = tuple(k for k, v in _TEMPLATE.items() if isinstance(v, np.ndarray))
+
+
+def _new_sample() -> ReferenceSample:
+    """A default ReferenceSample, built faster than the dataclass constructor (fresh arrays)."""
+    out = ReferenceSample.__new__(ReferenceSample)
+    d = dict(_TEMPLATE)
+    for k in _ARRAYS:
+        d[k] = _TEMPLATE[k].copy()
+    out.__dict__ = d
+    return out
+
+
+def _basis(knots: list[float], tau: float):
+    """Interval and cubic Hermite basis (values, d/dtau, d2/dtau2) at tau; None when clamped."""
+    n = len(knots)
+    if n == 0:
+        return None
+    if tau < knots[0] or n == 1:
+        return 0, None
+    if tau > knots[-1]:
+        return n - 1, None
+    i = min(bisect_right(knots, tau) - 1, n - 2)  # a knot itself: the interval it starts
+    h = knots[i + 1] - knots[i]
+    u = (tau - knots[i]) / h
+    u2 = u * u
+    u3 = u2 * u
+    b = (2 * u3 - 3 * u2 + 1, (u3 - 2 * u2 + u) * h, -2 * u3 + 3 * u2, (u3 - u2) * h)
+    d = ((6 * u2 - 6 * u) / h, 3 * u2 - 4 * u + 1, (-6 * u2 + 6 * u) / h, 3 * u2 - 2 * u)
+    dd = ((12 * u - 6) / (h * h), (6 * u - 4) / h, (-12 * u + 6) / (h * h), (6 * u - 2) / h)
+    return i, (b, d, dd)
+
+
+def _apply(basis, y: list[float], dy: list[float], order: int) -> float:
+    i, w = basis
+    if w is None:
+        return y[i] if order == 0 else 0.0
+    c = w[order]
+    return c[0] * y[i] + c[1] * dy[i] + c[2] * y[i + 1] + c[3] * dy[i + 1]
+
+
+def evaluate(ref: StepReference, t: float) -> ReferenceSample:
+    """Desired outputs at sim time t from one step's trajectory parameters (see module doc)."""
+    fast = ref.__dict__.get('_fast')
+    if fast is None:
+        fast = _Fast(ref)
+        ref.__dict__['_fast'] = fast
+    tau = t - ref.t_step_start
+    out = _new_sample()
+    out.t_s = t
+    out.stance_leg = ref.stance_leg
+    out.heading = ref.heading
+    out.ground_height = ref.ground_height
+    bas = _basis(fast.knots, tau)
+    grf = out.grf_z
+    st = int(ref.stance_leg)
+    if bas is None:
+        out.z_com = math.nan
+    else:
+        out.z_com = _apply(bas, fast.z, fast.dz, 0)
+        out.dz_com = _apply(bas, fast.z, fast.dz, 1)
+        out.ddz_com = _apply(bas, fast.z, fast.dz, 2)
+        grf[st] = _apply(bas, fast.fs, fast.dfs, 0)
+    if ref.mode == MODE_STAND:
+        out.domain = Domain.STAND
+        s = min(1.0, max(0.0, tau / ref.t_ssp)) if ref.t_ssp > 0.0 else 1.0
+        out.phase = s
+        out.xy_com = np.array([_horner(fast.xy_stand[0][0], s), _horner(fast.xy_stand[1][0], s)])
+        if bas is not None:
+            grf[1 - st] = _apply(bas, fast.fw, fast.dfw, 0)
+        return out
+    t_ssp = ref.t_ssp
+    px, py, pz = fast.px, fast.py, fast.pz
+    if tau < t_ssp:
+        out.domain = Domain.SSP
+        s = max(0.0, tau / t_ssp)
+        out.phase = s
+        inv = 1.0 / t_ssp
+        out.p_swing = np.array([_horner(px[0], s), _horner(py[0], s), _horner(pz[0], s)])
+        out.v_swing = np.array([_horner(px[1], s) * inv, _horner(py[1], s) * inv,
+                                _horner(pz[1], s) * inv])
+        inv2 = inv * inv
+        out.a_swing = np.array([_horner(px[2], s) * inv2, _horner(py[2], s) * inv2,
+                                _horner(pz[2], s) * inv2])
+    else:
+        out.domain = Domain.DSP
+        out.phase = min(1.0, (tau - t_ssp) / ref.t_dsp) if ref.t_dsp > 0.0 else 1.0
+        out.p_swing = np.array([sum(px[0]), sum(py[0]), sum(pz[0])])  # b(1)
+        if bas is not None:
+            grf[1 - st] = _apply(bas, fast.fw, fast.dfw, 0)
+    return out
+
+
+class ReferenceBuffer:
+    """The controller's choice among received references (GRAPH.md).
+
+    Keeps the most recent reference per step_index (a re-plan of a step replaces it) and answers
+    the one with the highest step_index whose t_step_start <= t; a MODE_STAND reference is used
+    until a walking one is active. Old steps are dropped.
+    """
+
+    def __init__(self, keep: int = 4) -> None:
+        self._walk: dict[int, StepReference] = {}
+        self._stand: StepReference | None = None
+        self._keep = keep
+
+    def add(self, ref: StepReference) -> None:
+        if ref.mode == MODE_STAND:
+            self._stand = ref
+            return
+        self._walk[ref.step_index] = ref
+        while len(self._walk) > self._keep:
+            del self._walk[min(self._walk)]
+
+    def active(self, t: float) -> StepReference | None:
+        best = None
+        for idx, ref in self._walk.items():
+            if ref.t_step_start <= t and (best is None or idx > best.step_index):
+                best = ref
+        return best if best is not None else self._stand

@@ -1,0 +1,92 @@
+"""Bezier evaluation (finite differences) and swing-foot profile boundary values."""
+
+from downstep_planner import bezier
+from downstep_planner.bezier import SwingProfile
+import numpy as np
+import pytest
+
+
+def test_derivatives_match_finite_differences():
+    rng = np.random.default_rng(1)
+    for n in (1, 3, 5, 7):
+        P = rng.normal(size=(n + 1, 3))
+        for s in (0.0, 0.13, 0.5, 0.91, 1.0):
+            b, db, ddb = bezier.bezier_eval(P, s)
+            h = 1e-6
+            sp, sm = min(s + h, 1.0), max(s - h, 0.0)
+            fd = (bezier.bezier_eval(P, sp)[0] - bezier.bezier_eval(P, sm)[0]) / (sp - sm)
+            np.testing.assert_allclose(db, fd, rtol=1e-4, atol=1e-4)
+            fdd = (bezier.bezier_eval(P, sp)[1] - bezier.bezier_eval(P, sm)[1]) / (sp - sm)
+            np.testing.assert_allclose(ddb, fdd, rtol=1e-4, atol=1e-3)
+        # endpoints interpolate the first/last control point, end slopes n (P1 - P0)
+        np.testing.assert_allclose(bezier.bezier_eval(P, 0.0)[0], P[0])
+        np.testing.assert_allclose(bezier.bezier_eval(P, 1.0)[0], P[-1])
+        np.testing.assert_allclose(bezier.bezier_eval(P, 0.0)[1], n * (P[1] - P[0]))
+
+
+def test_power_coefficients_reproduce_curve():
+    P = np.array([0.0, 0.3, -0.2, 1.0, 0.5, 0.1])
+    c = bezier.bezier_power_coefficients(P)
+    for s in np.linspace(0, 1, 7):
+        assert np.polyval(c[::-1], s) == pytest.approx(bezier.bezier_eval(P, s)[0], abs=1e-12)
+
+
+def test_horizontal_swing_boundaries():
+    P = bezier.swing_horizontal_ctrl(0.2, 0.55)
+    for s, p in ((0.0, 0.2), (1.0, 0.55)):
+        b, db, ddb = bezier.bezier_eval(P, s)
+        assert b == pytest.approx(p) and db == pytest.approx(0) and ddb == pytest.approx(0)
+    vals = [bezier.bezier_eval(P, s)[0] for s in np.linspace(0, 1, 50)]
+    assert np.all(np.diff(vals) >= -1e-12)  # monotone, no overshoot
+
+
+@pytest.mark.parametrize('profile,z0,zf', [
+    (SwingProfile.NOMINAL, 0.02, 0.02),
+    (SwingProfile.DOWNSTEP, 0.02, -0.08),
+    (SwingProfile.AFTER_DOWNSTEP, 0.02, 0.02),
+    (SwingProfile.STEP_UP, -0.08, 0.02),
+])
+@pytest.mark.parametrize('v_td', [0.0, 0.1])
+def test_vertical_swing_boundaries(profile, z0, zf, v_td):
+    T, clr = 0.35, 0.1
+    P = bezier.swing_vertical_ctrl(z0, zf, T, clr, v_td, profile)
+    b0, db0, _ = bezier.bezier_eval(P, 0.0)
+    b1, db1, _ = bezier.bezier_eval(P, 1.0)
+    assert b0 == pytest.approx(z0) and db0 == pytest.approx(0.0, abs=1e-12)
+    assert b1 == pytest.approx(zf) and db1 / T == pytest.approx(-v_td)
+    s = np.linspace(0, 1, 401)
+    z = np.array([bezier.bezier_eval(P, si)[0] for si in s])
+    top = max(z0, zf)
+    assert z.max() >= top + clr - 1e-9  # the apex clears the higher end by `clearance`
+    assert z.max() <= top + clr + 0.06  # without a wild overshoot
+    assert z.min() >= min(z0, zf) - 0.01  # does not dig below the lower end (1 cm slack)
+    if profile == SwingProfile.STEP_UP:
+        # late apex: still above the upper ground at 80 % of the swing
+        assert bezier.bezier_eval(P, 0.8)[0] > zf + 0.5 * clr
+
+
+def test_downstep_profile_distinct_from_nominal_and_clears_the_edge():
+    a = bezier.swing_vertical_ctrl(0.02, -0.08, 0.35, 0.1, 0.0, SwingProfile.NOMINAL)
+    b = bezier.swing_vertical_ctrl(0.02, -0.08, 0.35, 0.1, 0.0, SwingProfile.DOWNSTEP)
+    assert not np.allclose(a, b)
+    for h in (0.025, 0.1, 0.15):
+        P = bezier.swing_vertical_ctrl(0.02, 0.02 - h, 0.4, 0.1, 0.05, SwingProfile.DOWNSTEP)
+        for s in np.linspace(0.0, 0.7, 30):  # above the lift-off level until s = 0.7
+            assert bezier.bezier_eval(P, s)[0] >= 0.02 - 1e-9
+
+
+def test_descent_profile():
+    T, v_now, v_d = 0.2, -0.05, 0.5
+    P = bezier.descent_ctrl(0.02, v_now, v_d, T, 0.05)
+    b0, db0, _ = bezier.bezier_eval(P, 0.0)
+    b1, db1, _ = bezier.bezier_eval(P, 1.0)
+    assert b0 == pytest.approx(0.02) and db0 / T == pytest.approx(v_now)
+    assert db1 / T == pytest.approx(-v_d)
+    v = np.array([bezier.bezier_eval(P, s)[1] / T for s in np.linspace(0, 1, 41)])
+    assert np.all(v < 0.0)  # never rises back up
+    assert b1 == pytest.approx(0.02 + 0.5 * (v_now - v_d) * 0.05 - v_d * (T - 0.05))
+
+
+def test_fit_needs_right_number_of_constraints():
+    with pytest.raises(ValueError, match='needs 4'):
+        bezier.bezier_fit(3, [(0.0, 0, 1.0)])

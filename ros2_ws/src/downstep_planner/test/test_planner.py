@@ -1,0 +1,160 @@
+"""Planner core without ROS: stand, flat walking, early and late touchdown in a toy LIP loop."""
+
+import math
+
+from downstep_planner.params import PlannerParams
+from downstep_planner.planner import Planner
+from downstep_planner.reference import MODE_STAND, MODE_WALK, evaluate
+from downstep_planner.reference_sample import Domain, Leg
+from lip_sim import LipSim
+import numpy as np
+import pytest
+
+
+def make(**kw):
+    base = dict(t_walk_start_s=1.0, vx_mps=0.4, accel_mps2=1.0, use_surfaces=False)
+    base.update(kw)
+    return Planner(PlannerParams(**base))
+
+
+def test_stand_before_walking():
+    sim = LipSim(make(t_walk_start_s=2.0))
+    sim.run(1.8)
+    refs = [r for _, r in sim.published]
+    assert refs and all(r.mode == MODE_STAND for r in refs)
+    hold, shift = refs[0], refs[-1]
+    s = evaluate(hold, 1.0)
+    assert s.domain == Domain.STAND
+    np.testing.assert_allclose(s.xy_com, [0.0, 0.0], atol=1e-12)  # over the middle of the feet
+    W = sim.planner.p.mass_kg * 9.81
+    assert np.nansum(s.grf_z) == pytest.approx(W)
+    assert s.z_com == pytest.approx(sim.planner.p.z_com_m)  # after the ramp (ground at 0)
+    # shift towards the first stance foot (left, +y) and weight on it when walking starts
+    assert shift.t_step_start == pytest.approx(2.0 - sim.planner.p.t_stand_shift_s, abs=0.006)
+    s = evaluate(shift, 2.0)
+    np.testing.assert_allclose(s.xy_com, [0.0, sim.planner.p.stand_shift_m], atol=1e-9)
+    assert s.grf_z[Leg.LEFT] == pytest.approx(W) and s.grf_z[Leg.RIGHT] == pytest.approx(0.0)
+    # the simulated CoM followed; no walking reference before 2 s - t_publish_ahead
+    assert sim.com[1] > 0.05
+
+
+def walk_refs(sim):
+    """Last reference of every walking step, by index."""
+    last = {}
+    for _, r in sim.published:
+        if r.mode == MODE_WALK:
+            last[r.step_index] = r
+    return last
+
+
+def test_flat_walking_tracks_commanded_speed_and_alternates():
+    traj = []
+    sim = LipSim(make())
+    sim.run(7.0, on_tick=lambda s: traj.append((s.t, *s.com[:2])))
+    walk = [(t, r) for t, r in sim.published if r.mode == MODE_WALK]
+    idx = sorted({r.step_index for _, r in walk})
+    assert len(idx) >= 12
+    first_pub = {}
+    for t, r in walk:
+        first_pub.setdefault(r.step_index, (t, r))
+    for k in idx:
+        t_pub, r = first_pub[k]
+        assert r.stance_leg == (Leg.LEFT if k % 2 == 0 else Leg.RIGHT)
+        assert t_pub < r.t_step_start  # published before the step starts
+    traj = np.array(traj)
+    m = traj[:, 0] > 4.0
+    v = (traj[m][-1, 1] - traj[m][0, 1]) / (traj[m][-1, 0] - traj[m][0, 0])
+    assert v == pytest.approx(0.4, abs=0.03)
+    assert np.ptp(traj[m][:, 2]) < 0.2  # lateral sway bounded
+    assert not [e for e in sim.planner.log if 'late' in e[1] or 'early' in e[1]]
+
+
+def test_steps_follow_hlip_orbit_in_steady_state():
+    sim = LipSim(make())
+    sim.run(6.0)
+    last = walk_refs(sim)
+    p = sim.planner.p
+    u_star = p.vx_mps * (p.t_ssp_s + p.t_dsp_s)
+    ks = sorted(last)[-6:-1]
+    xs = [last[k].swing_bezier_x[-1] for k in ks]
+    np.testing.assert_allclose(np.diff(xs), u_star, atol=0.01)
+    ys = [last[k].swing_bezier_y[-1] for k in ks]
+    np.testing.assert_allclose(np.abs(np.diff(ys)), p.step_width_m, atol=0.01)
+
+
+def test_early_touchdown_starts_dsp_at_contact():
+    # an unknown 3 cm rise from x = 0.6: the swing foot touches before the SSP ends
+    sim = LipSim(make(), ground=lambda x, t: 0.03 if x > 0.6 else 0.0)
+    sim.run(4.0)
+    early = [e for e in sim.planner.log if 'early touchdown' in e[1]]
+    assert early, sim.planner.log
+    t_e = early[0][0]
+    refs = [r for t, r in sim.published if t == t_e and r.mode == MODE_WALK]
+    cur = min(refs, key=lambda r: r.step_index)
+    assert cur.t_step_start + cur.t_ssp == pytest.approx(t_e)
+    assert cur.t_ssp < sim.planner.p.t_ssp_s
+
+
+def test_late_touchdown_extends_ssp_with_descending_foot():
+    drop = 0.05
+    sim = LipSim(make(), ground=lambda x, t: -drop if x > 0.6 else 0.0)
+    zs = []
+    sim.run(4.0, on_tick=lambda s: zs.append((s.t, s.feet[Leg.LEFT][2], s.feet[Leg.RIGHT][2])))
+    late = [e for e in sim.planner.log if 'late touchdown' in e[1]]
+    assert late, sim.planner.log
+    zs = np.array(zs)
+    # a foot reached the lower ground
+    assert zs[:, 1:].min() == pytest.approx(-drop + 0.02, abs=2e-3)
+    assert not [e for e in sim.planner.log if 'DSP anyway' in e[1]]
+
+
+def test_evaluate_is_fast():
+    import time
+    sim = LipSim(make())
+    sim.run(2.0)
+    ref = [r for _, r in sim.published if r.mode == MODE_WALK][-1]
+    evaluate(ref, ref.t_step_start)
+    n, best = 1000, math.inf
+    for _ in range(10):  # best of 10 batches: robust to other processes on the machine
+        t0 = time.perf_counter()
+        for i in range(n):
+            evaluate(ref, ref.t_step_start + 0.4 * i / n)
+        best = min(best, (time.perf_counter() - t0) / n)
+    print(f'evaluate: {best * 1e6:.1f} us')
+    # target 20 us (measured 20 us idle); 4x slack: 2 cores shared by several engineers
+    assert best < 80e-6
+
+
+def test_invalid_params_rejected():
+    with pytest.raises(ValueError, match='t_ssp_s'):
+        PlannerParams(t_ssp_s=-1.0)
+    with pytest.raises(ValueError, match='first_stance_leg'):
+        PlannerParams(first_stance_leg='middle')
+    with pytest.raises(ValueError, match='unknown planner parameters'):
+        PlannerParams.from_dict({'tssp': 0.3})
+    assert math.isfinite(PlannerParams().z_com_m)
+
+
+def test_config_yaml_is_the_defaults():
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / 'config' / 'planner.yaml'
+    assert PlannerParams.from_yaml(path) == PlannerParams()
+
+
+def test_held_robot_stands_and_walks_after_release():
+    pl = make(t_walk_start_s=1.0)
+    sim = LipSim(pl)
+    released = {'t': 1.5}
+    orig = sim.obs
+
+    def obs():
+        o = orig()
+        o.running = sim.t >= released['t']
+        return o
+
+    sim.obs = obs
+    sim.run(3.0)
+    walk = [r for _, r in sim.published if r.mode == MODE_WALK]
+    assert walk and min(r.t_step_start for r in walk) == pytest.approx(
+        1.5 + pl.p.t_stand_after_release_s, abs=0.006)
+    assert all(t >= 1.5 for t, r in sim.published if r.stamp > 0.0)

@@ -1,0 +1,158 @@
+"""Planned and unplanned downsteps in the toy LIP loop (planner core with the human surfaces)."""
+
+import math
+
+from downstep_planner.params import PlannerParams
+from downstep_planner.planner import Planner
+from downstep_planner.reference import DOWNSTEP_DETECTED, DOWNSTEP_PLANNED, MODE_WALK, evaluate
+from downstep_planner.reference_sample import Leg
+from lip_sim import LipSim
+import numpy as np
+import pytest
+
+X0, LEN, H = 1.2, 0.25, 0.08  # the lowered section [X0, X0 + LEN), depth H
+
+
+def ground(x, t):
+    return -H if X0 <= x < X0 + LEN else 0.0
+
+
+def make():
+    return Planner(PlannerParams(t_walk_start_s=1.0, vx_mps=0.5, accel_mps2=1.0))
+
+
+def last_refs(sim):
+    last = {}
+    for _, r in sim.published:
+        if r.mode == MODE_WALK:
+            last[r.step_index] = r
+    return last
+
+
+def run(planner, t_end=6.5):
+    sim = LipSim(planner, ground=ground)
+    traj = []
+    sim.run(t_end, on_tick=lambda s: traj.append((s.t, *s.com, *s.feet[Leg.LEFT],
+                                                   *s.feet[Leg.RIGHT])))
+    return sim, np.array(traj)
+
+
+def recovered(traj, v=0.5):
+    m = traj[:, 0] > traj[-1, 0] - 1.5
+    vx = (traj[m][-1, 1] - traj[m][0, 1]) / (traj[m][-1, 0] - traj[m][0, 0])
+    return abs(vx - v) < 0.06 and np.ptp(traj[m][:, 2]) < 0.25
+
+
+def scaled_min(planner, planned):
+    cs = planner.surfaces
+    kind = 0 if planned else 1
+    T = cs.phase_durations(kind, H).sum()
+    return planner.p.z_com_m + min(cs.sample_time(kind, t, H)['dz_offset']
+                                   for t in np.linspace(0, T, 300))
+
+
+def test_planned_downstep():
+    pl = make()
+    pl.announce(H, X0, LEN)
+    sim, traj = run(pl)
+    log = ' | '.join(e[1] for e in pl.log)
+    assert 'planned downstep' in log and 'late' not in log and 'early' not in log, log
+    refs = last_refs(sim)
+    ds = [r for r in refs.values() if r.steps_since_downstep >= 0]
+    assert [r.steps_since_downstep for r in ds] == [0, 1, 2]
+    assert all(r.downstep_status == DOWNSTEP_PLANNED for r in ds)
+    r0, r1, r2 = ds
+    # the foot lands inside the section, on the lowered ground
+    assert X0 + pl.p.section_margin_m - 1e-9 <= r0.swing_bezier_x[-1] <= X0 + LEN
+    assert r0.swing_bezier_z[-1] == pytest.approx(-H + 0.02)
+    # scaled human timing of the downstep step: T_SSP / 2 + kappa T_SSP1,H(h)
+    D = pl.surfaces.phase_durations(0, H)
+    assert r0.t_ssp == pytest.approx(0.5 * pl.p.t_ssp_s + D[0], abs=0.006)  # touchdown tick
+    assert r0.t_dsp == pytest.approx(D[1], abs=1e-6)
+    assert r1.t_ssp == pytest.approx(D[2], abs=1e-6)
+    # slope set from the previous step size and the known depth
+    prev = refs[r0.step_index - 1]
+    u_prev = abs(prev.swing_bezier_x[-1] - refs[r0.step_index - 2].swing_bezier_x[-1])
+    assert r0.slope == pytest.approx(math.atan2(-H, u_prev), abs=0.02)
+    # the step back up: from the lowered ground to the original level
+    assert r2.swing_bezier_z[0] == pytest.approx(-H + 0.02, abs=2e-3)
+    assert r2.swing_bezier_z[-1] == pytest.approx(0.02) and r2.slope > 0
+    # z_com^d follows the scaled planned surface (min within 1 cm)
+    z_min = min(r.z_com.min() for r in ds)
+    assert z_min == pytest.approx(scaled_min(pl, True), abs=0.01)
+    assert recovered(traj)
+
+
+def boundary_jumps(refs):
+    """|jump| of z, dz and the load-taking foot's GRF where one step's reference hands over."""
+    out = []
+    ks = sorted(refs)
+    for k in ks[:-1]:
+        a, b = refs[k], refs[k + 1]
+        te = a.t_step_end
+        if abs(te - b.t_step_start) > 1e-6:
+            continue  # a re-based (late touchdown) reference: no common boundary
+        sa, sb = evaluate(a, te - 1e-9), evaluate(b, b.t_step_start)
+        leg = int(b.stance_leg)
+        out.append((k, abs(sa.z_com - sb.z_com), abs(sa.dz_com - sb.dz_com),
+                    abs(sa.grf_z[leg] - sb.grf_z[leg])))
+    return out
+
+
+def test_planned_references_are_c1_across_steps():
+    pl = make()
+    pl.announce(H, X0, LEN)
+    sim, _ = run(pl, t_end=5.5)
+    jumps = boundary_jumps(last_refs(sim))
+    assert len(jumps) >= 8
+    # C0 exactly; the rate is C1 up to the actual touchdown deviating from the plan by up to a
+    # planner tick (the phase it ends is stretched to the real event): < 5 mm/s
+    for k, dz, ddz, df in jumps:
+        assert dz < 1e-6 and ddz < 5e-3 and df < 1e-3, (k, dz, ddz, df)
+
+
+def test_unplanned_downstep_detected_measured_and_recovered():
+    pl = make()
+    obs_log = []
+    orig = pl.update
+
+    def spy(obs):
+        obs_log.append(obs)
+        return orig(obs)
+
+    pl.update = spy
+    sim, traj = run(pl)
+    det = [e for e in pl.log if 'unplanned downstep detected' in e[1]]
+    assert len(det) == 1, pl.log
+    # detection at the first planner tick with the swing foot 1.5 cm below the expected ground
+    step = pl.log
+    del step
+    t_det = det[0][0]
+    first = None
+    for o in obs_log:
+        for leg in (Leg.LEFT, Leg.RIGHT):
+            if (o.foot(leg)[2] < 0.02 - pl.p.penetration_threshold_m and not o.contact(leg)
+                    and first is None):
+                first = o.t_s
+    assert t_det == pytest.approx(first)
+    meas = [e for e in pl.log if 'measured depth' in e[1]]
+    assert meas and float(meas[0][1].split()[-2]) == pytest.approx(H, abs=2e-3)
+    refs = last_refs(sim)
+    ds = [r for r in refs.values() if r.steps_since_downstep >= 0]
+    assert [r.steps_since_downstep for r in ds] == [0, 1, 2]
+    assert all(r.downstep_status == DOWNSTEP_DETECTED for r in ds)
+    assert ds[0].downstep_depth == pytest.approx(H, abs=2e-3)
+    r2 = ds[2]  # step back up with the measured depth
+    assert r2.swing_bezier_z[0] == pytest.approx(-H + 0.02, abs=2e-3)
+    assert r2.swing_bezier_z[-1] == pytest.approx(0.02) and r2.slope > 0
+    z_min = min(r.z_com.min() for r in ds)
+    assert z_min == pytest.approx(scaled_min(pl, False), abs=0.02)
+    assert recovered(traj)
+
+
+def test_flat_walking_with_surfaces_never_detects():
+    pl = make()
+    sim = LipSim(pl)
+    sim.run(6.0)
+    assert not [e for e in pl.log if 'detected' in e[1] or 'episode' in e[1]], pl.log
+    assert all(r.downstep_status == 0 for _, r in sim.published)

@@ -74,6 +74,18 @@ def parse_args(argv=None) -> argparse.Namespace:
         help='sim time walking starts [s]',
     )
     p.add_argument('--stand', action='store_true', help='stand only, no walking')
+    p.add_argument(
+        '--composed',
+        action='store_true',
+        help='bridge, planner and controller in one process with one executor '
+        '(scripts/run_composed.py); the recorder stays a separate process',
+    )
+    p.add_argument(
+        '--pipelined',
+        action='store_true',
+        help='lockstep with command_latency_ticks 1: tick k is stepped with the command of '
+        'state k-1, so simulator and controller compute in parallel (deterministic)',
+    )
     p.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID (default: from pid)')
     p.add_argument(
         '--stall-timeout',
@@ -152,43 +164,60 @@ def main(argv=None) -> int:
             [sys.executable, REPO_ROOT / 'scripts' / 'record_bag.py', '--all', '--output', bag],
         )
         time.sleep(1.0)  # the recorder discovers topics as they appear
-        group.start(
-            'bridge',
-            [
-                node_executable('cassie_mujoco_bridge', 'bridge_node'),
-                *ros_args(
-                    share_file('cassie_mujoco_bridge', 'config', 'bridge.yaml'),
-                    {
-                        'mode': 'realtime' if args.realtime else 'lockstep',
-                        'release_after_s': args.release_after,
-                    },
-                ),
-            ],
-        )
-        group.start(
-            'planner',
-            [
-                node_executable('downstep_planner', 'planner_node'),
-                *ros_args(
-                    share_file('downstep_planner', 'config', 'planner.yaml'),
-                    {
-                        'use_sim_time': True,
-                        'velocity_x': args.speed,
-                        'walk_start_s': (1e9 if math.isinf(args.walk_start) else args.walk_start),
-                    },
-                ),
-            ],
-        )
-        group.start(
-            'controller',
-            [
-                node_executable('downstep_controller', 'controller_node'),
-                *ros_args(
-                    share_file('downstep_controller', 'config', 'controller.yaml'),
-                    {'use_sim_time': True, 'force_embedding': not args.no_force_embedding},
-                ),
-            ],
-        )
+        bridge_params = {
+            'mode': 'realtime' if args.realtime else 'lockstep',
+            'release_after_s': args.release_after,
+            'command_latency_ticks': 1 if args.pipelined else 0,
+        }
+        planner_params = {
+            'use_sim_time': True,
+            'vx_mps': args.speed,
+            't_walk_start_s': (1e9 if math.isinf(args.walk_start) else args.walk_start),
+        }
+        # controller.yaml is the ControllerParams file (not a ROS params file): the node reads
+        # it itself through its `params_file` parameter.
+        controller_params = {
+            'use_sim_time': True,
+            'params_file': share_file('downstep_controller', 'config', 'controller.yaml'),
+            'force_embedding': not args.no_force_embedding,
+        }
+        if args.composed:
+            overrides = []
+            for node, params in (('bridge_node', bridge_params),
+                                 ('planner_node', planner_params),
+                                 ('controller_node', controller_params)):
+                for key, value in params.items():
+                    if isinstance(value, bool):
+                        value = 'true' if value else 'false'
+                    overrides += ['-p', f'{node}:{key}:={value}']
+            group.start(
+                'composed',
+                [sys.executable, REPO_ROOT / 'scripts' / 'run_composed.py', *overrides],
+            )
+        else:
+            group.start(
+                'bridge',
+                [
+                    node_executable('cassie_mujoco_bridge', 'bridge_node'),
+                    *ros_args(share_file('cassie_mujoco_bridge', 'config', 'bridge.yaml'),
+                              bridge_params),
+                ],
+            )
+            group.start(
+                'planner',
+                [
+                    node_executable('downstep_planner', 'planner_node'),
+                    *ros_args(share_file('downstep_planner', 'config', 'planner.yaml'),
+                              planner_params),
+                ],
+            )
+            group.start(
+                'controller',
+                [
+                    node_executable('downstep_controller', 'controller_node'),
+                    *ros_args(None, controller_params),
+                ],
+            )
         event = None
         if args.scenario != 'flat':
             event = {

@@ -1,8 +1,21 @@
-"""Fixtures for the integration tests (see harness.py): domain, environment, processes, nodes."""
+"""Fixtures for the integration tests (see harness.py): domain, environment, processes, nodes.
+
+    @pytest.mark.ros
+    def test_something(processes, ros_node, tmp_path):
+        bridge = processes.start(['python', '-m', 'some.node'], 'bridge')  # via scripts/env.sh
+        node = ros_node('probe')                  # rclpy in this process, on the test's domain
+        got = []
+        node.node.create_subscription(Clock, '/clock', got.append, 10)
+        assert node.wait_for(lambda: len(got) > 10, timeout=20.0), bridge.tail()
+
+Every process is stopped at teardown (SIGINT, SIGTERM, SIGKILL) and its log tail printed if
+the test failed; `ros_env` is the environment the processes get (for subprocess.run).
+"""
 
 import atexit
 import os
 from pathlib import Path
+import signal
 import sys
 
 import pytest
@@ -93,7 +106,13 @@ def ros_node(ros_domain):
         node.close()
 
 
+def _sigterm_as_keyboard_interrupt(_signum, _frame):
+    raise KeyboardInterrupt('SIGTERM')
+
+
 def pytest_configure(config):
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:  # so that teardowns still run
+        signal.signal(signal.SIGTERM, _sigterm_as_keyboard_interrupt)
     # rosidl's parser imports lark, which imports deprecated stdlib modules: not our concern.
     for module in ('sre_parse', 'sre_constants'):
         config.addinivalue_line(

@@ -5,6 +5,8 @@
   Linux outside the ephemeral ports (1..101, 215..232; 42 is left to scripts/env.sh users).
 - `ProcessGroup`: starts node processes through scripts/env.sh, each in its own process
   group, stdout and stderr to a log file; stops them with SIGINT, then SIGTERM, then SIGKILL.
+  If pytest itself dies (even SIGKILL) they get SIGTERM (setpriv --pdeathsig), and pytest's
+  own SIGTERM becomes a KeyboardInterrupt so that the teardown runs.
 - `clean_stale_shm()`: removes Fast DDS shared-memory files in /dev/shm that no live process
   holds (the method of `fastdds shm clean`: an flock on the segment's lock file).
 - `RosTestNode`: an rclpy node on its own context in the test process, spun with timeouts
@@ -20,6 +22,7 @@ import itertools
 import os
 from pathlib import Path
 import re
+import shutil
 import signal
 import subprocess
 import tempfile
@@ -168,6 +171,7 @@ def clean_stale_shm(shm_dir: Path = Path('/dev/shm'), min_age_s: float = 10.0) -
 # Processes
 
 _live_groups: 'weakref.WeakSet[ProcessGroup]' = weakref.WeakSet()
+_SETPRIV = shutil.which('setpriv')
 
 
 @dataclass
@@ -231,6 +235,8 @@ class ProcessGroup:
         cmd = [str(c) for c in cmd]
         full = (['bash', '-c', 'source "$1" >/dev/null || exit 97; shift; exec "$@"',
                  'harness', str(ENV_SH), *cmd] if through_env_sh else cmd)
+        if _SETPRIV is not None:  # SIGTERM to the node if pytest dies without its teardown
+            full = [_SETPRIV, '--pdeathsig', 'TERM', *full]
         log_path = self.log_dir / f'{name}.log'
         with open(log_path, 'wb') as log:
             popen = subprocess.Popen(full, stdout=log, stderr=subprocess.STDOUT,

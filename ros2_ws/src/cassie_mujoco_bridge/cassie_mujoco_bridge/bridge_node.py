@@ -3,10 +3,19 @@
 Thin ROS layer around `sim.CassieSim` (see GRAPH.md and the README's `## Bridge node`): /clock and
 /cassie/state every tick, the low-rate state and ground-truth topics at their rates, the terrain
 and the downstep events; torque commands, /cassie/release and /downstep/inject come in.
+
+Lockstep: tick k is stepped with the command answering state k - L, L = command_latency_ticks.
+L = 0 (strict): state k is published, the bridge waits for command k, steps. L = 1 (pipelined):
+state k is published, then tick k is stepped with command k - 1 while the controller computes
+command k from state k, on the other core (as on a robot, where sensing and actuation
+overlap); still deterministic. Where state k - L does not exist (the first ticks, and after a
+damping episode), the first accepted command is used for the missing ones.
 """
 
 from __future__ import annotations
 
+from array import array
+import json
 import math
 import signal
 import sys
@@ -15,6 +24,7 @@ import time
 from downstep_msgs.msg import CassieState, DownstepEvent, TerrainState, TorqueCommand
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
+import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -77,7 +87,9 @@ class BridgeNode(Node):
         self.n_terrain = p.decimation('terrain_rate_hz')
 
         self.pub_clock = self.create_publisher(Clock, '/clock', qos(1))
-        self.pub_state = self.create_publisher(CassieState, '/cassie/state', qos(1))
+        # keep_last 1; 2 when pipelined (see step_lockstep)
+        self.pub_state = self.create_publisher(CassieState, '/cassie/state',
+                                               qos(1 + p.command_latency_ticks))
         self.pub_low = self.create_publisher(CassieState, '/cassie/state/low_rate', qos(10))
         self.pub_odom = self.create_publisher(Odometry, '/cassie/odom', qos(10))
         self.pub_joints = self.create_publisher(JointState, '/cassie/joint_states', qos(10))
@@ -88,11 +100,21 @@ class BridgeNode(Node):
         self.pub_announce = self.create_publisher(DownstepEvent, '/downstep/announce',
                                                   qos(10, transient_local=True))
         self.pub_terrain = self.create_publisher(TerrainState, '/downstep/terrain', qos(10))
-        self.create_subscription(TorqueCommand, '/cassie/torque_command', self.on_command, qos(1))
+        # keep_last 1; 2 when pipelined: the controller may answer state k + 1 before the
+        # command of state k is taken
+        self.create_subscription(TorqueCommand, '/cassie/torque_command', self.on_command,
+                                 qos(1 + p.command_latency_ticks))
         self.create_subscription(Empty, '/cassie/release', self.on_release, qos(1))
         self.create_subscription(DownstepEvent, '/downstep/inject', self.on_inject, qos(10))
 
         self.lockstep = p.mode == 'lockstep'
+        self.latency = p.command_latency_ticks if self.lockstep else 0
+        # Lockstep: tick k needs the command of state max(base_tick, k - latency); `resync`
+        # (at start and after damping) accepts a command for any of the last `latency` states
+        # and restarts the pipeline from it.
+        self.base_tick = 0
+        self.resync = True
+        self.t_steps = array('d')  # wall time (perf_counter) after every step [s]
         self.watchdog_s = p.watchdog_lockstep_s if self.lockstep else p.watchdog_realtime_s
         self.torque = None  # latest accepted command's torques (realtime)
         self.torque_tick = -1  # tick that command answered
@@ -118,6 +140,7 @@ class BridgeNode(Node):
             sim.release()
             self.log.info(f'pelvis released at t = {sim.t_s:.4f} s (release_after_s)')
         sim.step(torque)
+        self.t_steps.append(time.perf_counter())
         for ch in sim.pop_terrain_changes():
             self.on_terrain_change(ch)
         self.publish_tick()
@@ -172,9 +195,13 @@ class BridgeNode(Node):
             self.t_last_command = now
             self.log.info(f'fresh command for tick {msg.tick} at t = {sim.t_s:.4f} s: '
                           'leaving damping mode')
-        if self.lockstep and msg.tick != sim.tick:
-            self.stats['ignored_commands'] += 1  # duplicate or stale answer
-            return
+        if self.lockstep:
+            if self.resync and sim.tick - self.latency <= msg.tick <= sim.tick:
+                self.base_tick = int(msg.tick)
+                self.resync = False
+            if msg.tick != self.needed_tick():
+                self.stats['ignored_commands'] += 1  # duplicate or stale answer
+                return
         if not self.got_command:
             self.got_command = True
             self.log.info(f'first command (tick {msg.tick}); stepping')
@@ -183,7 +210,23 @@ class BridgeNode(Node):
         self.t_last_command = now
         self.torque, self.torque_tick = tau, int(msg.tick)
         if self.lockstep:
-            self.step(tau)
+            self.step_lockstep()
+
+    def needed_tick(self) -> int:
+        """Lockstep: the state whose command steps the current tick."""
+        return max(self.base_tick, self.sim.tick - self.latency)
+
+    def stop_due(self) -> bool:
+        return 0.0 <= self.p.max_sim_time_s <= self.sim.t_s
+
+    def step_lockstep(self) -> None:
+        """Step every tick the command in hand is for: one; two at a pipeline (re)start with
+        latency 1 (the state before does not exist or went unanswered), which is why the state
+        topic then has a depth of 2 (a controller that has not taken state k + 1 yet when state
+        k + 2 comes must not lose it)."""
+        while (self.torque_tick == self.needed_tick() and self.sim.mode != MODE_DAMPING
+               and not self.stop_due()):
+            self.step(self.torque)
 
     def on_release(self, _msg: Empty) -> None:
         if self.sim.held:
@@ -234,6 +277,7 @@ class BridgeNode(Node):
             return
         if sim.mode != MODE_DAMPING and now - self.t_last_command > self.watchdog_s:
             sim.set_damping(True)
+            self.resync = True
             self.stats['watchdog_trips'] += 1
             self.log.warn(f'watchdog: no command for {now - self.t_last_command:.3f} s '
                           f'(limit {self.watchdog_s} s) at t = {sim.t_s:.4f} s: damping mode, '
@@ -265,12 +309,39 @@ class BridgeNode(Node):
             return 0.01
         return max(0.0, min(0.01, self.t_next - now))
 
+    def tick_wall_stats(self) -> dict:
+        """Wall time per stepped tick (between consecutive steps, after the first command)."""
+        t = self.t_steps
+        n = len(t) - 1
+        if n < 1:
+            return dict(stepped_ticks=len(t))
+        dt = np.diff(np.frombuffer(t, dtype=np.float64))
+        wall = t[-1] - t[0]
+        return dict(stepped_ticks=len(t), stepping_wall_s=wall,
+                    stepping_rtf=n * self.sim.dt / wall if wall > 0 else math.nan,
+                    tick_wall_median_us=float(np.median(dt) * 1e6),
+                    tick_wall_p99_us=float(np.percentile(dt, 99) * 1e6),
+                    tick_wall_max_us=float(dt.max() * 1e6))
+
     def summary(self) -> str:
         wall = time.monotonic() - self.t_wall0
         s = self.sim
+        w = self.tick_wall_stats()
+        ticks = (f'; per tick {w["tick_wall_median_us"]:.0f} us median, '
+                 f'{w["tick_wall_p99_us"]:.0f} us p99' if 'tick_wall_median_us' in w else '')
         return (f'{s.tick} ticks, sim {s.t_s:.3f} s in {wall:.2f} s wall '
-                f'({s.t_s / wall if wall > 0 else 0.0:.2f}x real time); ' +
+                f'({s.t_s / wall if wall > 0 else 0.0:.2f}x real time){ticks}; ' +
                 ', '.join(f'{k} {v}' for k, v in self.stats.items()))
+
+    def write_stats(self) -> None:
+        """The run's statistics as JSON at stats_path (for scripts/bench_loop.py)."""
+        if not self.p.stats_path:
+            return
+        out = dict(mode=self.p.mode, command_latency_ticks=self.latency, ticks=self.sim.tick,
+                   sim_time_s=self.sim.t_s, wall_s=time.monotonic() - self.t_wall0,
+                   **self.tick_wall_stats(), **self.stats)
+        with open(self.p.stats_path, 'w') as f:
+            json.dump(out, f, indent=2)
 
 
 def main(args=None) -> int:
@@ -311,6 +382,7 @@ def main(args=None) -> int:
     finally:
         if node is not None:
             node.log.info(f'done: {node.summary()}')
+            node.write_stats()
             node.sim.close()
             node.destroy_node()
         rclpy.try_shutdown()

@@ -112,6 +112,11 @@ class BridgeParams:
     discovery_period_s: float = 0.1  # lockstep: re-publish state until the 1st command [s wall]
     realtime_max_catchup_ticks: int = 20  # realtime: most ticks stepped at once when late [-]
     max_sim_time_s: float = -1.0  # stop the node at this sim time; < 0 = run until signalled [s]
+    # lockstep: tick k is stepped with the command answering state k - command_latency_ticks:
+    # 0 = strict lockstep; 1 = pipelined (state k is published, then tick k is stepped with the
+    # command of state k - 1, so simulator and controller compute in parallel). Realtime: unused.
+    command_latency_ticks: int = 0  # [ticks]
+    stats_path: str = ''  # at exit, write the run's statistics (JSON) here; '' = do not [-]
     sim: SimParams = field(default_factory=SimParams)
     terrain: TerrainParams = field(default_factory=TerrainParams)
 
@@ -129,6 +134,10 @@ class BridgeParams:
         if self.realtime_max_catchup_ticks < 1:
             raise ValueError('realtime_max_catchup_ticks must be an integer >= 1, got '
                              f'{self.realtime_max_catchup_ticks!r}')
+        if self.command_latency_ticks not in (0, 1):
+            raise ValueError('command_latency_ticks must be 0 (strict lockstep) or 1 (pipelined: '
+                             f'tick k stepped with the command of state k - 1), got '
+                             f'{self.command_latency_ticks!r}')
         if not math.isfinite(self.max_sim_time_s):
             raise ValueError(f'max_sim_time_s must be finite (< 0 = no limit), got '
                              f'{self.max_sim_time_s!r}')

@@ -14,6 +14,8 @@
     discovery_period_s: 0.1      # re-publish state k until the first command arrives [s wall]
     realtime_max_catchup_ticks: 20  # realtime: most ticks stepped back to back when late [-]
     max_sim_time_s: -1.0         # stop the node at this sim time; < 0 = until SIGINT/SIGTERM [s]
+    command_latency_ticks: 0     # lockstep: 0 = strict; 1 = pipelined (tick k uses command k-1)
+    stats_path: ''               # write the run's statistics (JSON) here at exit; '' = do not
     sim:
       model_path: ''             # '' or 'project' = models/scene.xml, 'reference' = Menagerie, or a path
       timestep_s: 0.0005         # MuJoCo timestep; only 0.0005 is accepted (2 kHz) [s]

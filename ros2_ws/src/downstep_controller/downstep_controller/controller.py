@@ -1,0 +1,236 @@
+"""TaskSpaceController: one tick = dynamics, outputs, QP (primary, backup), fallback -> torques.
+
+Paper Sec. IV-B: time-based domain switching from the reference (STAND / SSP / DSP); in DSP,
+when the QP fails or the contact flags contradict the domain (early lift-off, delayed impact),
+a single-support QP is the backup; when every QP fails, a safe fallback law answers (the
+unconstrained minimiser of the same cost, clipped to the torque limits, plus joint damping),
+never the last torque (QP-facts pitfall 9).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import time
+
+from cassie_mujoco_bridge.constants import ACTUATOR_NAMES, SIDES
+from downstep_planner.reference_sample import Domain, Leg, ReferenceSample
+import numpy as np
+
+from downstep_controller import tsc
+from downstep_controller.blas_threads import limit_blas_threads
+from downstep_controller.cassie_dynamics import CassieDynamics
+from downstep_controller.observation import Observation
+from downstep_controller.params import ControllerParams
+from downstep_controller.qp_solver import STATUS_EXCEPTION, DenseQPSolver, QPResult
+
+
+@dataclass
+class ControllerStatus:
+    """Report of one tick (fields of downstep_msgs/ControllerStatus, plus the time split)."""
+
+    domain: Domain = Domain.STAND  # domain of the QP that answered
+    stance_leg: Leg = Leg.LEFT
+    qp_status: int = 0  # OSQP status_val of the answering (or last tried) solve
+    qp_iterations: int = 0
+    qp_solve_time_s: float = 0.0  # OSQP update + solve, all attempts of this tick [s]
+    tick_time_s: float = 0.0  # whole controller tick [s]
+    t_dynamics_s: float = 0.0  # CassieDynamics.update [s]
+    t_assembly_s: float = 0.0  # outputs + formulate, all attempts [s]
+    backup_in_use: bool = False
+    fallback_in_use: bool = False
+    grf_z: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # QP GRF L, R [N]
+    grf_lower: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # band [N]
+    grf_upper: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # band [N]
+    z_com_desired: float = np.nan  # [m]
+    z_com_actual: float = np.nan  # [m]
+    attempts: int = 0  # QPs tried this tick
+
+
+@dataclass
+class _Plan:
+    domain: Domain
+    stance: tuple  # stance sides, e.g. ('left',) or ('left', 'right')
+    swing: str | None
+    backup: bool
+
+
+class TaskSpaceController:
+    """The paper's contact-force-embedded TSC (Sec. IV-B) for Cassie, one QP over tau per tick."""
+
+    def __init__(self, params: ControllerParams, model_path: str):
+        limit_blas_threads(1)
+        self.params = params
+        self.dyn = CassieDynamics(model_path)
+        nu = len(self.dyn.idx.actuated_dof)
+        kw = dict(max_iter=params.osqp_max_iter, eps_abs=params.osqp_eps_abs,
+                  eps_rel=params.osqp_eps_rel, rho=params.osqp_rho, polish=params.osqp_polish)
+        # one workspace per number of stance feet (fixed dense sparsity each)
+        self._solvers = {n: DenseQPSolver(nu, nu + tsc.ROWS_PER_FOOT * n, **kw) for n in (1, 2)}
+        self._tau_last = np.zeros(nu)
+        # actuator index of each foot motor (ACTUATOR_NAMES order)
+        self._foot_actuator = {side: ACTUATOR_NAMES.index(f'{side}-foot') for side in SIDES}
+        self._xy_target = None
+        self._t_last = None
+        self._last_swing = {}  # side -> last swing reference (p, v) from an SSP sample
+        self.last_qp: tsc.QPMatrices | None = None
+        self._domain_key = None
+        self._touchdown_latched = False
+        self._old_off_ticks = 0
+
+    # ------------------------------------------------------------------ outputs per domain
+    def _outputs(self, plan: _Plan, ref: ReferenceSample) -> tsc.Outputs:
+        p, dyn = self.params, self.dyn
+        ob = tsc.OutputBuilder()
+        tsc.pelvis_outputs(ob, dyn, ref, p)
+        xy = self._xy_target if plan.domain == Domain.STAND else None
+        tsc.com_outputs(ob, dyn, ref, p, xy, constant_xy_velocity=plan.domain == Domain.DSP)
+        if plan.swing is not None:
+            tsc.swing_outputs(ob, dyn, self._swing_ref(plan, ref), plan.swing, p)
+        return ob.build()
+
+    def _swing_ref(self, plan: _Plan, ref: ReferenceSample) -> ReferenceSample:
+        """The swing target: the reference's in its own SSP; in a backup SSP, the last SSP
+        target's x, y with the foot pressed onto the expected ground (delayed impact), or the
+        foot held where it is (early lift-off of the old stance foot)."""
+        if not plan.backup:
+            return ref
+        last = self._last_swing.get(plan.swing)
+        r = ReferenceSample(**{**ref.__dict__})
+        if last is None or plan.swing == ref.stance_leg.side:
+            r.p_swing = self.dyn.foot_center(plan.swing)
+        else:
+            r.p_swing = last.copy()
+            r.p_swing[2] = ref.ground_height + self.dyn.foot_radius[plan.swing] - 0.01
+        r.v_swing = np.zeros(3)
+        r.a_swing = np.zeros(3)
+        return r
+
+    def _plans(self, obs: Observation, ref: ReferenceSample) -> list:
+        st = ref.stance_leg.side
+        other = ref.stance_leg.other.side
+        del obs  # the contact state is tracked in _update_contacts
+        if ref.domain == Domain.STAND:
+            return [_Plan(Domain.STAND, ('left', 'right'), None, False)]
+        if ref.domain == Domain.SSP:
+            return [_Plan(Domain.SSP, (st,), other, False)]
+        # DSP: weight moves from `st` to `other`. The new foot's touchdown is latched for the
+        # rest of the DSP (contact flags chatter at impact); the old foot counts as lifted
+        # only after `liftoff_ticks` ticks without contact.
+        dsp = _Plan(Domain.DSP, ('left', 'right'), None, False)
+        keep_old = _Plan(Domain.SSP, (st,), other, True)  # delayed impact of the new foot
+        take_new = _Plan(Domain.SSP, (other,), st, True)  # early lift-off of the old foot
+        new_down = self._touchdown_latched
+        old_up = self._old_off_ticks >= self.params.liftoff_ticks
+        if new_down and not old_up:
+            return [dsp, take_new, keep_old]
+        if new_down:
+            return [take_new, dsp]
+        return [keep_old, dsp]
+
+    def _update_contacts(self, obs: Observation, ref: ReferenceSample) -> None:
+        key = (ref.domain, ref.stance_leg)
+        if key != self._domain_key:
+            self._domain_key = key
+            self._touchdown_latched = False
+            self._old_off_ticks = 0
+        if ref.domain == Domain.DSP:
+            if obs.contact[int(ref.stance_leg.other)]:
+                self._touchdown_latched = True
+            old_down = obs.contact[int(ref.stance_leg)]
+            self._old_off_ticks = 0 if old_down else self._old_off_ticks + 1
+
+    # ------------------------------------------------------------------ tick
+    def step(self, obs: Observation, ref: ReferenceSample) -> tuple[np.ndarray, ControllerStatus]:
+        """Torques (10, actuator order, N m) and the status for one state tick."""
+        t0 = time.perf_counter()
+        p, dyn = self.params, self.dyn
+        status = ControllerStatus(stance_leg=ref.stance_leg, z_com_desired=ref.z_com)
+        dyn.update(obs.qpos, obs.qvel)
+        t1 = time.perf_counter()
+        status.t_dynamics_s = t1 - t0
+        dt = 0.0 if self._t_last is None else max(0.0, obs.t_s - self._t_last)
+        self._t_last = obs.t_s
+        self._update_targets(ref, dt)
+        self._update_contacts(obs, ref)
+
+        tau = None
+        self.last_qp = None
+        for plan in self._plans(obs, ref):
+            ta = time.perf_counter()
+            try:
+                outputs = self._outputs(plan, ref)
+                grf = [ref.grf_z[0 if s == 'left' else 1] for s in plan.stance]
+                extra, w_cop = None, p.w_cop
+                if plan.domain == Domain.SSP:
+                    # H-LIP stepping: a (nearly) passive stance ankle, the CoP left free
+                    extra = {self._foot_actuator[plan.stance[0]]: p.w_stance_ankle}
+                    w_cop = p.w_cop_ssp
+                qp = tsc.formulate(dyn, outputs, plan.stance, grf, p, extra, w_cop)
+            except (np.linalg.LinAlgError, ValueError):
+                status.t_assembly_s += time.perf_counter() - ta
+                status.qp_status = STATUS_EXCEPTION
+                continue
+            status.t_assembly_s += time.perf_counter() - ta
+            self.last_qp = qp
+            res: QPResult = self._solvers[len(plan.stance)].solve(
+                qp.P, qp.q, qp.A, qp.lb, qp.ub, x_warm=self._tau_last)
+            status.attempts += 1
+            status.qp_status, status.qp_iterations = res.status, res.iterations
+            status.qp_solve_time_s += res.solve_time_s
+            if res.ok:
+                tau = res.x
+                status.domain, status.backup_in_use = plan.domain, plan.backup
+                self._report_grf(status, qp, tau)
+                break
+        if tau is None:
+            tau = self._fallback(obs)
+            status.fallback_in_use = True
+            status.domain = ref.domain
+        tau = np.clip(tau, -dyn.idx.torque_limit, dyn.idx.torque_limit)
+        self._tau_last = tau.copy()
+        status.z_com_actual = float(dyn.data.subtree_com[dyn.idx.pelvis_body, 2])
+        status.tick_time_s = time.perf_counter() - t0
+        return tau, status
+
+    def _update_targets(self, ref: ReferenceSample, dt: float) -> None:
+        if ref.domain == Domain.STAND:
+            target = np.asarray(ref.xy_com, dtype=float)
+            if self._xy_target is None:
+                self._xy_target = self.dyn.data.subtree_com[self.dyn.idx.pelvis_body, :2].copy()
+            step = target - self._xy_target
+            n = np.linalg.norm(step)
+            max_step = self.params.stand_com_rate * dt
+            if n > max_step:
+                step *= max_step / n
+            self._xy_target = self._xy_target + step
+        else:
+            self._xy_target = None
+        if ref.domain == Domain.SSP:
+            self._last_swing[ref.stance_leg.other.side] = np.array(ref.p_swing, dtype=float)
+
+    def _report_grf(self, status: ControllerStatus, qp: tsc.QPMatrices, tau: np.ndarray) -> None:
+        Fc = qp.contact_forces(tau)
+        for k, side in enumerate(qp.stance_sides):
+            i = 0 if side == 'left' else 1
+            status.grf_z[i] = Fc[k, tsc.F1_Z] + Fc[k, tsc.F2_Z]
+            status.grf_lower[i], status.grf_upper[i] = qp.grf_bounds[k]
+        for i in range(2):
+            if np.isnan(status.grf_z[i]):
+                status.grf_z[i] = 0.0
+
+    def _fallback(self, obs: Observation) -> np.ndarray:
+        """Safe law: unconstrained minimiser of this tick's cost (clipped) plus joint damping.
+
+        Only a cost formulated from this tick's state is used; without one, damping alone.
+        """
+        dq = obs.qvel[self.dyn.idx.actuated_dof]
+        damping = -self.params.fallback_kd * dq
+        qp = self.last_qp
+        if qp is not None:
+            try:
+                tau = np.linalg.solve(qp.P, -qp.q)
+                if np.all(np.isfinite(tau)):
+                    return tau + damping
+            except np.linalg.LinAlgError:
+                pass
+        return damping

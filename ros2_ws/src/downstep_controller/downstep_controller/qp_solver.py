@@ -1,0 +1,79 @@
+"""OSQP 1.x wrapper for the dense TSC QP: one workspace per shape, values updated in place."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import time
+
+import numpy as np
+import osqp
+from scipy import sparse
+
+STATUS_SOLVED = 1  # OSQP_SOLVED
+STATUS_SOLVED_INACCURATE = 2
+STATUS_MAX_ITER = 7  # OSQP_MAX_ITER_REACHED in OSQP 1.x (QP-facts pitfall 8)
+STATUS_EXCEPTION = -100  # our own: the formulation or the solver raised
+
+
+@dataclass
+class QPResult:
+    x: np.ndarray | None  # solution (None when not usable)
+    status: int  # OSQP status_val (1 solved, 2 solved inaccurate, 3 primal infeasible, 7 max iter)
+    iterations: int
+    solve_time_s: float  # wall time of update + solve [s]
+    osqp_solve_time_s: float  # OSQP's own solve time (excludes the refactorisation) [s]
+
+    @property
+    def ok(self) -> bool:
+        return self.x is not None
+
+
+class DenseQPSolver:
+    """OSQP workspace for a dense QP of fixed size (n variables, m constraint rows).
+
+    The sparsity pattern (upper triangle of P, all of A) is built once with explicit entries,
+    so every tick only writes the value arrays (`update(Px=..., Ax=...)`) and warm-starts.
+    """
+
+    def __init__(self, n: int, m: int, *, max_iter=200, eps_abs=1e-5, eps_rel=1e-5, rho=0.1,
+                 polish=False, accept_prim_res=1.0):
+        self.n, self.m = n, m
+        rows, cols = np.triu_indices(n)
+        order = np.lexsort((rows, cols))  # CSC: by column, then row
+        self._p_rows, self._p_cols = rows[order], cols[order]
+        P0 = sparse.csc_matrix((np.ones(len(order)), (self._p_rows, self._p_cols)), shape=(n, n))
+        P0.sort_indices()
+        A0 = sparse.csc_matrix(np.ones((m, n)))
+        # A max-iter / inaccurate result is used when its primal residual (constraint
+        # violation, in N or N m) is below this; otherwise the caller falls back.
+        self._accept_prim_res = accept_prim_res
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            P0 + sparse.identity(n, format='csc'), np.zeros(n), A0, -np.ones(m), np.ones(m),
+            verbose=False, max_iter=int(max_iter), eps_abs=eps_abs, eps_rel=eps_rel, rho=rho,
+            polishing=polish, warm_starting=True, adaptive_rho=True, check_termination=5,
+        )
+        self._x = np.zeros(n)
+        self._y = np.zeros(m)
+
+    def solve(self, P, q, A, lb, ub, x_warm: np.ndarray | None = None) -> QPResult:
+        """Update the values of min 1/2 x'Px + q'x s.t. lb <= Ax <= ub; warm-start; solve."""
+        t0 = time.perf_counter()
+        Px = P[self._p_rows, self._p_cols]
+        Ax = np.asarray(A, dtype=float).ravel(order='F')
+        s = self._solver
+        s.update(q=q, l=lb, u=ub, Px=Px, Ax=Ax)
+        s.warm_start(x=self._x if x_warm is None else x_warm, y=self._y)
+        res = s.solve(raise_error=False)
+        dt = time.perf_counter() - t0
+        status = int(res.info.status_val)
+        usable = status == STATUS_SOLVED or (
+            status in (STATUS_SOLVED_INACCURATE, STATUS_MAX_ITER)
+            and res.info.prim_res < self._accept_prim_res
+        )
+        if usable and np.all(np.isfinite(res.x)):
+            self._x, self._y = res.x.copy(), res.y.copy()
+            x = res.x.copy()
+        else:
+            x = None
+        return QPResult(x, status, int(res.info.iter), dt, float(res.info.solve_time))

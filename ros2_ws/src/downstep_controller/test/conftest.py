@@ -1,0 +1,18 @@
+"""Shared fixtures: the reference model path and a loaded CassieDynamics."""
+
+from pathlib import Path
+
+import pytest
+
+REFERENCE_MODEL = Path('/work/shared/models/agility_cassie/scene.xml')
+PROJECT_MODEL = (Path(__file__).resolve().parents[2] / 'cassie_mujoco_bridge' / 'models'
+                 / 'scene.xml')
+
+
+@pytest.fixture(scope='session')
+def model_path() -> str:
+    """The project's model when present, else the shared reference model."""
+    for p in (PROJECT_MODEL, REFERENCE_MODEL):
+        if p.is_file():
+            return str(p)
+    pytest.skip('no Cassie MJCF found')

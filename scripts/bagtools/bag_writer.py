@@ -1,0 +1,200 @@
+"""MCAP bag writing of serialized ROS 2 messages (CDR as received), with per-topic counts."""
+
+from dataclasses import dataclass, field
+import json
+import os
+from pathlib import Path
+
+from mcap.writer import CompressionType, Writer
+
+from .graph_topics import TopicQos
+from .schema import SCHEMA_ENCODING, MessageDefinitionSource, TypeName
+
+PROFILE = 'ros2'
+MESSAGE_ENCODING = 'cdr'
+COMPRESSIONS = ('auto', 'zstd', 'lz4', 'none')
+
+
+def resolve_compression(name: str) -> CompressionType:
+    """'auto' is zstd when the zstandard module is installed, else lz4."""
+    if name not in COMPRESSIONS:
+        raise ValueError(f'compression {name!r} not supported; '
+                         f'accepted: {", ".join(COMPRESSIONS)}')
+    if name == 'auto':
+        try:
+            import zstandard  # noqa: F401
+        except ImportError:
+            return CompressionType.LZ4
+        return CompressionType.ZSTD
+    if name == 'zstd':
+        try:
+            import zstandard  # noqa: F401
+        except ImportError as exc:
+            raise ValueError('zstd compression needs the zstandard module; use lz4') from exc
+    return {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
+            'none': CompressionType.NONE}[name]
+
+
+def counts_path(bag_path: str | os.PathLike) -> Path:
+    """Where the counts JSON of a bag goes: `<bag>.counts.json` beside it."""
+    bag_path = Path(bag_path)
+    return bag_path.with_name(bag_path.name + '.counts.json')
+
+
+@dataclass
+class ChannelInfo:
+    """One recorded topic."""
+
+    topic: str
+    type_name: str
+    channel_id: int
+    count: int = 0
+    sequence_gaps: int = 0  # messages missing by the publisher's sequence numbers [-]
+    last_sequence: int | None = None
+    interleaved: bool = False  # sequence numbers went back: gaps cannot be told [-]
+    first_log_time_ns: int | None = None
+    last_log_time_ns: int | None = None
+
+
+@dataclass
+class BagSummary:
+    """What a bag holds, as written to `<bag>.counts.json`."""
+
+    bag: str
+    counts: dict[str, int]
+    types: dict[str, str]
+    sequence_gaps: dict[str, int | None]
+    total: int
+    start_time_ns: int | None
+    end_time_ns: int | None
+    compression: str
+    extra: dict = field(default_factory=dict)
+
+    def to_json(self) -> str:
+        return json.dumps({
+            'bag': self.bag, 'counts': self.counts, 'types': self.types,
+            'sequence_gaps': self.sequence_gaps, 'total': self.total,
+            'start_time_ns': self.start_time_ns, 'end_time_ns': self.end_time_ns,
+            'duration_s': (None if self.start_time_ns is None
+                           else (self.end_time_ns - self.start_time_ns) * 1e-9),
+            'compression': self.compression, **self.extra}, indent=2, sort_keys=False)
+
+
+class BagWriter:
+    """Writes serialized messages to a chunked, indexed MCAP with `ros2msg` schemas.
+
+    One schema per message type (the complete definition from `MessageDefinitionSource`), one
+    channel per topic (with rosbag2's `offered_qos_profiles` metadata when the QoS is known).
+    `write` takes the CDR bytes as received: nothing is decoded or re-encoded.
+    """
+
+    def __init__(self, path: str | os.PathLike, compression: str = 'auto',
+                 chunk_size: int = 4 * 1024 * 1024,
+                 definitions: MessageDefinitionSource | None = None):
+        if chunk_size < 1024:
+            raise ValueError(f'chunk_size must be >= 1024 bytes, got {chunk_size}')
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._compression = resolve_compression(compression)
+        self._definitions = definitions or MessageDefinitionSource()
+        self._file = open(self.path, 'wb', buffering=1024 * 1024)  # noqa: SIM115
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=self._compression,
+                              enable_crcs=True)
+        from mcap import __version__ as mcap_version
+
+        self._writer.start(profile=PROFILE, library=f'downstep bagtools (mcap {mcap_version})')
+        self._schema_ids: dict[str, int] = {}
+        self._channels: dict[str, ChannelInfo] = {}
+        self._by_id: dict[int, ChannelInfo] = {}
+        self._closed = False
+
+    @property
+    def compression(self) -> str:
+        return self._compression.name.lower()
+
+    def has_topic(self, topic: str) -> bool:
+        return topic in self._channels
+
+    def add_topic(self, topic: str, type_name: str, qos: TopicQos | None = None) -> int:
+        """Register a topic (once) and return its channel id. The schema text is resolved now."""
+        if topic in self._channels:
+            info = self._channels[topic]
+            if TypeName.parse(type_name).full != info.type_name:
+                raise ValueError(f'topic {topic} already recorded as {info.type_name}, '
+                                 f'not {type_name}')
+            return info.channel_id
+        full = TypeName.parse(type_name).full
+        if full not in self._schema_ids:
+            text = self._definitions.full_text(full)
+            self._schema_ids[full] = self._writer.register_schema(
+                name=full, encoding=SCHEMA_ENCODING, data=text.encode())
+        metadata = {'offered_qos_profiles': qos.to_metadata()} if qos is not None else {}
+        channel_id = self._writer.register_channel(
+            topic=topic, message_encoding=MESSAGE_ENCODING, schema_id=self._schema_ids[full],
+            metadata=metadata)
+        info = ChannelInfo(topic=topic, type_name=full, channel_id=channel_id)
+        self._channels[topic] = info
+        self._by_id[channel_id] = info
+        return channel_id
+
+    def write(self, channel_id: int, data: bytes, log_time_ns: int,
+              publish_time_ns: int | None = None, sequence: int | None = None) -> None:
+        """Append one serialized message; log time is the receive time [ns since epoch].
+
+        `sequence` is the publisher's sequence number if known (else the channel's count):
+        increments above one are counted as gaps. Once a sequence number goes back (several
+        publishers on the topic), the topic's gaps are unknown (None).
+        """
+        info = self._by_id[channel_id]
+        if sequence is None:
+            sequence = info.count
+        elif info.last_sequence is not None:
+            if sequence <= info.last_sequence:  # several publishers (or one restarted)
+                info.interleaved = True
+            elif sequence > info.last_sequence + 1:
+                info.sequence_gaps += sequence - info.last_sequence - 1
+        info.last_sequence = sequence
+        self._writer.add_message(
+            channel_id=channel_id, log_time=log_time_ns, data=data,
+            publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
+            sequence=sequence & 0xFFFFFFFF)
+        info.count += 1
+        if info.first_log_time_ns is None:
+            info.first_log_time_ns = log_time_ns
+        info.last_log_time_ns = log_time_ns
+
+    def counts(self) -> dict[str, int]:
+        return {topic: info.count for topic, info in sorted(self._channels.items())}
+
+    def total(self) -> int:
+        return sum(info.count for info in self._by_id.values())
+
+    def sequence_gaps(self) -> dict[str, int | None]:
+        return {topic: None if info.interleaved else info.sequence_gaps
+                for topic, info in sorted(self._channels.items())}
+
+    def summary(self, **extra) -> BagSummary:
+        firsts = [i.first_log_time_ns for i in self._channels.values() if i.count]
+        lasts = [i.last_log_time_ns for i in self._channels.values() if i.count]
+        return BagSummary(
+            bag=str(self.path), counts=self.counts(),
+            types={t: i.type_name for t, i in sorted(self._channels.items())},
+            sequence_gaps=self.sequence_gaps(),
+            total=sum(i.count for i in self._channels.values()),
+            start_time_ns=min(firsts) if firsts else None,
+            end_time_ns=max(lasts) if lasts else None,
+            compression=self.compression, extra=extra)
+
+    def close(self, **extra) -> BagSummary:
+        """Finish the MCAP (summary, indices, footer), close it, write `<bag>.counts.json`."""
+        summary = self.summary(**extra)
+        if self._closed:
+            return summary
+        self._closed = True
+        self._writer.finish()
+        self._file.close()
+        tmp = counts_path(self.path).with_suffix('.tmp')
+        tmp.write_text(summary.to_json() + '\n')
+        tmp.replace(counts_path(self.path))
+        return summary
+

@@ -1,0 +1,104 @@
+#!/usr/bin/env python3
+"""Benchmark the TSC: per-tick time split (dynamics, assembly, OSQP), closed-loop RTF; no ROS."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+import sys
+import time
+
+ROOT = Path(__file__).resolve().parents[1]
+for pkg in ('cassie_mujoco_bridge', 'downstep_planner', 'downstep_controller'):
+    sys.path.insert(0, str(ROOT / 'ros2_ws' / 'src' / pkg))
+
+from downstep_controller.closed_loop import (  # noqa: E402
+    CassieSim,
+    HoldParams,
+    PlannerReference,
+    StandingReference,
+)
+from downstep_controller.controller import TaskSpaceController  # noqa: E402
+from downstep_controller.params import ControllerParams  # noqa: E402
+import numpy as np  # noqa: E402
+
+DEFAULT_MODEL = '/work/shared/models/agility_cassie/scene.xml'
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument('--model', default=DEFAULT_MODEL, help='MJCF scene (default: %(default)s)')
+    ap.add_argument('--params', default=None, help='controller YAML (default: built-in values)')
+    ap.add_argument('--scenario', choices=('stand', 'walk'), default='stand',
+                    help='standing reference or the planner (walks from t = 2 s)')
+    ap.add_argument('--speed', type=float, default=0.4, help='walking speed [m/s] (walk only)')
+    ap.add_argument('--duration', type=float, default=3.0, help='sim time [s]')
+    ap.add_argument('--json', default=None, help='also write the figures to this JSON file')
+    args = ap.parse_args(argv)
+
+    params = ControllerParams.from_yaml(args.params) if args.params else ControllerParams()
+    sim = CassieSim(args.model, HoldParams(release_s=0.7))
+    ctl = TaskSpaceController(params, args.model)
+    if args.scenario == 'walk':
+        from downstep_planner.params import PlannerParams
+        src = PlannerReference(PlannerParams(vx_mps=args.speed))
+    else:
+        src = StandingReference()
+
+    n = int(round(args.duration / sim.model.opt.timestep))
+    keys = ('t_dynamics_s', 't_assembly_s', 'qp_solve_time_s', 'tick_time_s')
+    rec = {k: np.zeros(n) for k in keys}
+    t_ref, t_sim, iters, status = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+    fell_at = None
+    wall0 = time.perf_counter()
+    for i in range(n):
+        obs = sim.observation()
+        t0 = time.perf_counter()
+        ref = src(obs)
+        t_ref[i] = time.perf_counter() - t0
+        tau, st = ctl.step(obs, ref)
+        for k in keys:
+            rec[k][i] = getattr(st, k)
+        iters[i], status[i] = st.qp_iterations, st.qp_status
+        t0 = time.perf_counter()
+        sim.step(tau)
+        t_sim[i] = time.perf_counter() - t0
+        if obs.qpos[sim.idx.free_qpos[2]] < 0.6:
+            fell_at = obs.t_s
+            n = i + 1
+            break
+    wall = time.perf_counter() - wall0
+    sim_time = n * sim.model.opt.timestep
+
+    def stats(x):
+        x = x[:n] * 1e6
+        return {'median_us': float(np.median(x)), 'p99_us': float(np.percentile(x, 99))}
+
+    out = {
+        'scenario': args.scenario, 'sim_time_s': sim_time, 'wall_time_s': wall,
+        'real_time_factor': sim_time / wall, 'fell_at_s': fell_at, 'ticks': n,
+        'dynamics': stats(rec['t_dynamics_s']), 'assembly': stats(rec['t_assembly_s']),
+        'osqp_update_solve': stats(rec['qp_solve_time_s']),
+        'controller_tick': stats(rec['tick_time_s']), 'reference': stats(t_ref),
+        'mj_step': stats(t_sim),
+        'osqp_iterations': {'median': float(np.median(iters[:n])),
+                            'p99': float(np.percentile(iters[:n], 99))},
+        'qp_solved_fraction': float(np.mean(status[:n] == 1)),
+    }
+    print(f"TSC time split over {n} ticks ({args.scenario}, {sim_time:.2f} s sim):")
+    for k in ('dynamics', 'assembly', 'osqp_update_solve', 'controller_tick', 'reference',
+              'mj_step'):
+        print(f"  {k:18s} median {out[k]['median_us']:8.1f} us   p99 {out[k]['p99_us']:8.1f} us")
+    print(f"  OSQP iterations median {out['osqp_iterations']['median']:.0f} "
+          f"p99 {out['osqp_iterations']['p99']:.0f}; solved {out['qp_solved_fraction']:.4f}")
+    print(f"closed loop (MuJoCo + controller + reference, one process, no middleware): "
+          f"real-time factor {out['real_time_factor']:.3f}"
+          + (f"; FELL at {fell_at:.2f} s" if fell_at is not None else ''))
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

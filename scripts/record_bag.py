@@ -1,0 +1,12 @@
+#!/usr/bin/env python3
+"""Record the graph's topics into an MCAP bag (see --help); needs `source scripts/env.sh`."""
+
+from pathlib import Path
+import sys
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bagtools.recorder_node import main  # noqa: E402
+
+if __name__ == '__main__':
+    sys.exit(main())

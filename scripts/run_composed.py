@@ -1,0 +1,189 @@
+#!/usr/bin/env python3
+"""Composed mode: bridge, planner and controller nodes in ONE process, one EventsExecutor.
+
+What ROS 2 composition does for C++ components: the nodes keep their classes, topics, QoS and
+parameters (each from its own config file), but share one process and one executor, so a 2 kHz
+round trip bridge -> controller -> bridge takes about 34 us instead of about 150 us between
+processes (notes/ros2-jazzy-from-pypi.md). The loop is the bridge's own (spin_once with the
+bridge's timeout, then its poll: discovery, watchdog, realtime stepping); it ends on SIGINT or
+SIGTERM (exit 0), or when the bridge's max_sim_time_s is reached (exit 0); bad parameters or a
+missing model exit 2. The recorder stays a separate process (scripts/record_bag.py): on two
+cores it writes the bag on the other one.
+
+Parameters: each node reads the same file as in its own process (bridge.yaml, planner.yaml,
+controller.yaml through the controller's params_file), merged into one params file with a
+section per node name; `-p NODE:NAME:=VALUE` overrides one, e.g.
+    scripts/run_composed.py -p bridge_node:command_latency_ticks:=1 -p planner_node:vx_mps:=0.6
+Needs `source scripts/env.sh`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import signal
+import sys
+import tempfile
+import time
+
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from graph_launch import share_file  # noqa: E402
+
+NODES = ('bridge_node', 'planner_node', 'controller_node')
+
+
+def parse_value(text: str):
+    """A -p value as a ROS YAML value ('true' -> True, '0.6' -> 0.6, 'abc' -> 'abc')."""
+    value = yaml.safe_load(text) if text != '' else ''
+    return value
+
+
+def parse_override(text: str) -> tuple[str, str, object]:
+    """NODE:NAME:=VALUE -> (node, name, value)."""
+    head, sep, value = text.partition(':=')
+    node, sep2, name = head.partition(':')
+    if not sep or not sep2 or node not in NODES or not name:
+        raise argparse.ArgumentTypeError(
+            f'-p wants NODE:NAME:=VALUE with NODE one of {NODES}, got {text!r}')
+    return node, name, parse_value(value)
+
+
+def _section(doc: dict, names: tuple[str, ...], path: Path) -> dict:
+    for key in names:
+        if key in doc:
+            return dict((doc[key] or {}).get('ros__parameters', {}) or {})
+    raise ValueError(f'{path}: no section {names} with ros__parameters')
+
+
+def _set_dotted(params: dict, name: str, value) -> None:
+    """Set `a.b.c` in nested dicts (the bridge's nested parameters)."""
+    *parents, leaf = name.split('.')
+    d = params
+    for p in parents:
+        d = d.setdefault(p, {})
+    d[leaf] = value
+
+
+def composed_params(overrides: list[tuple[str, str, object]],
+                    bridge_yaml: Path | None = None, planner_yaml: Path | None = None,
+                    controller_yaml: Path | None = None) -> dict:
+    """One params document with a section per node: the packages' files, then overrides."""
+    bridge_yaml = bridge_yaml or share_file('cassie_mujoco_bridge', 'config', 'bridge.yaml')
+    planner_yaml = planner_yaml or share_file('downstep_planner', 'config', 'planner.yaml')
+    controller_yaml = controller_yaml or share_file('downstep_controller', 'config',
+                                                    'controller.yaml')
+    bridge = _section(yaml.safe_load(bridge_yaml.read_text()) or {},
+                      ('/**', 'bridge_node', '/bridge_node'), bridge_yaml)
+    planner = _section(yaml.safe_load(planner_yaml.read_text()) or {},
+                       ('planner_node', '/planner_node', '/**'), planner_yaml)
+    planner.setdefault('use_sim_time', True)
+    controller = {'use_sim_time': True, 'params_file': str(controller_yaml)}
+    doc = {'bridge_node': bridge, 'planner_node': planner, 'controller_node': controller}
+    for node, name, value in overrides:
+        _set_dotted(doc[node], name, value)
+    return {node: {'ros__parameters': params} for node, params in doc.items()}
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog='scripts/run_composed.py',
+        description='Run bridge_node, planner_node and controller_node in one process with one '
+        'EventsExecutor (composed mode). Exit 0 on SIGINT/SIGTERM or at the bridge\'s '
+        'max_sim_time_s, 2 on bad parameters.',
+    )
+    p.add_argument('-p', '--param', dest='params', action='append', default=[],
+                   type=parse_override, metavar='NODE:NAME:=VALUE',
+                   help=f'override a parameter of one node ({", ".join(NODES)}); repeatable')
+    p.add_argument('--bridge-params', type=Path, default=None,
+                   help='bridge params file (default: the installed config/bridge.yaml)')
+    p.add_argument('--planner-params', type=Path, default=None,
+                   help='planner params file (default: the installed config/planner.yaml)')
+    p.add_argument('--controller-params', type=Path, default=None,
+                   help='ControllerParams YAML (default: the installed config/controller.yaml)')
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    try:
+        doc = composed_params(args.params, args.bridge_params, args.planner_params,
+                              args.controller_params)
+    except (OSError, ValueError) as e:
+        print(f'run_composed: {e}', file=sys.stderr, flush=True)
+        return 2
+
+    from cassie_mujoco_bridge.bridge_node import BridgeNode
+    from downstep_controller.controller_node import ControllerNode
+    from downstep_planner.planner_node import PlannerNode
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = {'signal': None}
+
+    def on_signal(signum, _frame):
+        stop['signal'] = signum
+
+    with tempfile.NamedTemporaryFile('w', suffix='.yaml', prefix='composed-params-',
+                                     delete=False) as f:
+        yaml.safe_dump(doc, f)
+        params_file = f.name
+    rclpy.init(args=['run_composed', '--ros-args', '--params-file', params_file],
+               signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    nodes = []
+    rc = 0
+    bridge = None
+    try:
+        # Subscribers first, so the bridge's first states find them.
+        nodes.append(PlannerNode())
+        nodes.append(ControllerNode())
+        bridge = BridgeNode()
+        nodes.append(bridge)
+        executor = EventsExecutor()
+        for n in nodes:
+            executor.add_node(n)
+        log = bridge.get_logger()
+        log.info(f'composed: {", ".join(n.get_name() for n in nodes)} in one process '
+                 f'(params {params_file})')
+        max_t = bridge.p.max_sim_time_s
+        t_report = time.monotonic() + 10.0
+        while stop['signal'] is None:
+            now = time.monotonic()
+            executor.spin_once(timeout_sec=bridge.timeout_s(now))
+            now = time.monotonic()
+            bridge.poll(now)
+            if 0.0 <= max_t <= bridge.sim.t_s:
+                log.info(f'max_sim_time_s = {max_t} s reached')
+                break
+            if now >= t_report:
+                for n in nodes:
+                    n.get_logger().info(n.summary())
+                t_report = now + 10.0
+        if stop['signal'] is not None:
+            log.info(f'signal {signal.Signals(stop["signal"]).name}: shutting down')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, FileNotFoundError) as e:  # bad parameters or model: say what, exit 2
+        print(f'run_composed: {e}', file=sys.stderr, flush=True)
+        rc = 2
+    finally:
+        for n in reversed(nodes):
+            n.get_logger().info(f'done: {n.summary()}')
+        if bridge is not None:
+            bridge.write_stats()
+            bridge.sim.close()
+        for n in reversed(nodes):
+            n.destroy_node()
+        rclpy.try_shutdown()
+        Path(params_file).unlink(missing_ok=True)
+    return rc
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,363 @@
+"""Unit tests of the bag tools' pure parts: schema text, CDR stamps, QoS rules, writer, pacing."""
+
+import json
+import math
+import os
+from pathlib import Path
+import struct
+
+from bagtools.bag_writer import BagWriter, counts_path, resolve_compression
+from bagtools.cdr import leading_stamp_ns
+from bagtools.downstep_request import MAX_HEIGHT_M, DownstepRequest, DownstepRequestError
+from bagtools.graph_topics import GRAPH_TOPICS, TopicQos, adapt_qos
+from bagtools.recorder import TopicSelection, compatible, subscription_qos
+from bagtools.replay import Pacer, bag_channels, iter_bag_messages
+from bagtools.schema import (
+    SEPARATOR,
+    MessageDefinitionSource,
+    SchemaError,
+    TypeName,
+    parse_msg_dependencies,
+    split_definition,
+)
+from mcap.reader import make_reader
+from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+VENV_SHARE = REPO / '.venv' / 'share'
+
+
+def repo_share(package: str) -> str:
+    """Share dirs without the ament index: our messages from the source tree, the rest from
+    the venv's ROS wheels."""
+    if package == 'downstep_msgs':
+        return str(REPO / 'ros2_ws' / 'src' / 'downstep_msgs')
+    return str(VENV_SHARE / package)
+
+
+def fake_share(tmp_path: Path, files: dict[str, str]):
+    for name, text in files.items():
+        package, _, type_name = name.partition('/')
+        path = tmp_path / package / 'msg' / f'{type_name}.msg'
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    return lambda package: str(tmp_path / package)
+
+
+# --- schema --------------------------------------------------------------------------------
+
+def test_dependencies_are_the_non_primitive_field_types_qualified_by_package():
+    text = ('# comment mentioning other_pkg/Nope\n'
+            'std_msgs/Header header  # trailing comment\n'
+            'uint8 MODE_A = 3\n'
+            'Local local\n'
+            'geometry_msgs/Point[] points\n'
+            'geometry_msgs/Point[3] three\n'
+            'pkg_b/Thing[<=4] bounded\n'
+            'float64[10] torque\n'
+            '   string name\n'
+            '\n'
+            '    # indented comment\n'
+            'bool flag\n')
+    assert parse_msg_dependencies(text, 'mine') == {
+        'std_msgs/Header', 'mine/Local', 'geometry_msgs/Point', 'pkg_b/Thing'}
+
+
+def test_full_text_is_depth_first_sorted_each_dependency_once(tmp_path):
+    share = fake_share(tmp_path, {
+        'a/Root': 'b/Y y\nb/X x\nb/X x_again\n',
+        'b/X': 'c/Z z\nint32 i\n',
+        'b/Y': 'c/Z z\n',
+        'c/Z': 'float64 v\n',
+    })
+    text = MessageDefinitionSource(share).full_text('a/msg/Root')
+    sep = f'\n{SEPARATOR}\nMSG: '
+    assert text == ('b/Y y\nb/X x\nb/X x_again\n'
+                    f'{sep}b/X\nc/Z z\nint32 i\n'
+                    f'{sep}c/Z\nfloat64 v\n'
+                    f'{sep}b/Y\nc/Z z\n')
+    assert len(SEPARATOR) == 80 and set(SEPARATOR) == {'='}
+    parts = split_definition(text)
+    assert list(parts) == ['', 'b/X', 'c/Z', 'b/Y']
+    assert parts[''] == 'b/Y y\nb/X x\nb/X x_again\n'
+
+
+def test_full_text_errors_say_what_is_missing(tmp_path):
+    share = fake_share(tmp_path, {'a/Root': 'b/Missing m\n'})
+    with pytest.raises(SchemaError, match='b/Missing'):
+        MessageDefinitionSource(share).full_text('a/Root')
+    with pytest.raises(SchemaError, match='not understood'):
+        TypeName.parse('just_a_name')
+    with pytest.raises(SchemaError, match='not understood'):
+        TypeName.parse('a/b/c/d')
+
+    def no_package(package):
+        raise KeyError(package)
+
+    with pytest.raises(SchemaError, match='not found in the ament index'):
+        MessageDefinitionSource(no_package).full_text('a/Root')
+
+
+def test_type_names_with_and_without_namespace():
+    assert TypeName.parse('std_msgs/Header').full == 'std_msgs/msg/Header'
+    assert TypeName.parse('std_msgs/msg/Header') == TypeName('std_msgs', 'msg', 'Header')
+
+
+@pytest.mark.parametrize('name', sorted(
+    p.stem for p in (REPO / 'ros2_ws/src/downstep_msgs/msg').glob('*.msg')))
+def test_our_schemas_parse_and_round_trip_in_mcap_ros2(name):
+    """The schema text alone (as a third-party reader gets it) encodes and decodes a message
+    with every field, nested types included."""
+    source = MessageDefinitionSource(repo_share)
+    type_name = f'downstep_msgs/msg/{name}'
+    text = source.full_text(type_name)
+    assert text.startswith(source.msg_text(type_name))
+    encoders = serialize_dynamic(type_name, text)
+    decoders = generate_dynamic(type_name, text)
+    data = encoders[type_name]({})  # every field at its default
+    decoded = decoders[type_name](data)
+    field_names = [line.split()[1] for line in source.msg_text(type_name).splitlines()
+                   if line.strip() and not line.lstrip().startswith('#')
+                   and '=' not in line.split('#')[0]]
+    for field_name in field_names:
+        assert hasattr(decoded, field_name), f'{name}.{field_name} missing after decoding'
+
+
+def test_cassie_state_schema_round_trips_values():
+    type_name = 'downstep_msgs/msg/CassieState'
+    text = MessageDefinitionSource(repo_share).full_text(type_name)
+    assert {'std_msgs/Header', 'builtin_interfaces/Time', 'geometry_msgs/Pose',
+            'geometry_msgs/Point', 'geometry_msgs/Quaternion', 'geometry_msgs/Twist',
+            'geometry_msgs/Vector3', 'geometry_msgs/Wrench'} <= set(split_definition(text))
+    msg = {'header': {'stamp': {'sec': 3, 'nanosec': 500}, 'frame_id': 'world'}, 'tick': 7,
+           'qpos': [0.5, -1.25], 'qvel': [2.0], 'applied_torque': [float(i) for i in range(10)],
+           'left_contact': True, 'mode': 2,
+           'pelvis_pose': {'position': {'x': 1.0, 'y': 2.0, 'z': 3.0},
+                           'orientation': {'w': 1.0, 'x': 0.0, 'y': 0.0, 'z': 0.0}}}
+    data = serialize_dynamic(type_name, text)[type_name](msg)
+    decoded = generate_dynamic(type_name, text)[type_name](data)
+    assert decoded.header.stamp.sec == 3 and decoded.header.frame_id == 'world'
+    assert decoded.tick == 7 and list(decoded.qpos) == [0.5, -1.25]
+    assert list(decoded.applied_torque) == [float(i) for i in range(10)]
+    assert decoded.pelvis_pose.position.z == 3.0 and decoded.mode == 2
+    assert leading_stamp_ns(data) == 3 * 10**9 + 500  # and the cheap stamp read agrees
+
+
+# --- CDR stamp -----------------------------------------------------------------------------
+
+def test_leading_stamp_in_both_byte_orders_and_short_or_unknown_payloads():
+    assert leading_stamp_ns(b'\x00\x01\x00\x00' + struct.pack('<iI', 12, 34)) == 12 * 10**9 + 34
+    assert leading_stamp_ns(b'\x00\x00\x00\x00' + struct.pack('>iI', -1, 5)) == -10**9 + 5
+    assert leading_stamp_ns(b'\x00\x01\x00\x00' + b'\x00' * 7) is None
+    assert leading_stamp_ns(b'\x07\x07\x00\x00' + b'\x00' * 8) is None
+
+
+# --- QoS -----------------------------------------------------------------------------------
+
+def test_qos_adaptation_follows_the_request_offered_rules():
+    reliable, best_effort = TopicQos(True), TopicQos(False)
+    latched = TopicQos(True, transient_local=True, depth=5)
+    assert adapt_qos([reliable, reliable]).reliable
+    assert not adapt_qos([reliable, best_effort]).reliable
+    assert adapt_qos([latched]).transient_local
+    assert not adapt_qos([latched, reliable]).transient_local
+    assert adapt_qos([latched, TopicQos(depth=30)]).depth == 30
+    for offered in ([reliable, best_effort], [latched, reliable], [latched], [best_effort]):
+        adapted = adapt_qos(offered)
+        assert all(compatible(adapted, q) for q in offered)
+    assert not compatible(reliable, best_effort)
+    assert not compatible(latched, reliable)
+    assert compatible(best_effort, latched)
+    with pytest.raises(ValueError):
+        adapt_qos([])
+    with pytest.raises(ValueError, match='depth'):
+        TopicQos(depth=0)
+
+
+def test_subscription_qos_uses_publishers_then_the_graph_then_waits():
+    status = subscription_qos('/controller/status', [], depth=2000)
+    assert not status.reliable and status.depth == 2000  # best effort per the graph
+    assert subscription_qos('/downstep/announce', [], 5).transient_local
+    assert subscription_qos('/unknown', [], 100) is None
+    found = subscription_qos('/unknown', [TopicQos(False, depth=50)], 10)
+    assert found == TopicQos(False, False, 50)
+
+
+def test_qos_metadata_round_trips_and_reads_rosbag2_spellings():
+    for qos in (TopicQos(), TopicQos(False, True, 7)):
+        assert TopicQos.from_metadata(qos.to_metadata()) == qos
+    text = ('- history: keep_last\n  depth: 3\n  reliability: best_effort\n'
+            '  durability: transient_local\n')
+    assert TopicQos.from_metadata(text) == TopicQos(False, True, 3)
+    assert TopicQos.from_metadata('') is None
+    assert TopicQos.from_metadata(': not yaml [') is None
+
+
+def test_graph_table_matches_the_graph_document():
+    assert not GRAPH_TOPICS['/controller/status'].qos.reliable
+    assert GRAPH_TOPICS['/downstep/announce'].qos.transient_local
+    assert GRAPH_TOPICS['/cassie/state'].qos.depth == 1
+    assert all(spec.name == topic and spec.type_name.count('/') == 2
+               for topic, spec in GRAPH_TOPICS.items())
+
+
+def test_topic_selection():
+    with pytest.raises(ValueError, match='nothing to record'):
+        TopicSelection()
+    with pytest.raises(ValueError, match='absolute'):
+        TopicSelection(('clock',))
+    with pytest.raises(ValueError, match='regular expression'):
+        TopicSelection(record_all=True, exclude='(')
+    everything = TopicSelection(record_all=True, exclude='^/cassie/odom$')
+    assert everything.wants('/anything') and not everything.wants('/rosout')
+    assert not everything.wants('/cassie/odom')
+    assert '/cassie/odom' not in everything.known_up_front()
+    assert set(everything.known_up_front()) == set(GRAPH_TOPICS) - {'/cassie/odom'}
+    some = TopicSelection(('/clock', '/custom'))
+    assert some.wants('/custom') and not some.wants('/cassie/state')
+    assert some.known_up_front() == ['/clock']
+
+
+# --- writer and replay plan ------------------------------------------------------------------
+
+def test_writer_counts_gaps_schemas_and_counts_json(tmp_path):
+    bag = tmp_path / 'w.mcap'
+    writer = BagWriter(bag, compression='lz4', chunk_size=4096,
+                       definitions=MessageDefinitionSource(repo_share))
+    clock = writer.add_topic('/clock', 'rosgraph_msgs/Clock', TopicQos(depth=1))
+    assert writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock') == clock
+    with pytest.raises(ValueError, match='already recorded'):
+        writer.add_topic('/clock', 'std_msgs/msg/Header')
+    status = writer.add_topic('/controller/status', 'downstep_msgs/msg/ControllerStatus',
+                              TopicQos(reliable=False))
+    for i, seq in enumerate([1, 2, 3, 6, 7]):  # 4 and 5 lost
+        data = b'\x00\x01\x00\x00' + struct.pack('<iI', i, 0) + bytes(200)
+        writer.write(clock, data, 1_000 + i, i * 10**9, sequence=seq)
+    writer.write(status, b'\x00\x01\x00\x00' + bytes(8), 999, sequence=5)
+    assert writer.sequence_gaps() == {'/clock': 2, '/controller/status': 0}
+    for seq in (1, 2):  # a second publisher: its numbers interleave with the first one's
+        writer.write(status, b'\x00\x01\x00\x00' + bytes(8), 1_000 + seq, sequence=seq)
+    summary = writer.close(note='x')
+    assert summary.counts == {'/clock': 5, '/controller/status': 3}
+    assert summary.sequence_gaps == {'/clock': 2, '/controller/status': None}
+    saved = json.loads(counts_path(bag).read_text())
+    assert saved['counts'] == summary.counts and saved['total'] == 8 and saved['note'] == 'x'
+    assert saved['start_time_ns'] == 999 and saved['end_time_ns'] == 1_004
+    with open(bag, 'rb') as f:
+        reader = make_reader(f)
+        s = reader.get_summary()
+        assert reader.get_header().profile == 'ros2'
+        assert {c.compression for c in s.chunk_indexes} == {'lz4'} and len(s.chunk_indexes) >= 2
+        assert {x.name: x.encoding for x in s.schemas.values()} == {
+            'rosgraph_msgs/msg/Clock': 'ros2msg', 'downstep_msgs/msg/ControllerStatus': 'ros2msg'}
+        messages = list(reader.iter_messages(topics=['/clock']))
+        assert [m.sequence for _, _, m in messages] == [1, 2, 3, 6, 7]
+        assert [m.publish_time for _, _, m in messages] == [i * 10**9 for i in range(5)]
+    channels = {c.topic: c for c in bag_channels(bag)}
+    assert channels['/controller/status'].qos == TopicQos(reliable=False)
+    assert channels['/clock'].qos == TopicQos(depth=1) and channels['/clock'].count == 5
+    assert [t for t, _, _ in iter_bag_messages(bag)][:2] == ['/controller/status', '/clock']
+
+
+def test_writer_validates_arguments(tmp_path):
+    with pytest.raises(ValueError, match='compression'):
+        resolve_compression('gzip')
+    with pytest.raises(ValueError, match='chunk_size'):
+        BagWriter(tmp_path / 'x.mcap', chunk_size=10)
+
+
+def test_pacer_maps_log_time_linearly_by_rate():
+    pacer = Pacer(t_log_start_ns=5 * 10**9, t_wall_start_s=100.0, rate=2.0)
+    assert pacer.wall_time_s(5 * 10**9) == 100.0
+    assert pacer.wall_time_s(7 * 10**9) == pytest.approx(101.0)
+    fast = Pacer(0, 3.0, rate=math.inf)
+    assert fast.wall_time_s(10**12) == 3.0
+    for rate in (0.0, -1.0, math.nan):
+        with pytest.raises(ValueError, match='rate'):
+            Pacer(0, 0.0, rate)
+
+
+# --- downstep request ------------------------------------------------------------------------
+
+@pytest.mark.parametrize('kind, height, length, x_start, accepted', [
+    ('planned', 0.1, None, None, True),
+    ('unplanned', MAX_HEIGHT_M, math.inf, -2.0, True),
+    ('planned', 1e-3, 0.4, 3.0, True),
+    ('planned', MAX_HEIGHT_M + 1e-9, None, None, False),
+    ('planned', 0.0, None, None, False),
+    ('planned', -0.1, None, None, False),
+    ('planned', math.nan, None, None, False),
+    ('planned', math.inf, None, None, False),
+    ('curb', 0.1, None, None, False),
+    ('planned', 0.1, 0.0, None, False),
+    ('planned', 0.1, math.nan, None, False),
+    ('planned', 0.1, None, math.inf, False),
+])
+def test_downstep_request_bounds(kind, height, length, x_start, accepted):
+    if accepted:
+        request = DownstepRequest(kind, height, length, x_start)
+        assert kind in request.describe()
+    else:
+        with pytest.raises(DownstepRequestError, match='accepted'):
+            DownstepRequest(kind, height, length, x_start)
+
+
+# --- command lines ---------------------------------------------------------------------------
+
+def test_recorder_and_replayer_argument_errors_exit_2(tmp_path, capsys):
+    from bagtools import recorder_node, replay_node
+
+    for argv in ([], ['--all', '--queue-depth', '0'], ['--all', '--batch-delay', '1'],
+                 ['--all', '--discovery-period', '0']):
+        with pytest.raises(SystemExit) as exit_info:
+            recorder_node.parse_args([*argv, '-o', str(tmp_path / 'r.mcap')])
+        assert exit_info.value.code == 2
+    args = recorder_node.parse_args(['/a', '/b', '-o', str(tmp_path / 'r.mcap')])
+    assert args.selection.topics == ('/a', '/b')
+    bag = tmp_path / 'b.mcap'
+    writer = BagWriter(bag, definitions=MessageDefinitionSource(repo_share))
+    writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+    writer.close()
+    for argv in ([str(bag), '--rate', '-1'], [str(bag), '--topics', '/x'],
+                 [str(tmp_path / 'none.mcap')], [str(bag), '--queue-depth', '0']):
+        with pytest.raises(SystemExit) as exit_info:
+            replay_node.parse_args(argv)
+        assert exit_info.value.code == 2
+    assert [c.topic for c in replay_node.parse_args([str(bag)]).channels] == ['/clock']
+    capsys.readouterr()
+
+
+def test_fastdds_profile_is_valid_xml_with_a_deep_shm_queue(tmp_path, monkeypatch):
+    import xml.etree.ElementTree as ET
+
+    from bagtools.recorder import fastdds_profile_xml
+    from bagtools.recorder_node import configure_fastdds
+
+    ns = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
+    for localhost in (True, False):
+        root = ET.fromstring(fastdds_profile_xml(4096, localhost))
+        kinds = [t.find(f'{ns}type').text for t in root.iter(f'{ns}transport_descriptor')]
+        assert kinds == (['SHM'] if localhost else ['SHM', 'UDPv4'])
+        assert root.find(f'.//{ns}port_queue_capacity').text == '4096'
+        refs = [r.text for r in root.iter(f'{ns}transport_id')]
+        assert len(refs) == 2 * len(kinds)  # every descriptor is used by the participant
+    with pytest.raises(ValueError):
+        fastdds_profile_xml(0, True)
+    for variable in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'):
+        monkeypatch.setenv(variable, 'x')  # so that monkeypatch restores the original state:
+        monkeypatch.delenv(variable)  # configure_fastdds sets os.environ itself
+    monkeypatch.setenv('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    path = configure_fastdds(100, tmp_path, log=lambda _: None)
+    assert path.exists() and str(path) == os.environ['FASTRTPS_DEFAULT_PROFILES_FILE']
+    monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', '/mine.xml')
+    monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE')
+    assert configure_fastdds(100, tmp_path, log=lambda _: None) is None  # the user's wins
+    monkeypatch.setenv('RMW_IMPLEMENTATION', 'rmw_cyclonedds_cpp')
+    assert configure_fastdds(100, tmp_path, log=lambda _: None) is None
+
+
+def test_no_fastdds_profile_leaks_into_later_tests():
+    # The test above must not leave its profile variable to the ROS tests that follow
+    # (their recorder would then keep Fast DDS's shallow SHM queue).
+    assert '.recorder_fastdds_' not in os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', '')

@@ -143,6 +143,14 @@ class CassieDynamics:
         self._chain_pairs = [
             [(self._pt[(side, f'chain{k}a')], self._pt[(side, f'chain{k}b')], 'plantar' in c[4])
              for k, c in enumerate(self._connects[side])] for side in SIDES]
+        pairs = [pr for leg in self._chain_pairs for pr in leg]
+        self._chain_index = (np.array([a for a, _, _ in pairs]),
+                             np.array([b for _, b, _ in pairs]),
+                             np.array([pl for _, _, pl in pairs]))
+        # one tarsus per planar loop, in leg order
+        self._tarsus_ids = np.array([
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f'{side}-tarsus')
+            for side, leg in zip(SIDES, self._chain_pairs, strict=True) for _, _, pl in leg if pl])
         self._pt_body = np.array(bodies)
         self._pt_local = np.array(local)
         self._pt_offset = np.array(offset)
@@ -158,6 +166,7 @@ class CassieDynamics:
         # Spring rows: unit rows on the spring dofs (rigid springs).
         self.J_spring = np.zeros((len(self.idx.spring_dof), nv))
         self.J_spring[np.arange(len(self.idx.spring_dof)), self.idx.spring_dof] = 1.0
+        self._zero_spring = np.zeros(len(self.idx.spring_dof))
 
     # ------------------------------------------------------------------ per tick
     def update(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
@@ -333,15 +342,30 @@ class CassieDynamics:
         return np.concatenate(out)
 
     def _internal_rows(self) -> tuple[np.ndarray, np.ndarray]:
-        """Chain rows of both legs (in chain_rows order) and the spring rows, with Jdot*qdot."""
-        Js, jds = [], []
-        for side in SIDES:
-            J, jd = self.chain_rows(side)
-            Js.append(J)
-            jds.append(jd)
-        Js.append(self.J_spring)
-        jds.append(np.zeros(self.J_spring.shape[0]))
-        return np.concatenate(Js), np.concatenate(jds)
+        """Chain rows of both legs (chain_rows order, vectorised) and the spring rows."""
+        ia, ib, planar = self._chain_index
+        Jk = self.pt_J[ia] - self.pt_J[ib]  # (2 legs x 2 connects, 3, nv)
+        ak = self.pt_a[ia] - self.pt_a[ib]
+        # planar foot loops: rows along the tarsus x and y axes only
+        S = self.data.xmat[self._tarsus_ids].reshape(-1, 3, 3)[:, :, :2].transpose(0, 2, 1)
+        Jp = S @ Jk[planar]
+        ap = np.einsum('lij,lj->li', S, ak[planar])
+        nonplanar = ~planar
+        Jn, an = Jk[nonplanar], ak[nonplanar]
+        parts_J, parts_a = [], []
+        ip = iq = 0
+        for is_planar in planar:
+            if is_planar:
+                parts_J.append(Jp[ip])
+                parts_a.append(ap[ip])
+                ip += 1
+            else:
+                parts_J.append(Jn[iq])
+                parts_a.append(an[iq])
+                iq += 1
+        parts_J.append(self.J_spring)
+        parts_a.append(self._zero_spring)
+        return np.concatenate(parts_J), np.concatenate(parts_a)
 
     def holonomic(self, stance_sides: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, int]:
         """Stacked J_h, Jdot_h*qdot for the closed chains, rigid springs and the stance feet.

@@ -39,6 +39,7 @@ class CassieSim:
         self.idx = CassieIndices.from_model(self.model)
         self.hold = hold or HoldParams()
         self._foot_geoms = np.array([self.idx.foot_geom['left'], self.idx.foot_geom['right']])
+        self._foot_geom_ids = [int(g) for g in self._foot_geoms]
         self.reset()
 
     def reset(self) -> None:
@@ -58,7 +59,8 @@ class CassieSim:
         d = self.data
         if not d.ncon:
             return np.zeros(2, dtype=bool)
-        return np.isin(self._foot_geoms, d.contact.geom[: d.ncon])
+        touching = set(d.contact.geom[: d.ncon].ravel().tolist())
+        return np.array([g in touching for g in self._foot_geom_ids])
 
     def observation(self) -> Observation:
         d = self.data

@@ -29,25 +29,41 @@ import mujoco  # noqa: E402
 
 
 def stats(us: np.ndarray) -> dict:
-    return {'median_us': round(float(np.median(us)), 1),
-            'p99_us': round(float(np.percentile(us, 99)), 1),
-            'ticks_per_s': round(1e6 / float(np.mean(us)), 0)}
+    return {
+        'median_us': round(float(np.median(us)), 1),
+        'p99_us': round(float(np.percentile(us, 99)), 1),
+        'ticks_per_s': round(1e6 / float(np.mean(us)), 0),
+    }
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument('--ticks', type=int, default=10000, help='ticks per phase (default 10000)')
-    ap.add_argument('--model', default='project',
-                    help="'project', 'reference' or a path to an MJCF scene (default project)")
-    ap.add_argument('--release-at', type=float, default=-1.0,
-                    help='release the pelvis hold at this sim time [s]; < 0: stay held '
-                         '(standing, four foot contacts; the default)')
-    ap.add_argument('--no-conversion', action='store_true',
-                    help='do not time the ROS message conversion (no ROS environment needed)')
-    ap.add_argument('--publish', action='store_true',
-                    help='also publish /clock and /cassie/state every tick (and the 200 Hz '
-                         'topics) with rclpy, to no subscriber, on ROS_DOMAIN_ID (timed apart)')
+    ap.add_argument(
+        '--model',
+        default='project',
+        help="'project', 'reference' or a path to an MJCF scene (default project)",
+    )
+    ap.add_argument(
+        '--release-at',
+        type=float,
+        default=-1.0,
+        help='release the pelvis hold at this sim time [s]; < 0: stay held '
+        '(standing, four foot contacts; the default)',
+    )
+    ap.add_argument(
+        '--no-conversion',
+        action='store_true',
+        help='do not time the ROS message conversion (no ROS environment needed)',
+    )
+    ap.add_argument(
+        '--publish',
+        action='store_true',
+        help='also publish /clock and /cassie/state every tick (and the 200 Hz '
+        'topics) with rclpy, to no subscriber, on ROS_DOMAIN_ID (timed apart)',
+    )
     ap.add_argument('--json', default=None, help='also write the figures to this JSON file')
     args = ap.parse_args()
 
@@ -56,15 +72,19 @@ def main() -> int:
         try:
             from cassie_mujoco_bridge.conversions import CdrWriter, MessageFiller
         except ImportError as e:
-            print(f'bench_bridge: cannot import the ROS messages ({e}); source scripts/env.sh '
-                  'or pass --no-conversion', file=sys.stderr)
+            print(
+                f'bench_bridge: cannot import the ROS messages ({e}); source scripts/env.sh '
+                'or pass --no-conversion',
+                file=sys.stderr,
+            )
             return 2
 
     sim = CassieSim(SimParams(model_path=args.model))
     m = sim.model
     if not args.no_conversion:
-        fill = MessageFiller(sim.dt, sim.joint_names, sim.joint_qpos_adr, sim.joint_dof_adr,
-                             sim.joint_actuator)
+        fill = MessageFiller(
+            sim.dt, sim.joint_names, sim.joint_qpos_adr, sim.joint_dof_adr, sim.joint_actuator
+        )
         cdr = CdrWriter(sim.dt, m.nq, m.nv)
     pubs = None
     if args.publish:
@@ -78,11 +98,17 @@ def main() -> int:
         node = rclpy.create_node('bench_bridge')
         rel = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         rel10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        pubs = [node.create_publisher(type(msg), topic, q) for msg, topic, q in (
-            (fill.clock, '/bench/clock', rel), (fill.state, '/bench/state', rel),
-            (fill.odom, '/bench/odom', rel10), (fill.joints, '/bench/joints', rel10),
-            (fill.wrenches[0], '/bench/wrench_left', rel10),
-            (fill.wrenches[1], '/bench/wrench_right', rel10))]
+        pubs = [
+            node.create_publisher(type(msg), topic, q)
+            for msg, topic, q in (
+                (fill.clock, '/bench/clock', rel),
+                (fill.state, '/bench/state', rel),
+                (fill.odom, '/bench/odom', rel10),
+                (fill.joints, '/bench/joints', rel10),
+                (fill.wrenches[0], '/bench/wrench_left', rel10),
+                (fill.wrenches[1], '/bench/wrench_right', rel10),
+            )
+        ]
     t_pub = np.zeros(args.ticks)
     idx = sim.idx
     q_home = sim.data.qpos[idx.actuated_qpos].copy()
@@ -96,8 +122,9 @@ def main() -> int:
     for k in range(n):
         if 0.0 <= args.release_at <= sim.t_s and sim.held:
             sim.release()
-        tau = kp * (q_home - sim.data.qpos[idx.actuated_qpos]) \
-            - kd * sim.data.qvel[idx.actuated_dof]
+        tau = (
+            kp * (q_home - sim.data.qpos[idx.actuated_qpos]) - kd * sim.data.qvel[idx.actuated_dof]
+        )
         t0 = pc()
         sim.step(tau)
         t1 = pc()
@@ -141,7 +168,10 @@ def main() -> int:
     us = 1e6
     total = (t_step + t_obs + t_conv) * us
     report = {
-        'ticks': n, 'model': sim.model_path, 'held': sim.held, 'ncon_at_end': int(ncon_end),
+        'ticks': n,
+        'model': sim.model_path,
+        'held': sim.held,
+        'ncon_at_end': int(ncon_end),
         'raw_mj_step': stats(t_raw * us),
         'bridge_tick': stats(total),
         'sim_step': stats(t_step * us),
@@ -153,17 +183,20 @@ def main() -> int:
         'load_average': [round(x, 2) for x in os.getloadavg()],
     }
     w = 14
-    print(f'bench_bridge: {n} ticks, model {sim.model_path}, '
-          f'{"held" if sim.held else "released"}, load {report["load_average"]}')
+    print(
+        f'bench_bridge: {n} ticks, model {sim.model_path}, '
+        f'{"held" if sim.held else "released"}, load {report["load_average"]}'
+    )
     print(f'{"":{w}} {"median us":>10} {"p99 us":>10} {"ticks/s":>10}')
-    for key in ('raw_mj_step', 'bridge_tick', 'sim_step', 'observation', 'conversion',
-                'publish'):
+    for key in ('raw_mj_step', 'bridge_tick', 'sim_step', 'observation', 'conversion', 'publish'):
         s = report[key]
         if s is not None:
             print(f'{key:{w}} {s["median_us"]:>10} {s["p99_us"]:>10} {s["ticks_per_s"]:>10.0f}')
-    print(f'bridge overhead over bare mj_step (medians): '
-          f'{report["overhead_over_raw_median_us"]} us per tick; replay reproduced the run: '
-          f'{same}')
+    print(
+        f'bridge overhead over bare mj_step (medians): '
+        f'{report["overhead_over_raw_median_us"]} us per tick; replay reproduced the run: '
+        f'{same}'
+    )
     if pubs is not None:
         print('(publish is not part of bridge_tick: rclpy publish() to no subscriber)')
         node.destroy_node()

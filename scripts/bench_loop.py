@@ -37,14 +37,26 @@ _CALLBACK = re.compile(r'callback median (\d+) us, p99 (\d+) us')
 
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
-        prog='scripts/bench_loop.py', description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+        prog='scripts/bench_loop.py',
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument('--duration', type=float, default=3.0, help='sim seconds per run [s]')
     p.add_argument('--repeats', type=int, default=1, help='runs of every configuration')
-    p.add_argument('--configs', nargs='+', choices=sorted(CONFIGS), default=list(CONFIGS),
-                   help='configurations to run (default: all four)')
-    p.add_argument('--walk', type=float, default=None, metavar='SPEED',
-                   help='walk at SPEED m/s from t = 1.5 s instead of standing')
+    p.add_argument(
+        '--configs',
+        nargs='+',
+        choices=sorted(CONFIGS),
+        default=list(CONFIGS),
+        help='configurations to run (default: all four)',
+    )
+    p.add_argument(
+        '--walk',
+        type=float,
+        default=None,
+        metavar='SPEED',
+        help='walk at SPEED m/s from t = 1.5 s instead of standing',
+    )
     p.add_argument('--release-after', type=float, default=0.5, help='pelvis hold [s]')
     p.add_argument('--timeout', type=float, default=600.0, help='wall limit per run [s]')
     p.add_argument('--json', type=Path, default=None, help='also write the results here')
@@ -57,21 +69,35 @@ def parse_args(argv=None) -> argparse.Namespace:
 def node_params(args, stats: Path, latency: int) -> dict:
     walk = args.walk is not None
     return {
-        'bridge_node': {'mode': 'lockstep', 'command_latency_ticks': latency,
-                        'release_after_s': args.release_after,
-                        'max_sim_time_s': args.duration, 'stats_path': str(stats)},
-        'planner_node': {'use_sim_time': True, 'vx_mps': args.walk if walk else 0.0,
-                         't_walk_start_s': 1.5 if walk else 1e9},
-        'controller_node': {'use_sim_time': True, 'params_file': str(
-            share_file('downstep_controller', 'config', 'controller.yaml'))},
+        'bridge_node': {
+            'mode': 'lockstep',
+            'command_latency_ticks': latency,
+            'release_after_s': args.release_after,
+            'max_sim_time_s': args.duration,
+            'stats_path': str(stats),
+        },
+        'planner_node': {
+            'use_sim_time': True,
+            'vx_mps': args.walk if walk else 0.0,
+            't_walk_start_s': 1.5 if walk else 1e9,
+        },
+        'controller_node': {
+            'use_sim_time': True,
+            'params_file': str(share_file('downstep_controller', 'config', 'controller.yaml')),
+        },
     }
 
 
 def run_one(name: str, composed: bool, latency: int, args, work: Path, domain: int) -> dict:
     run_dir = work / f'{name}-{domain}'
     stats = run_dir / 'bridge_stats.json'
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_LOG_DIR=str(run_dir / 'ros'), PYTHONUNBUFFERED='1')
+    env = dict(
+        os.environ,
+        ROS_DOMAIN_ID=str(domain),
+        ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+        ROS_LOG_DIR=str(run_dir / 'ros'),
+        PYTHONUNBUFFERED='1',
+    )
     group = ProcessGroup(log_dir=run_dir, env=env)
     params = node_params(args, stats, latency)
     try:
@@ -85,17 +111,33 @@ def run_one(name: str, composed: bool, latency: int, args, work: Path, domain: i
             main = group.start('composed', cmd)
             logs = {'controller': main}
         else:
-            group.start('planner', [
-                node_executable('downstep_planner', 'planner_node'),
-                *ros_args(share_file('downstep_planner', 'config', 'planner.yaml'),
-                          params['planner_node'])])
-            controller = group.start('controller', [
-                node_executable('downstep_controller', 'controller_node'),
-                *ros_args(None, params['controller_node'])])
-            main = group.start('bridge', [
-                node_executable('cassie_mujoco_bridge', 'bridge_node'),
-                *ros_args(share_file('cassie_mujoco_bridge', 'config', 'bridge.yaml'),
-                          params['bridge_node'])])
+            group.start(
+                'planner',
+                [
+                    node_executable('downstep_planner', 'planner_node'),
+                    *ros_args(
+                        share_file('downstep_planner', 'config', 'planner.yaml'),
+                        params['planner_node'],
+                    ),
+                ],
+            )
+            controller = group.start(
+                'controller',
+                [
+                    node_executable('downstep_controller', 'controller_node'),
+                    *ros_args(None, params['controller_node']),
+                ],
+            )
+            main = group.start(
+                'bridge',
+                [
+                    node_executable('cassie_mujoco_bridge', 'bridge_node'),
+                    *ros_args(
+                        share_file('cassie_mujoco_bridge', 'config', 'bridge.yaml'),
+                        params['bridge_node'],
+                    ),
+                ],
+            )
             logs = {'controller': controller}
         deadline = time.monotonic() + args.timeout
         while main.alive() and time.monotonic() < deadline:
@@ -104,8 +146,12 @@ def run_one(name: str, composed: bool, latency: int, args, work: Path, domain: i
             time.sleep(0.1)
     finally:
         codes = group.stop()
-    result = {'config': name, 'composed': composed, 'command_latency_ticks': latency,
-              'exit_codes': codes}
+    result = {
+        'config': name,
+        'composed': composed,
+        'command_latency_ticks': latency,
+        'exit_codes': codes,
+    }
     if stats.is_file():
         result.update(json.loads(stats.read_text()))
     else:
@@ -118,8 +164,10 @@ def run_one(name: str, composed: bool, latency: int, args, work: Path, domain: i
 
 
 def table(results: list[dict]) -> str:
-    head = (f'{"configuration":<20} {"RTF":>6} {"tick median":>12} {"tick p99":>10} '
-            f'{"ctl median":>11} {"ctl p99":>9}  (wall per tick and controller callback, us)')
+    head = (
+        f'{"configuration":<20} {"RTF":>6} {"tick median":>12} {"tick p99":>10} '
+        f'{"ctl median":>11} {"ctl p99":>9}  (wall per tick and controller callback, us)'
+    )
     rows = [head, '-' * len(head)]
     for r in results:
         if 'error' in r:
@@ -130,7 +178,8 @@ def table(results: list[dict]) -> str:
             f'{r.get("tick_wall_median_us", float("nan")):>12.0f} '
             f'{r.get("tick_wall_p99_us", float("nan")):>10.0f} '
             f'{r.get("controller_callback_median_us", float("nan")):>11.0f} '
-            f'{r.get("controller_callback_p99_us", float("nan")):>9.0f}')
+            f'{r.get("controller_callback_p99_us", float("nan")):>9.0f}'
+        )
     return '\n'.join(rows)
 
 
@@ -153,17 +202,23 @@ def main(argv=None) -> int:
                 r = run_one(name, composed, latency, args, work, domain)
                 r['repeat'] = rep
                 results.append(r)
-                print(f'[bench_loop] {name} (repeat {rep}): RTF '
-                      f'{r.get("stepping_rtf", float("nan")):.3f}', flush=True)
+                print(
+                    f'[bench_loop] {name} (repeat {rep}): RTF '
+                    f'{r.get("stepping_rtf", float("nan")):.3f}',
+                    flush=True,
+                )
     load1 = os.getloadavg()
     what = f'walking at {args.walk} m/s' if args.walk is not None else 'standing'
-    print(f'\nLockstep graph, real TaskSpaceController {what}, {args.duration} s of sim time per '
-          f'run, {args.repeats} repeat(s); load average {load0[0]:.2f} -> {load1[0]:.2f} on '
-          f'{os.cpu_count()} cores')
+    print(
+        f'\nLockstep graph, real TaskSpaceController {what}, {args.duration} s of sim time per '
+        f'run, {args.repeats} repeat(s); load average {load0[0]:.2f} -> {load1[0]:.2f} on '
+        f'{os.cpu_count()} cores'
+    )
     print(table(results))
     if args.json:
-        args.json.write_text(json.dumps(dict(load_before=load0, load_after=load1,
-                                             results=results), indent=2))
+        args.json.write_text(
+            json.dumps(dict(load_before=load0, load_after=load1, results=results), indent=2)
+        )
     return 0 if all('error' not in r for r in results) else 1
 
 

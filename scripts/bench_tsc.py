@@ -30,8 +30,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument('--model', default=DEFAULT_MODEL, help='MJCF scene (default: %(default)s)')
     ap.add_argument('--params', default=None, help='controller YAML (default: built-in values)')
-    ap.add_argument('--scenario', choices=('stand', 'walk'), default='stand',
-                    help='standing reference or the planner (walks from t = 2 s)')
+    ap.add_argument(
+        '--scenario',
+        choices=('stand', 'walk'),
+        default='stand',
+        help='standing reference or the planner (walks from t = 2 s)',
+    )
     ap.add_argument('--speed', type=float, default=0.4, help='walking speed [m/s] (walk only)')
     ap.add_argument('--duration', type=float, default=3.0, help='sim time [s]')
     ap.add_argument('--json', default=None, help='also write the figures to this JSON file')
@@ -42,6 +46,7 @@ def main(argv=None) -> int:
     ctl = TaskSpaceController(params, args.model)
     if args.scenario == 'walk':
         from downstep_planner.params import PlannerParams
+
         src = PlannerReference(PlannerParams(vx_mps=args.speed))
     else:
         src = StandingReference()
@@ -76,25 +81,43 @@ def main(argv=None) -> int:
         return {'median_us': float(np.median(x)), 'p99_us': float(np.percentile(x, 99))}
 
     out = {
-        'scenario': args.scenario, 'sim_time_s': sim_time, 'wall_time_s': wall,
-        'real_time_factor': sim_time / wall, 'fell_at_s': fell_at, 'ticks': n,
-        'dynamics': stats(rec['t_dynamics_s']), 'assembly': stats(rec['t_assembly_s']),
+        'scenario': args.scenario,
+        'sim_time_s': sim_time,
+        'wall_time_s': wall,
+        'real_time_factor': sim_time / wall,
+        'fell_at_s': fell_at,
+        'ticks': n,
+        'dynamics': stats(rec['t_dynamics_s']),
+        'assembly': stats(rec['t_assembly_s']),
         'osqp_update_solve': stats(rec['qp_solve_time_s']),
-        'controller_tick': stats(rec['tick_time_s']), 'reference': stats(t_ref),
+        'controller_tick': stats(rec['tick_time_s']),
+        'reference': stats(t_ref),
         'mj_step': stats(t_sim),
-        'osqp_iterations': {'median': float(np.median(iters[:n])),
-                            'p99': float(np.percentile(iters[:n], 99))},
+        'osqp_iterations': {
+            'median': float(np.median(iters[:n])),
+            'p99': float(np.percentile(iters[:n], 99)),
+        },
         'qp_solved_fraction': float(np.mean(status[:n] == 1)),
     }
-    print(f"TSC time split over {n} ticks ({args.scenario}, {sim_time:.2f} s sim):")
-    for k in ('dynamics', 'assembly', 'osqp_update_solve', 'controller_tick', 'reference',
-              'mj_step'):
-        print(f"  {k:18s} median {out[k]['median_us']:8.1f} us   p99 {out[k]['p99_us']:8.1f} us")
-    print(f"  OSQP iterations median {out['osqp_iterations']['median']:.0f} "
-          f"p99 {out['osqp_iterations']['p99']:.0f}; solved {out['qp_solved_fraction']:.4f}")
-    print(f"closed loop (MuJoCo + controller + reference, one process, no middleware): "
-          f"real-time factor {out['real_time_factor']:.3f}"
-          + (f"; FELL at {fell_at:.2f} s" if fell_at is not None else ''))
+    print(f'TSC time split over {n} ticks ({args.scenario}, {sim_time:.2f} s sim):')
+    for k in (
+        'dynamics',
+        'assembly',
+        'osqp_update_solve',
+        'controller_tick',
+        'reference',
+        'mj_step',
+    ):
+        print(f'  {k:18s} median {out[k]["median_us"]:8.1f} us   p99 {out[k]["p99_us"]:8.1f} us')
+    print(
+        f'  OSQP iterations median {out["osqp_iterations"]["median"]:.0f} '
+        f'p99 {out["osqp_iterations"]["p99"]:.0f}; solved {out["qp_solved_fraction"]:.4f}'
+    )
+    print(
+        f'closed loop (MuJoCo + controller + reference, one process, no middleware): '
+        f'real-time factor {out["real_time_factor"]:.3f}'
+        + (f'; FELL at {fell_at:.2f} s' if fell_at is not None else '')
+    )
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=2))
     return 0

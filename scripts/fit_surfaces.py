@@ -24,22 +24,46 @@ PKG = ROOT / 'ros2_ws' / 'src' / 'downstep_planner'
 
 def parse_args(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--data', type=Path, default=None,
-                    help='human data folder with the .mat files (default: $DOWNSTEP_SHARED/'
-                         'data/human-downstep or <repo>/../shared/data/human-downstep)')
-    ap.add_argument('--csv-dir', type=Path, default=None,
-                    help='read {planned,unplanned}_{00,25,50,75,100}.csv from here instead')
-    ap.add_argument('--out', type=Path, default=PKG / 'data' / 'surfaces.npz',
-                    help='output npz (default: the package data/surfaces.npz)')
-    ap.add_argument('--png', type=Path, default=PKG / 'doc' / 'surfaces.png',
-                    help='plot like the paper\'s Fig. 3 (default: package doc/surfaces.png)')
+    ap.add_argument(
+        '--data',
+        type=Path,
+        default=None,
+        help='human data folder with the .mat files (default: $DOWNSTEP_SHARED/'
+        'data/human-downstep or <repo>/../shared/data/human-downstep)',
+    )
+    ap.add_argument(
+        '--csv-dir',
+        type=Path,
+        default=None,
+        help='read {planned,unplanned}_{00,25,50,75,100}.csv from here instead',
+    )
+    ap.add_argument(
+        '--out',
+        type=Path,
+        default=PKG / 'data' / 'surfaces.npz',
+        help='output npz (default: the package data/surfaces.npz)',
+    )
+    ap.add_argument(
+        '--png',
+        type=Path,
+        default=PKG / 'doc' / 'surfaces.png',
+        help="plot like the paper's Fig. 3 (default: package doc/surfaces.png)",
+    )
     ap.add_argument('--n-phi', type=int, default=21, help='knots per phase (default 21)')
-    ap.add_argument('--lam', type=float, default=1e-6,
-                    help='smoothing-spline penalty (default 1e-6; <= 0: GCV)')
+    ap.add_argument(
+        '--lam',
+        type=float,
+        default=1e-6,
+        help='smoothing-spline penalty (default 1e-6; <= 0: GCV)',
+    )
     ap.add_argument('--human-mass', type=float, default=HUMAN_MASS_KG, help='[kg]')
     ap.add_argument('--cassie-mass', type=float, default=CASSIE_MASS_KG, help='[kg]')
-    ap.add_argument('--cassie-vlo-height', type=float, default=0.85,
-                    help='Cassie CoM height at VLO, sets Lbar_C [m] (default 0.85)')
+    ap.add_argument(
+        '--cassie-vlo-height',
+        type=float,
+        default=0.85,
+        help='Cassie CoM height at VLO, sets Lbar_C [m] (default 0.85)',
+    )
     ap.add_argument('--x-roll', type=float, default=0.15, help='foot-roll share (default 0.15)')
     return ap.parse_args(argv)
 
@@ -82,8 +106,7 @@ def plot(hs: surfaces.HumanSurfaces, path: Path) -> None:
             ax.set_xlabel('t since VLO [s]')
             ax.set_ylabel('h [cm]')
             ax.set_zlabel(lab)
-            ax.set_title(f'{kind}: {"z_CoM^d" if row == 0 else "F^d, downstep leg"}',
-                         fontsize=9)
+            ax.set_title(f'{kind}: {"z_CoM^d" if row == 0 else "F^d, downstep leg"}', fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
@@ -100,21 +123,28 @@ def main(argv=None) -> int:
     plot(hs, args.png)
     print(f'wrote {args.png} ({args.png.stat().st_size / 1024:.1f} kB)')
     hg = scaling.human_gait(trials[('planned', 0.0)])
-    sc = scaling.CassieScaling.from_vlo_height(hg, args.cassie_vlo_height, args.cassie_mass,
-                                               args.human_mass, args.x_roll)
-    print(f'human: Lbar {hg.leg_mean_m:.3f} m, L_s {hg.leg_vlo_m:.3f} m, step {hg.t_step_s:.3f}'
-          f' s (SSP {hg.t_ssp_s:.3f}, DSP {hg.t_dsp_s:.3f}), step length '
-          f'{hg.step_length_m:.3f} m, speed {hg.speed_mps:.2f} m/s')
-    print(f'cassie: Lbar {sc.leg_mean_m:.3f} m, kappa {sc.kappa:.3f}, sigma {sc.sigma:.3f}, '
-          f'mu {sc.mu:.4f}; step {sc.t_step_s:.3f} s (SSP {sc.t_ssp_s:.3f}, DSP '
-          f'{sc.t_dsp_s:.3f}), step length {sc.step_length_m:.3f} m, speed '
-          f'{sc.speed_mps:.2f} m/s')
+    sc = scaling.CassieScaling.from_vlo_height(
+        hg, args.cassie_vlo_height, args.cassie_mass, args.human_mass, args.x_roll
+    )
+    print(
+        f'human: Lbar {hg.leg_mean_m:.3f} m, L_s {hg.leg_vlo_m:.3f} m, step {hg.t_step_s:.3f}'
+        f' s (SSP {hg.t_ssp_s:.3f}, DSP {hg.t_dsp_s:.3f}), step length '
+        f'{hg.step_length_m:.3f} m, speed {hg.speed_mps:.2f} m/s'
+    )
+    print(
+        f'cassie: Lbar {sc.leg_mean_m:.3f} m, kappa {sc.kappa:.3f}, sigma {sc.sigma:.3f}, '
+        f'mu {sc.mu:.4f}; step {sc.t_step_s:.3f} s (SSP {sc.t_ssp_s:.3f}, DSP '
+        f'{sc.t_dsp_s:.3f}), step length {sc.step_length_m:.3f} m, speed '
+        f'{sc.speed_mps:.2f} m/s'
+    )
     for (kind, h), tr in sorted(trials.items()):
         r = scaling.cassie_trial_report(tr, sc, args.human_mass)
-        print(f'  {kind:9s} {h * 100:5.1f} cm: z_VLO {r["z_vlo_m"]:.3f} m, z_min '
-              f'{r["z_min_m"]:.3f} m, peak GRF {r["peak_grf_n"]:.0f} N '
-              f'({r["peak_grf_n"] / (args.cassie_mass * 9.81):.2f} BW), window '
-              f'{r["duration_s"]:.3f} s')
+        print(
+            f'  {kind:9s} {h * 100:5.1f} cm: z_VLO {r["z_vlo_m"]:.3f} m, z_min '
+            f'{r["z_min_m"]:.3f} m, peak GRF {r["peak_grf_n"]:.0f} N '
+            f'({r["peak_grf_n"] / (args.cassie_mass * 9.81):.2f} BW), window '
+            f'{r["duration_s"]:.3f} s'
+        )
     return 0
 
 

@@ -47,7 +47,8 @@ def parse_override(text: str) -> tuple[str, str, object]:
     node, sep2, name = head.partition(':')
     if not sep or not sep2 or node not in NODES or not name:
         raise argparse.ArgumentTypeError(
-            f'-p wants NODE:NAME:=VALUE with NODE one of {NODES}, got {text!r}')
+            f'-p wants NODE:NAME:=VALUE with NODE one of {NODES}, got {text!r}'
+        )
     return node, name, parse_value(value)
 
 
@@ -67,20 +68,31 @@ def _set_dotted(params: dict, name: str, value) -> None:
     d[leaf] = value
 
 
-def composed_params(overrides: list[tuple[str, str, object]],
-                    bridge_yaml: Path | None = None, planner_yaml: Path | None = None,
-                    controller_yaml: Path | None = None) -> dict:
+def composed_params(
+    overrides: list[tuple[str, str, object]],
+    bridge_yaml: Path | None = None,
+    planner_yaml: Path | None = None,
+    controller_yaml: Path | None = None,
+) -> dict:
     """One params document with a section per node: the packages' files, then overrides."""
     bridge_yaml = bridge_yaml or share_file('cassie_mujoco_bridge', 'config', 'bridge.yaml')
     planner_yaml = planner_yaml or share_file('downstep_planner', 'config', 'planner.yaml')
-    controller_yaml = controller_yaml or share_file('downstep_controller', 'config',
-                                                    'controller.yaml')
-    bridge = _section(yaml.safe_load(bridge_yaml.read_text()) or {},
-                      ('/**', 'bridge_node', '/bridge_node'), bridge_yaml)
-    planner = _section(yaml.safe_load(planner_yaml.read_text()) or {},
-                       ('planner_node', '/planner_node', '/**'), planner_yaml)
+    controller_yaml = controller_yaml or share_file(
+        'downstep_controller', 'config', 'controller.yaml'
+    )
+    bridge = _section(
+        yaml.safe_load(bridge_yaml.read_text()) or {},
+        ('/**', 'bridge_node', '/bridge_node'),
+        bridge_yaml,
+    )
+    planner = _section(
+        yaml.safe_load(planner_yaml.read_text()) or {},
+        ('planner_node', '/planner_node', '/**'),
+        planner_yaml,
+    )
     planner.setdefault('use_sim_time', True)
-    controller = {'use_sim_time': True, 'params_file': str(controller_yaml)}
+    # The controller takes its time from the state stamps: no /clock subscription (see README).
+    controller = {'use_sim_time': False, 'params_file': str(controller_yaml)}
     doc = {'bridge_node': bridge, 'planner_node': planner, 'controller_node': controller}
     for node, name, value in overrides:
         _set_dotted(doc[node], name, value)
@@ -91,26 +103,46 @@ def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         prog='scripts/run_composed.py',
         description='Run bridge_node, planner_node and controller_node in one process with one '
-        'EventsExecutor (composed mode). Exit 0 on SIGINT/SIGTERM or at the bridge\'s '
+        "EventsExecutor (composed mode). Exit 0 on SIGINT/SIGTERM or at the bridge's "
         'max_sim_time_s, 2 on bad parameters.',
     )
-    p.add_argument('-p', '--param', dest='params', action='append', default=[],
-                   type=parse_override, metavar='NODE:NAME:=VALUE',
-                   help=f'override a parameter of one node ({", ".join(NODES)}); repeatable')
-    p.add_argument('--bridge-params', type=Path, default=None,
-                   help='bridge params file (default: the installed config/bridge.yaml)')
-    p.add_argument('--planner-params', type=Path, default=None,
-                   help='planner params file (default: the installed config/planner.yaml)')
-    p.add_argument('--controller-params', type=Path, default=None,
-                   help='ControllerParams YAML (default: the installed config/controller.yaml)')
+    p.add_argument(
+        '-p',
+        '--param',
+        dest='params',
+        action='append',
+        default=[],
+        type=parse_override,
+        metavar='NODE:NAME:=VALUE',
+        help=f'override a parameter of one node ({", ".join(NODES)}); repeatable',
+    )
+    p.add_argument(
+        '--bridge-params',
+        type=Path,
+        default=None,
+        help='bridge params file (default: the installed config/bridge.yaml)',
+    )
+    p.add_argument(
+        '--planner-params',
+        type=Path,
+        default=None,
+        help='planner params file (default: the installed config/planner.yaml)',
+    )
+    p.add_argument(
+        '--controller-params',
+        type=Path,
+        default=None,
+        help='ControllerParams YAML (default: the installed config/controller.yaml)',
+    )
     return p.parse_args(argv)
 
 
 def main(argv=None) -> int:
     args = parse_args(argv)
     try:
-        doc = composed_params(args.params, args.bridge_params, args.planner_params,
-                              args.controller_params)
+        doc = composed_params(
+            args.params, args.bridge_params, args.planner_params, args.controller_params
+        )
     except (OSError, ValueError) as e:
         print(f'run_composed: {e}', file=sys.stderr, flush=True)
         return 2
@@ -128,12 +160,15 @@ def main(argv=None) -> int:
     def on_signal(signum, _frame):
         stop['signal'] = signum
 
-    with tempfile.NamedTemporaryFile('w', suffix='.yaml', prefix='composed-params-',
-                                     delete=False) as f:
+    with tempfile.NamedTemporaryFile(
+        'w', suffix='.yaml', prefix='composed-params-', delete=False
+    ) as f:
         yaml.safe_dump(doc, f)
         params_file = f.name
-    rclpy.init(args=['run_composed', '--ros-args', '--params-file', params_file],
-               signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(
+        args=['run_composed', '--ros-args', '--params-file', params_file],
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     nodes = []
@@ -149,8 +184,10 @@ def main(argv=None) -> int:
         for n in nodes:
             executor.add_node(n)
         log = bridge.get_logger()
-        log.info(f'composed: {", ".join(n.get_name() for n in nodes)} in one process '
-                 f'(params {params_file})')
+        log.info(
+            f'composed: {", ".join(n.get_name() for n in nodes)} in one process '
+            f'(params {params_file})'
+        )
         max_t = bridge.p.max_sim_time_s
         t_report = time.monotonic() + 10.0
         while stop['signal'] is None:

@@ -86,6 +86,31 @@ def parse_args(argv=None) -> argparse.Namespace:
         help='lockstep with command_latency_ticks 1: tick k is stepped with the command of '
         'state k-1, so simulator and controller compute in parallel (deterministic)',
     )
+    p.add_argument(
+        '--expected-step-length',
+        type=float,
+        default=None,
+        help='the step length the bridge assumes when it places the section automatically '
+        '(terrain.expected_step_length_m) [m] (default: (t_ssp + t_dsp) x |speed| = 0.45 s x '
+        '|speed|, within [0.2, 0.45] m)',
+    )
+    p.add_argument(
+        '--record-exclude',
+        default=None,
+        metavar='REGEX',
+        help='topics the recorder leaves out (record_bag.py --exclude), e.g. the 2 kHz ones for '
+        'a small bag: "^/(clock|cassie/state|cassie/torque_command|cassie/joint_states)$" '
+        '(the summary and scripts/plot_bag.py need only /cassie/state/low_rate, /cassie/odom, '
+        'the foot wrenches, /controller/status, /planner/reference and /downstep/*)',
+    )
+    p.add_argument(
+        '--planner-param',
+        action='append',
+        default=[],
+        metavar='NAME=VALUE',
+        help='override one planner_node parameter (planner.yaml), e.g. descent_speed_mps=1.2; '
+        'repeatable',
+    )
     p.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID (default: from pid)')
     p.add_argument(
         '--stall-timeout',
@@ -101,10 +126,24 @@ def parse_args(argv=None) -> argparse.Namespace:
         errors.append(f'--speed must be in [-1.5, 1.5] m/s, got {args.speed}')
     if not (args.duration > 0):
         errors.append(f'--duration must be > 0 s, got {args.duration}')
+    if args.expected_step_length is not None and not (0.1 <= args.expected_step_length <= 1.0):
+        errors.append(
+            f'--expected-step-length must be in [0.1, 1.0] m, got {args.expected_step_length}'
+        )
     if not (math.isnan(args.length) or args.length > 0):
         errors.append(f'--length must be > 0 m or inf, got {args.length}')
     if args.scenario == 'flat' and args.at is not None:
         errors.append('--at has no meaning with --scenario flat')
+    args.planner_overrides = {}
+    for item in args.planner_param:
+        name, sep, value = item.partition('=')
+        if not sep or not name:
+            errors.append(f'--planner-param needs NAME=VALUE, got {item!r}')
+            continue
+        try:
+            args.planner_overrides[name] = float(value)
+        except ValueError:
+            args.planner_overrides[name] = value
     if errors:
         p.error('; '.join(errors))
     if args.stand:
@@ -112,6 +151,15 @@ def parse_args(argv=None) -> argparse.Namespace:
     if args.at is None:
         args.at = (args.release_after if args.stand else args.walk_start) + 3.0
     return args
+
+
+STEP_PERIOD_S = 0.45  # planner.yaml t_ssp_s + t_dsp_s [s]
+
+
+def expected_step_length(speed_mps: float) -> float:
+    """Foothold to next foothold along x at this speed, for the bridge's automatic placement,
+    within [0.2, 0.45] m (the foot is 0.2 m long) [m]."""
+    return float(min(0.45, max(0.2, abs(speed_mps) * STEP_PERIOD_S)))
 
 
 def default_bag(scenario: str) -> Path:
@@ -161,31 +209,52 @@ def main(argv=None) -> int:
     try:
         group.start(
             'recorder',
-            [sys.executable, REPO_ROOT / 'scripts' / 'record_bag.py', '--all', '--output', bag],
+            [
+                sys.executable,
+                REPO_ROOT / 'scripts' / 'record_bag.py',
+                '--all',
+                '--output',
+                bag,
+                *(['--exclude', args.record_exclude] if args.record_exclude else []),
+            ],
         )
         time.sleep(1.0)  # the recorder discovers topics as they appear
         bridge_params = {
             'mode': 'realtime' if args.realtime else 'lockstep',
             'release_after_s': args.release_after,
             'command_latency_ticks': 1 if args.pipelined else 0,
+            # automatic placement centres the section on the next foothold: tell the bridge
+            # the gait's step length (planner.yaml: one step = (t_ssp + t_dsp) x speed); with
+            # the bridge's default 0.3 m the 0.6 m/s gait (steps 0.23-0.27 m) landed its foot
+            # on the near edge of an unplanned section (heel on the level ground)
+            'terrain.expected_step_length_m': (
+                expected_step_length(args.speed)
+                if args.expected_step_length is None
+                else args.expected_step_length
+            ),
         }
         planner_params = {
             'use_sim_time': True,
             'vx_mps': args.speed,
             't_walk_start_s': (1e9 if math.isinf(args.walk_start) else args.walk_start),
+            **args.planner_overrides,
         }
         # controller.yaml is the ControllerParams file (not a ROS params file): the node reads
         # it itself through its `params_file` parameter.
+        # The controller's time is the stamp of each state (sim time); it never reads the ROS
+        # clock, so it does not subscribe to /clock (2 kHz: ~130 us per tick saved, measured).
         controller_params = {
-            'use_sim_time': True,
+            'use_sim_time': False,
             'params_file': share_file('downstep_controller', 'config', 'controller.yaml'),
             'force_embedding': not args.no_force_embedding,
         }
         if args.composed:
             overrides = []
-            for node, params in (('bridge_node', bridge_params),
-                                 ('planner_node', planner_params),
-                                 ('controller_node', controller_params)):
+            for node, params in (
+                ('bridge_node', bridge_params),
+                ('planner_node', planner_params),
+                ('controller_node', controller_params),
+            ):
                 for key, value in params.items():
                     if isinstance(value, bool):
                         value = 'true' if value else 'false'
@@ -199,16 +268,18 @@ def main(argv=None) -> int:
                 'bridge',
                 [
                     node_executable('cassie_mujoco_bridge', 'bridge_node'),
-                    *ros_args(share_file('cassie_mujoco_bridge', 'config', 'bridge.yaml'),
-                              bridge_params),
+                    *ros_args(
+                        share_file('cassie_mujoco_bridge', 'config', 'bridge.yaml'), bridge_params
+                    ),
                 ],
             )
             group.start(
                 'planner',
                 [
                     node_executable('downstep_planner', 'planner_node'),
-                    *ros_args(share_file('downstep_planner', 'config', 'planner.yaml'),
-                              planner_params),
+                    *ros_args(
+                        share_file('downstep_planner', 'config', 'planner.yaml'), planner_params
+                    ),
                 ],
             )
             group.start(

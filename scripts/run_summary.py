@@ -1,4 +1,4 @@
-"""Summary of a run from its MCAP bag alone: fall, distance, speed, touchdowns, TSC timing.
+"""Summary of a run from its MCAP bag alone: fall, distance, speed, touchdowns, TSC, downstep.
 
 Reads only standard readers' output (mcap + mcap_ros2 decoding with the schemas in the bag), so
 it judges the run from the recorded ground truth, never from the controller's own belief.
@@ -7,9 +7,11 @@ it judges the run from the recorded ground truth, never from the controller's ow
 from __future__ import annotations
 
 from collections import defaultdict
+import json
 import math
 from pathlib import Path
 
+import bag_series
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
@@ -122,7 +124,28 @@ def summarise(
             fallback_ticks=int(sum(1 for _, m in status if m.fallback_in_use)),
             status_messages=len(status),
         )
+    if scenario != 'flat':
+        try:
+            series = bag_series.load(bag)
+            facts = bag_series.downstep_facts(series, speed)
+        except Exception as exc:  # a summary must still be written
+            facts = {'present': False, 'error': f'{type(exc).__name__}: {exc}'}
+        summary['downstep'] = facts
+    summary.update(recorder_counts(bag))
     return summary
+
+
+def recorder_counts(bag: Path) -> dict:
+    """The recorder's per-topic counts and sequence gaps from <bag>.counts.json (if written)."""
+    path = Path(str(bag) + '.counts.json')
+    if not path.exists():
+        return {'recorder_counts': None}
+    c = json.loads(path.read_text())
+    return {
+        'recorder_counts': c.get('counts'),
+        'recorder_total': c.get('total'),
+        'recorder_sequence_gaps': c.get('sequence_gaps'),
+    }
 
 
 def one_line(s: dict) -> str:
@@ -134,5 +157,28 @@ def one_line(s: dict) -> str:
         f' m/s (cmd {s.get("speed_command_mps", 0):.2f}), touchdowns {s.get("touchdowns", 0)}, '
         f'TSC solve median/p99 {s.get("tsc_solve_time_median_us", math.nan):.0f}/'
         f'{s.get("tsc_solve_time_p99_us", math.nan):.0f} us, QP failures '
-        f'{s.get("qp_failures", "n/a")}'
+        f'{s.get("qp_failures", "n/a")}' + _downstep_line(s.get('downstep'))
     )
+
+
+def _downstep_line(d: dict | None) -> str:
+    if not d or not d.get('present'):
+        return ''
+    out = f'; downstep {d["kind"]} {100 * d["depth_m"]:.1f} cm'
+    met = d.get('met')
+    if not met:
+        return out + ' NOT MET'
+    out += f' met at x {met["x_m"]:.2f} m t {met["t_s"]:.2f} s'
+    if 'pelvis_drop_m' in d:
+        out += f', pelvis down {100 * d["pelvis_drop_m"]:.1f} cm'
+    det = d.get('detection')
+    if det:
+        out += (
+            f', detected {1000 * det["dt_before_touchdown_s"]:.0f} ms before touchdown at '
+            f'{100 * det["foot_below_expected_m"]:.1f} cm below expected'
+        )
+    pk = d.get('grf_impact_peak')
+    if pk:
+        out += f', impact GRF {pk["fz_n"]:.0f} N'
+    out += f', {d.get("distance_past_section_m", math.nan):.2f} m past it'
+    return out

@@ -5,21 +5,24 @@ set -uo pipefail
 
 usage() {
   cat <<'USAGE'
-Usage: scripts/test.sh [--no-lint] [PYTEST_ARGS...]
+Usage: scripts/test.sh [--no-lint] [--long] [PYTEST_ARGS...]
 
-Runs `ruff check` over the repository, then pytest over ros2_ws/src/*/test and tests/.
-Extra arguments go to pytest (e.g. -k hlip, -x, -m "not ros").
+Runs `ruff check` and `ruff format --check`, then pytest over
+ros2_ws/src/*/test and tests/. Tests marked `long` (the 60 s walking runs, minutes each) run
+only with --long. Extra arguments go to pytest (e.g. -k hlip, -x, -m "not ros").
 Needs a set-up tree (scripts/setup.sh). Integration tests start nodes, each test on its own
 ROS_DOMAIN_ID, and stop every process they start.
 USAGE
 }
 
 LINT=1
+LONG=0
 ARGS=()
 for arg in "$@"; do
   case "$arg" in
     -h|--help) usage; exit 0 ;;
     --no-lint) LINT=0 ;;
+    --long) LONG=1 ;;
     *) ARGS+=("$arg") ;;
   esac
 done
@@ -35,9 +38,13 @@ status=0
 if [ "$LINT" = 1 ]; then
   echo "[test] ruff check"
   ruff check . || status=1
+  echo "[test] ruff format --check"
+  ruff format --check . || status=1
 fi
 echo "[test] pytest"
-python -m pytest "${ARGS[@]}"
+MARK=()
+[ "$LONG" = 0 ] && MARK=(-m "not long")
+python -m pytest "${MARK[@]}" "${ARGS[@]}"
 rc=$?
 if [ $rc -eq 5 ]; then
   echo "[test] pytest collected no tests: that is a failure" >&2

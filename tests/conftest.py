@@ -37,15 +37,21 @@ def pytest_runtest_makereport(item, call):
 
 
 def _test_failed(request) -> bool:
-    return any(getattr(request.node, f'rep_{when}', None) is not None
-               and getattr(request.node, f'rep_{when}').failed for when in ('setup', 'call'))
+    return any(
+        getattr(request.node, f'rep_{when}', None) is not None
+        and getattr(request.node, f'rep_{when}').failed
+        for when in ('setup', 'call')
+    )
 
 
 def _require_ros_environment() -> None:
     if 'DOWNSTEP_ROOT' not in os.environ:
-        pytest.fail('ROS integration test without the project environment: run '
-                    'scripts/test.sh, or `source scripts/env.sh` first (or deselect with '
-                    "-m 'not ros')", pytrace=False)
+        pytest.fail(
+            'ROS integration test without the project environment: run '
+            'scripts/test.sh, or `source scripts/env.sh` first (or deselect with '
+            "-m 'not ros')",
+            pytrace=False,
+        )
     try:
         import rclpy  # noqa: F401
     except ImportError as exc:
@@ -116,4 +122,5 @@ def pytest_configure(config):
     # rosidl's parser imports lark, which imports deprecated stdlib modules: not our concern.
     for module in ('sre_parse', 'sre_constants'):
         config.addinivalue_line(
-            'filterwarnings', f"ignore:module '{module}' is deprecated:DeprecationWarning")
+            'filterwarnings', f"ignore:module '{module}' is deprecated:DeprecationWarning"
+        )

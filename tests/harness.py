@@ -97,14 +97,16 @@ def lease_domain_id(candidates: Sequence[int] = SAFE_DOMAIN_IDS) -> DomainLease:
 def ros_environment(domain_id: int, log_dir: Path, base: dict | None = None) -> dict:
     """Environment for processes of one test: its domain, localhost discovery, its log dir."""
     env = dict(os.environ if base is None else base)
-    env.update({
-        'ROS_DOMAIN_ID': str(domain_id),
-        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-        'ROS_LOG_DIR': str(log_dir),
-        'ROS_HOME': str(log_dir.parent),
-        'PYTHONUNBUFFERED': '1',
-        'RCUTILS_COLORIZED_OUTPUT': '0',
-    })
+    env.update(
+        {
+            'ROS_DOMAIN_ID': str(domain_id),
+            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+            'ROS_LOG_DIR': str(log_dir),
+            'ROS_HOME': str(log_dir.parent),
+            'PYTHONUNBUFFERED': '1',
+            'RCUTILS_COLORIZED_OUTPUT': '0',
+        }
+    )
     env.pop('ROS_STATIC_PEERS', None)
     return env
 
@@ -226,23 +228,44 @@ class ProcessGroup:
         self.processes: list[ManagedProcess] = []
         _live_groups.add(self)
 
-    def start(self, cmd: Sequence[str], name: str, env: dict | None = None,
-              cwd: Path = REPO_ROOT, through_env_sh: bool = True) -> ManagedProcess:
+    def start(
+        self,
+        cmd: Sequence[str],
+        name: str,
+        env: dict | None = None,
+        cwd: Path = REPO_ROOT,
+        through_env_sh: bool = True,
+    ) -> ManagedProcess:
         """Start `cmd` (through `source scripts/env.sh` unless told not to) in its own
         process group; its stdout and stderr go to `<log_dir>/<name>.log`."""
         if any(p.name == name for p in self.processes):
             raise ValueError(f'a process named {name!r} was already started')
         cmd = [str(c) for c in cmd]
-        full = (['bash', '-c', 'source "$1" >/dev/null || exit 97; shift; exec "$@"',
-                 'harness', str(ENV_SH), *cmd] if through_env_sh else cmd)
+        full = (
+            [
+                'bash',
+                '-c',
+                'source "$1" >/dev/null || exit 97; shift; exec "$@"',
+                'harness',
+                str(ENV_SH),
+                *cmd,
+            ]
+            if through_env_sh
+            else cmd
+        )
         if _SETPRIV is not None:  # SIGTERM to the node if pytest dies without its teardown
             full = [_SETPRIV, '--pdeathsig', 'TERM', *full]
         log_path = self.log_dir / f'{name}.log'
         with open(log_path, 'wb') as log:
-            popen = subprocess.Popen(full, stdout=log, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, cwd=cwd,
-                                     env=self.env if env is None else env,
-                                     start_new_session=True)
+            popen = subprocess.Popen(
+                full,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                cwd=cwd,
+                env=self.env if env is None else env,
+                start_new_session=True,
+            )
         proc = ManagedProcess(name, cmd, log_path, popen)
         self.processes.append(proc)
         return proc
@@ -253,11 +276,15 @@ class ProcessGroup:
                 return proc
         raise KeyError(name)
 
-    def stop(self, proc: ManagedProcess, sigint_timeout: float = 5.0,
-             sigterm_timeout: float = 3.0) -> int:
+    def stop(
+        self, proc: ManagedProcess, sigint_timeout: float = 5.0, sigterm_timeout: float = 3.0
+    ) -> int:
         """SIGINT, then SIGTERM, then SIGKILL to the process group; returns the exit code."""
-        for sig, timeout in ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, sigterm_timeout),
-                             (signal.SIGKILL, 5.0)):
+        for sig, timeout in (
+            (signal.SIGINT, sigint_timeout),
+            (signal.SIGTERM, sigterm_timeout),
+            (signal.SIGKILL, 5.0),
+        ):
             if proc.poll() is not None:
                 break
             proc.stop_signal_used = sig.name
@@ -279,9 +306,11 @@ class ProcessGroup:
         """The tail of every process's log, with how it ended."""
         parts = []
         for proc in self.processes:
-            parts.append(f'----- {proc.name} (pid {proc.pid}, exit {proc.poll()}, '
-                         f'stopped with {proc.stop_signal_used}) {proc.log_path}\n'
-                         f'$ {" ".join(proc.cmd)}\n{proc.tail(lines)}')
+            parts.append(
+                f'----- {proc.name} (pid {proc.pid}, exit {proc.poll()}, '
+                f'stopped with {proc.stop_signal_used}) {proc.log_path}\n'
+                f'$ {" ".join(proc.cmd)}\n{proc.tail(lines)}'
+            )
         return '\n'.join(parts)
 
 
@@ -296,8 +325,13 @@ def kill_leftover_processes() -> None:
 # ---------------------------------------------------------------------------------------------
 # Waiting and rclpy in the test process
 
-def wait_for(predicate: Callable[[], object], timeout: float, interval: float = 0.01,
-             spin: Callable[[float], None] | None = None) -> object:
+
+def wait_for(
+    predicate: Callable[[], object],
+    timeout: float,
+    interval: float = 0.01,
+    spin: Callable[[float], None] | None = None,
+) -> object:
     """Poll `predicate` until it returns something truthy (returned) or `timeout` s pass
     (returns the last falsy value). `spin(dt)` replaces the sleep between polls."""
     deadline = time.monotonic() + timeout
@@ -325,8 +359,11 @@ class RosTestNode:
         from rclpy.signals import SignalHandlerOptions
 
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(
+            context=self.context,
+            domain_id=domain_id,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
         try:
             self.node = rclpy.create_node(name, context=self.context)
             if executor == 'events':

@@ -47,36 +47,48 @@ def fake_share(tmp_path: Path, files: dict[str, str]):
 
 # --- schema --------------------------------------------------------------------------------
 
+
 def test_dependencies_are_the_non_primitive_field_types_qualified_by_package():
-    text = ('# comment mentioning other_pkg/Nope\n'
-            'std_msgs/Header header  # trailing comment\n'
-            'uint8 MODE_A = 3\n'
-            'Local local\n'
-            'geometry_msgs/Point[] points\n'
-            'geometry_msgs/Point[3] three\n'
-            'pkg_b/Thing[<=4] bounded\n'
-            'float64[10] torque\n'
-            '   string name\n'
-            '\n'
-            '    # indented comment\n'
-            'bool flag\n')
+    text = (
+        '# comment mentioning other_pkg/Nope\n'
+        'std_msgs/Header header  # trailing comment\n'
+        'uint8 MODE_A = 3\n'
+        'Local local\n'
+        'geometry_msgs/Point[] points\n'
+        'geometry_msgs/Point[3] three\n'
+        'pkg_b/Thing[<=4] bounded\n'
+        'float64[10] torque\n'
+        '   string name\n'
+        '\n'
+        '    # indented comment\n'
+        'bool flag\n'
+    )
     assert parse_msg_dependencies(text, 'mine') == {
-        'std_msgs/Header', 'mine/Local', 'geometry_msgs/Point', 'pkg_b/Thing'}
+        'std_msgs/Header',
+        'mine/Local',
+        'geometry_msgs/Point',
+        'pkg_b/Thing',
+    }
 
 
 def test_full_text_is_depth_first_sorted_each_dependency_once(tmp_path):
-    share = fake_share(tmp_path, {
-        'a/Root': 'b/Y y\nb/X x\nb/X x_again\n',
-        'b/X': 'c/Z z\nint32 i\n',
-        'b/Y': 'c/Z z\n',
-        'c/Z': 'float64 v\n',
-    })
+    share = fake_share(
+        tmp_path,
+        {
+            'a/Root': 'b/Y y\nb/X x\nb/X x_again\n',
+            'b/X': 'c/Z z\nint32 i\n',
+            'b/Y': 'c/Z z\n',
+            'c/Z': 'float64 v\n',
+        },
+    )
     text = MessageDefinitionSource(share).full_text('a/msg/Root')
     sep = f'\n{SEPARATOR}\nMSG: '
-    assert text == ('b/Y y\nb/X x\nb/X x_again\n'
-                    f'{sep}b/X\nc/Z z\nint32 i\n'
-                    f'{sep}c/Z\nfloat64 v\n'
-                    f'{sep}b/Y\nc/Z z\n')
+    assert text == (
+        'b/Y y\nb/X x\nb/X x_again\n'
+        f'{sep}b/X\nc/Z z\nint32 i\n'
+        f'{sep}c/Z\nfloat64 v\n'
+        f'{sep}b/Y\nc/Z z\n'
+    )
     assert len(SEPARATOR) == 80 and set(SEPARATOR) == {'='}
     parts = split_definition(text)
     assert list(parts) == ['', 'b/X', 'c/Z', 'b/Y']
@@ -104,8 +116,9 @@ def test_type_names_with_and_without_namespace():
     assert TypeName.parse('std_msgs/msg/Header') == TypeName('std_msgs', 'msg', 'Header')
 
 
-@pytest.mark.parametrize('name', sorted(
-    p.stem for p in (REPO / 'ros2_ws/src/downstep_msgs/msg').glob('*.msg')))
+@pytest.mark.parametrize(
+    'name', sorted(p.stem for p in (REPO / 'ros2_ws/src/downstep_msgs/msg').glob('*.msg'))
+)
 def test_our_schemas_parse_and_round_trip_in_mcap_ros2(name):
     """The schema text alone (as a third-party reader gets it) encodes and decodes a message
     with every field, nested types included."""
@@ -117,9 +130,11 @@ def test_our_schemas_parse_and_round_trip_in_mcap_ros2(name):
     decoders = generate_dynamic(type_name, text)
     data = encoders[type_name]({})  # every field at its default
     decoded = decoders[type_name](data)
-    field_names = [line.split()[1] for line in source.msg_text(type_name).splitlines()
-                   if line.strip() and not line.lstrip().startswith('#')
-                   and '=' not in line.split('#')[0]]
+    field_names = [
+        line.split()[1]
+        for line in source.msg_text(type_name).splitlines()
+        if line.strip() and not line.lstrip().startswith('#') and '=' not in line.split('#')[0]
+    ]
     for field_name in field_names:
         assert hasattr(decoded, field_name), f'{name}.{field_name} missing after decoding'
 
@@ -127,14 +142,29 @@ def test_our_schemas_parse_and_round_trip_in_mcap_ros2(name):
 def test_cassie_state_schema_round_trips_values():
     type_name = 'downstep_msgs/msg/CassieState'
     text = MessageDefinitionSource(repo_share).full_text(type_name)
-    assert {'std_msgs/Header', 'builtin_interfaces/Time', 'geometry_msgs/Pose',
-            'geometry_msgs/Point', 'geometry_msgs/Quaternion', 'geometry_msgs/Twist',
-            'geometry_msgs/Vector3', 'geometry_msgs/Wrench'} <= set(split_definition(text))
-    msg = {'header': {'stamp': {'sec': 3, 'nanosec': 500}, 'frame_id': 'world'}, 'tick': 7,
-           'qpos': [0.5, -1.25], 'qvel': [2.0], 'applied_torque': [float(i) for i in range(10)],
-           'left_contact': True, 'mode': 2,
-           'pelvis_pose': {'position': {'x': 1.0, 'y': 2.0, 'z': 3.0},
-                           'orientation': {'w': 1.0, 'x': 0.0, 'y': 0.0, 'z': 0.0}}}
+    assert {
+        'std_msgs/Header',
+        'builtin_interfaces/Time',
+        'geometry_msgs/Pose',
+        'geometry_msgs/Point',
+        'geometry_msgs/Quaternion',
+        'geometry_msgs/Twist',
+        'geometry_msgs/Vector3',
+        'geometry_msgs/Wrench',
+    } <= set(split_definition(text))
+    msg = {
+        'header': {'stamp': {'sec': 3, 'nanosec': 500}, 'frame_id': 'world'},
+        'tick': 7,
+        'qpos': [0.5, -1.25],
+        'qvel': [2.0],
+        'applied_torque': [float(i) for i in range(10)],
+        'left_contact': True,
+        'mode': 2,
+        'pelvis_pose': {
+            'position': {'x': 1.0, 'y': 2.0, 'z': 3.0},
+            'orientation': {'w': 1.0, 'x': 0.0, 'y': 0.0, 'z': 0.0},
+        },
+    }
     data = serialize_dynamic(type_name, text)[type_name](msg)
     decoded = generate_dynamic(type_name, text)[type_name](data)
     assert decoded.header.stamp.sec == 3 and decoded.header.frame_id == 'world'
@@ -146,14 +176,16 @@ def test_cassie_state_schema_round_trips_values():
 
 # --- CDR stamp -----------------------------------------------------------------------------
 
+
 def test_leading_stamp_in_both_byte_orders_and_short_or_unknown_payloads():
     assert leading_stamp_ns(b'\x00\x01\x00\x00' + struct.pack('<iI', 12, 34)) == 12 * 10**9 + 34
-    assert leading_stamp_ns(b'\x00\x00\x00\x00' + struct.pack('>iI', -1, 5)) == -10**9 + 5
+    assert leading_stamp_ns(b'\x00\x00\x00\x00' + struct.pack('>iI', -1, 5)) == -(10**9) + 5
     assert leading_stamp_ns(b'\x00\x01\x00\x00' + b'\x00' * 7) is None
     assert leading_stamp_ns(b'\x07\x07\x00\x00' + b'\x00' * 8) is None
 
 
 # --- QoS -----------------------------------------------------------------------------------
+
 
 def test_qos_adaptation_follows_the_request_offered_rules():
     reliable, best_effort = TopicQos(True), TopicQos(False)
@@ -187,8 +219,10 @@ def test_subscription_qos_uses_publishers_then_the_graph_then_waits():
 def test_qos_metadata_round_trips_and_reads_rosbag2_spellings():
     for qos in (TopicQos(), TopicQos(False, True, 7)):
         assert TopicQos.from_metadata(qos.to_metadata()) == qos
-    text = ('- history: keep_last\n  depth: 3\n  reliability: best_effort\n'
-            '  durability: transient_local\n')
+    text = (
+        '- history: keep_last\n  depth: 3\n  reliability: best_effort\n'
+        '  durability: transient_local\n'
+    )
     assert TopicQos.from_metadata(text) == TopicQos(False, True, 3)
     assert TopicQos.from_metadata('') is None
     assert TopicQos.from_metadata(': not yaml [') is None
@@ -198,8 +232,10 @@ def test_graph_table_matches_the_graph_document():
     assert not GRAPH_TOPICS['/controller/status'].qos.reliable
     assert GRAPH_TOPICS['/downstep/announce'].qos.transient_local
     assert GRAPH_TOPICS['/cassie/state'].qos.depth == 1
-    assert all(spec.name == topic and spec.type_name.count('/') == 2
-               for topic, spec in GRAPH_TOPICS.items())
+    assert all(
+        spec.name == topic and spec.type_name.count('/') == 2
+        for topic, spec in GRAPH_TOPICS.items()
+    )
 
 
 def test_topic_selection():
@@ -221,16 +257,19 @@ def test_topic_selection():
 
 # --- writer and replay plan ------------------------------------------------------------------
 
+
 def test_writer_counts_gaps_schemas_and_counts_json(tmp_path):
     bag = tmp_path / 'w.mcap'
-    writer = BagWriter(bag, compression='lz4', chunk_size=4096,
-                       definitions=MessageDefinitionSource(repo_share))
+    writer = BagWriter(
+        bag, compression='lz4', chunk_size=4096, definitions=MessageDefinitionSource(repo_share)
+    )
     clock = writer.add_topic('/clock', 'rosgraph_msgs/Clock', TopicQos(depth=1))
     assert writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock') == clock
     with pytest.raises(ValueError, match='already recorded'):
         writer.add_topic('/clock', 'std_msgs/msg/Header')
-    status = writer.add_topic('/controller/status', 'downstep_msgs/msg/ControllerStatus',
-                              TopicQos(reliable=False))
+    status = writer.add_topic(
+        '/controller/status', 'downstep_msgs/msg/ControllerStatus', TopicQos(reliable=False)
+    )
     for i, seq in enumerate([1, 2, 3, 6, 7]):  # 4 and 5 lost
         data = b'\x00\x01\x00\x00' + struct.pack('<iI', i, 0) + bytes(200)
         writer.write(clock, data, 1_000 + i, i * 10**9, sequence=seq)
@@ -250,7 +289,9 @@ def test_writer_counts_gaps_schemas_and_counts_json(tmp_path):
         assert reader.get_header().profile == 'ros2'
         assert {c.compression for c in s.chunk_indexes} == {'lz4'} and len(s.chunk_indexes) >= 2
         assert {x.name: x.encoding for x in s.schemas.values()} == {
-            'rosgraph_msgs/msg/Clock': 'ros2msg', 'downstep_msgs/msg/ControllerStatus': 'ros2msg'}
+            'rosgraph_msgs/msg/Clock': 'ros2msg',
+            'downstep_msgs/msg/ControllerStatus': 'ros2msg',
+        }
         messages = list(reader.iter_messages(topics=['/clock']))
         assert [m.sequence for _, _, m in messages] == [1, 2, 3, 6, 7]
         assert [m.publish_time for _, _, m in messages] == [i * 10**9 for i in range(5)]
@@ -280,20 +321,24 @@ def test_pacer_maps_log_time_linearly_by_rate():
 
 # --- downstep request ------------------------------------------------------------------------
 
-@pytest.mark.parametrize('kind, height, length, x_start, accepted', [
-    ('planned', 0.1, None, None, True),
-    ('unplanned', MAX_HEIGHT_M, math.inf, -2.0, True),
-    ('planned', 1e-3, 0.4, 3.0, True),
-    ('planned', MAX_HEIGHT_M + 1e-9, None, None, False),
-    ('planned', 0.0, None, None, False),
-    ('planned', -0.1, None, None, False),
-    ('planned', math.nan, None, None, False),
-    ('planned', math.inf, None, None, False),
-    ('curb', 0.1, None, None, False),
-    ('planned', 0.1, 0.0, None, False),
-    ('planned', 0.1, math.nan, None, False),
-    ('planned', 0.1, None, math.inf, False),
-])
+
+@pytest.mark.parametrize(
+    'kind, height, length, x_start, accepted',
+    [
+        ('planned', 0.1, None, None, True),
+        ('unplanned', MAX_HEIGHT_M, math.inf, -2.0, True),
+        ('planned', 1e-3, 0.4, 3.0, True),
+        ('planned', MAX_HEIGHT_M + 1e-9, None, None, False),
+        ('planned', 0.0, None, None, False),
+        ('planned', -0.1, None, None, False),
+        ('planned', math.nan, None, None, False),
+        ('planned', math.inf, None, None, False),
+        ('curb', 0.1, None, None, False),
+        ('planned', 0.1, 0.0, None, False),
+        ('planned', 0.1, math.nan, None, False),
+        ('planned', 0.1, None, math.inf, False),
+    ],
+)
 def test_downstep_request_bounds(kind, height, length, x_start, accepted):
     if accepted:
         request = DownstepRequest(kind, height, length, x_start)
@@ -305,11 +350,16 @@ def test_downstep_request_bounds(kind, height, length, x_start, accepted):
 
 # --- command lines ---------------------------------------------------------------------------
 
+
 def test_recorder_and_replayer_argument_errors_exit_2(tmp_path, capsys):
     from bagtools import recorder_node, replay_node
 
-    for argv in ([], ['--all', '--queue-depth', '0'], ['--all', '--batch-delay', '1'],
-                 ['--all', '--discovery-period', '0']):
+    for argv in (
+        [],
+        ['--all', '--queue-depth', '0'],
+        ['--all', '--batch-delay', '1'],
+        ['--all', '--discovery-period', '0'],
+    ):
         with pytest.raises(SystemExit) as exit_info:
             recorder_node.parse_args([*argv, '-o', str(tmp_path / 'r.mcap')])
         assert exit_info.value.code == 2
@@ -319,8 +369,12 @@ def test_recorder_and_replayer_argument_errors_exit_2(tmp_path, capsys):
     writer = BagWriter(bag, definitions=MessageDefinitionSource(repo_share))
     writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
     writer.close()
-    for argv in ([str(bag), '--rate', '-1'], [str(bag), '--topics', '/x'],
-                 [str(tmp_path / 'none.mcap')], [str(bag), '--queue-depth', '0']):
+    for argv in (
+        [str(bag), '--rate', '-1'],
+        [str(bag), '--topics', '/x'],
+        [str(tmp_path / 'none.mcap')],
+        [str(bag), '--queue-depth', '0'],
+    ):
         with pytest.raises(SystemExit) as exit_info:
             replay_node.parse_args(argv)
         assert exit_info.value.code == 2

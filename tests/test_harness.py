@@ -72,14 +72,24 @@ def test_clean_stale_shm_removes_only_unlocked_old_files(tmp_path):
 
 def test_process_group_stops_with_sigint_then_escalates(tmp_path):
     group = harness.ProcessGroup(tmp_path, dict(os.environ))
-    polite = group.start([sys.executable, '-c', 'import time\nprint("up", flush=True)\n'
-                          'time.sleep(60)'], 'polite', through_env_sh=False)
-    stubborn = group.start([sys.executable, '-c',
-                            'import signal, time\n'
-                            'signal.signal(signal.SIGINT, signal.SIG_IGN)\n'
-                            'signal.signal(signal.SIGTERM, signal.SIG_IGN)\n'
-                            'print("ready", flush=True)\n'
-                            'time.sleep(60)'], 'stubborn', through_env_sh=False)
+    polite = group.start(
+        [sys.executable, '-c', 'import time\nprint("up", flush=True)\ntime.sleep(60)'],
+        'polite',
+        through_env_sh=False,
+    )
+    stubborn = group.start(
+        [
+            sys.executable,
+            '-c',
+            'import signal, time\n'
+            'signal.signal(signal.SIGINT, signal.SIG_IGN)\n'
+            'signal.signal(signal.SIGTERM, signal.SIG_IGN)\n'
+            'print("ready", flush=True)\n'
+            'time.sleep(60)',
+        ],
+        'stubborn',
+        through_env_sh=False,
+    )
     assert harness.wait_for(lambda: 'ready' in stubborn.log() and 'up' in polite.log(), 10.0)
     assert os.getpgid(polite.pid) == polite.pid  # its own process group
     t0 = time.monotonic()

@@ -18,8 +18,9 @@ COMPRESSIONS = ('auto', 'zstd', 'lz4', 'none')
 def resolve_compression(name: str) -> CompressionType:
     """'auto' is zstd when the zstandard module is installed, else lz4."""
     if name not in COMPRESSIONS:
-        raise ValueError(f'compression {name!r} not supported; '
-                         f'accepted: {", ".join(COMPRESSIONS)}')
+        raise ValueError(
+            f'compression {name!r} not supported; accepted: {", ".join(COMPRESSIONS)}'
+        )
     if name == 'auto':
         try:
             import zstandard  # noqa: F401
@@ -31,8 +32,11 @@ def resolve_compression(name: str) -> CompressionType:
             import zstandard  # noqa: F401
         except ImportError as exc:
             raise ValueError('zstd compression needs the zstandard module; use lz4') from exc
-    return {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
-            'none': CompressionType.NONE}[name]
+    return {
+        'zstd': CompressionType.ZSTD,
+        'lz4': CompressionType.LZ4,
+        'none': CompressionType.NONE,
+    }[name]
 
 
 def counts_path(bag_path: str | os.PathLike) -> Path:
@@ -71,13 +75,26 @@ class BagSummary:
     extra: dict = field(default_factory=dict)
 
     def to_json(self) -> str:
-        return json.dumps({
-            'bag': self.bag, 'counts': self.counts, 'types': self.types,
-            'sequence_gaps': self.sequence_gaps, 'total': self.total,
-            'start_time_ns': self.start_time_ns, 'end_time_ns': self.end_time_ns,
-            'duration_s': (None if self.start_time_ns is None
-                           else (self.end_time_ns - self.start_time_ns) * 1e-9),
-            'compression': self.compression, **self.extra}, indent=2, sort_keys=False)
+        return json.dumps(
+            {
+                'bag': self.bag,
+                'counts': self.counts,
+                'types': self.types,
+                'sequence_gaps': self.sequence_gaps,
+                'total': self.total,
+                'start_time_ns': self.start_time_ns,
+                'end_time_ns': self.end_time_ns,
+                'duration_s': (
+                    None
+                    if self.start_time_ns is None
+                    else (self.end_time_ns - self.start_time_ns) * 1e-9
+                ),
+                'compression': self.compression,
+                **self.extra,
+            },
+            indent=2,
+            sort_keys=False,
+        )
 
 
 class BagWriter:
@@ -88,9 +105,13 @@ class BagWriter:
     `write` takes the CDR bytes as received: nothing is decoded or re-encoded.
     """
 
-    def __init__(self, path: str | os.PathLike, compression: str = 'auto',
-                 chunk_size: int = 4 * 1024 * 1024,
-                 definitions: MessageDefinitionSource | None = None):
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        compression: str = 'auto',
+        chunk_size: int = 4 * 1024 * 1024,
+        definitions: MessageDefinitionSource | None = None,
+    ):
         if chunk_size < 1024:
             raise ValueError(f'chunk_size must be >= 1024 bytes, got {chunk_size}')
         self.path = Path(path)
@@ -98,8 +119,9 @@ class BagWriter:
         self._compression = resolve_compression(compression)
         self._definitions = definitions or MessageDefinitionSource()
         self._file = open(self.path, 'wb', buffering=1024 * 1024)  # noqa: SIM115
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=self._compression,
-                              enable_crcs=True)
+        self._writer = Writer(
+            self._file, chunk_size=chunk_size, compression=self._compression, enable_crcs=True
+        )
         from mcap import __version__ as mcap_version
 
         self._writer.start(profile=PROFILE, library=f'downstep bagtools (mcap {mcap_version})')
@@ -120,25 +142,36 @@ class BagWriter:
         if topic in self._channels:
             info = self._channels[topic]
             if TypeName.parse(type_name).full != info.type_name:
-                raise ValueError(f'topic {topic} already recorded as {info.type_name}, '
-                                 f'not {type_name}')
+                raise ValueError(
+                    f'topic {topic} already recorded as {info.type_name}, not {type_name}'
+                )
             return info.channel_id
         full = TypeName.parse(type_name).full
         if full not in self._schema_ids:
             text = self._definitions.full_text(full)
             self._schema_ids[full] = self._writer.register_schema(
-                name=full, encoding=SCHEMA_ENCODING, data=text.encode())
+                name=full, encoding=SCHEMA_ENCODING, data=text.encode()
+            )
         metadata = {'offered_qos_profiles': qos.to_metadata()} if qos is not None else {}
         channel_id = self._writer.register_channel(
-            topic=topic, message_encoding=MESSAGE_ENCODING, schema_id=self._schema_ids[full],
-            metadata=metadata)
+            topic=topic,
+            message_encoding=MESSAGE_ENCODING,
+            schema_id=self._schema_ids[full],
+            metadata=metadata,
+        )
         info = ChannelInfo(topic=topic, type_name=full, channel_id=channel_id)
         self._channels[topic] = info
         self._by_id[channel_id] = info
         return channel_id
 
-    def write(self, channel_id: int, data: bytes, log_time_ns: int,
-              publish_time_ns: int | None = None, sequence: int | None = None) -> None:
+    def write(
+        self,
+        channel_id: int,
+        data: bytes,
+        log_time_ns: int,
+        publish_time_ns: int | None = None,
+        sequence: int | None = None,
+    ) -> None:
         """Append one serialized message; log time is the receive time [ns since epoch].
 
         `sequence` is the publisher's sequence number if known (else the channel's count):
@@ -155,9 +188,12 @@ class BagWriter:
                 info.sequence_gaps += sequence - info.last_sequence - 1
         info.last_sequence = sequence
         self._writer.add_message(
-            channel_id=channel_id, log_time=log_time_ns, data=data,
+            channel_id=channel_id,
+            log_time=log_time_ns,
+            data=data,
             publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
-            sequence=sequence & 0xFFFFFFFF)
+            sequence=sequence & 0xFFFFFFFF,
+        )
         info.count += 1
         if info.first_log_time_ns is None:
             info.first_log_time_ns = log_time_ns
@@ -170,20 +206,25 @@ class BagWriter:
         return sum(info.count for info in self._by_id.values())
 
     def sequence_gaps(self) -> dict[str, int | None]:
-        return {topic: None if info.interleaved else info.sequence_gaps
-                for topic, info in sorted(self._channels.items())}
+        return {
+            topic: None if info.interleaved else info.sequence_gaps
+            for topic, info in sorted(self._channels.items())
+        }
 
     def summary(self, **extra) -> BagSummary:
         firsts = [i.first_log_time_ns for i in self._channels.values() if i.count]
         lasts = [i.last_log_time_ns for i in self._channels.values() if i.count]
         return BagSummary(
-            bag=str(self.path), counts=self.counts(),
+            bag=str(self.path),
+            counts=self.counts(),
             types={t: i.type_name for t, i in sorted(self._channels.items())},
             sequence_gaps=self.sequence_gaps(),
             total=sum(i.count for i in self._channels.values()),
             start_time_ns=min(firsts) if firsts else None,
             end_time_ns=max(lasts) if lasts else None,
-            compression=self.compression, extra=extra)
+            compression=self.compression,
+            extra=extra,
+        )
 
     def close(self, **extra) -> BagSummary:
         """Finish the MCAP (summary, indices, footer), close it, write `<bag>.counts.json`."""
@@ -197,4 +238,3 @@ class BagWriter:
         tmp.write_text(summary.to_json() + '\n')
         tmp.replace(counts_path(self.path))
         return summary
-

@@ -19,10 +19,13 @@ def qos_profile(qos: TopicQos, depth: int | None = None) -> QoSProfile:
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=qos.depth if depth is None else depth,
-        reliability=(ReliabilityPolicy.RELIABLE if qos.reliable
-                     else ReliabilityPolicy.BEST_EFFORT),
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if qos.transient_local
-                    else DurabilityPolicy.VOLATILE))
+        reliability=(
+            ReliabilityPolicy.RELIABLE if qos.reliable else ReliabilityPolicy.BEST_EFFORT
+        ),
+        durability=(
+            DurabilityPolicy.TRANSIENT_LOCAL if qos.transient_local else DurabilityPolicy.VOLATILE
+        ),
+    )
 
 
 def topic_qos_of_endpoint(endpoint_qos: QoSProfile) -> TopicQos:
@@ -31,7 +34,8 @@ def topic_qos_of_endpoint(endpoint_qos: QoSProfile) -> TopicQos:
     return TopicQos(
         reliable=endpoint_qos.reliability != ReliabilityPolicy.BEST_EFFORT,
         transient_local=endpoint_qos.durability == DurabilityPolicy.TRANSIENT_LOCAL,
-        depth=depth if isinstance(depth, int) and depth >= 1 else 10)
+        depth=depth if isinstance(depth, int) and depth >= 1 else 10,
+    )
 
 
 def message_class(type_name: str):
@@ -41,8 +45,10 @@ def message_class(type_name: str):
         module = importlib.import_module(f'{parsed.package}.{parsed.namespace}')
         return getattr(module, parsed.name)
     except (ImportError, AttributeError) as exc:
-        raise ValueError(f'message type {type_name} is not importable here: is its package '
-                         'built and the workspace sourced (scripts/env.sh)?') from exc
+        raise ValueError(
+            f'message type {type_name} is not importable here: is its package '
+            'built and the workspace sourced (scripts/env.sh)?'
+        ) from exc
 
 
 def has_leading_stamp(msg_class) -> bool:
@@ -56,8 +62,9 @@ def downstep_event_message(request):
     from downstep_msgs.msg import DownstepEvent
 
     msg = DownstepEvent()
-    msg.kind = (DownstepEvent.KIND_PLANNED if request.kind == 'planned'
-                else DownstepEvent.KIND_UNPLANNED)
+    msg.kind = (
+        DownstepEvent.KIND_PLANNED if request.kind == 'planned' else DownstepEvent.KIND_UNPLANNED
+    )
     msg.depth = float(request.height_m)
     msg.length = 0.0 if request.length_m is None else float(request.length_m)
     msg.x_start = math.nan if request.x_start_m is None else float(request.x_start_m)

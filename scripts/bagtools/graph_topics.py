@@ -26,7 +26,8 @@ class TopicQos:
             '  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n'
             '  liveliness: 1\n'
             '  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n'
-            '  avoid_ros_namespace_conventions: false\n')
+            '  avoid_ros_namespace_conventions: false\n'
+        )
 
     @classmethod
     def from_metadata(cls, text: str) -> 'TopicQos | None':
@@ -50,7 +51,8 @@ class TopicQos:
         return cls(
             reliable=reliability not in ('2', 'best_effort'),
             transient_local=durability in ('1', 'transient_local'),
-            depth=depth if isinstance(depth, int) and depth >= 1 else 10)
+            depth=depth if isinstance(depth, int) and depth >= 1 else 10,
+        )
 
 
 @dataclass(frozen=True)
@@ -78,12 +80,18 @@ GRAPH_TOPICS: dict[str, TopicSpec] = {
         TopicSpec('/cassie/foot_wrench/right', 'geometry_msgs/msg/WrenchStamped', _RELIABLE_10),
         TopicSpec('/cassie/release', 'std_msgs/msg/Empty', _RELIABLE_1),
         TopicSpec('/downstep/inject', 'downstep_msgs/msg/DownstepEvent', _RELIABLE_10),
-        TopicSpec('/downstep/announce', 'downstep_msgs/msg/DownstepEvent',
-                  TopicQos(depth=10, transient_local=True)),
+        TopicSpec(
+            '/downstep/announce',
+            'downstep_msgs/msg/DownstepEvent',
+            TopicQos(depth=10, transient_local=True),
+        ),
         TopicSpec('/downstep/terrain', 'downstep_msgs/msg/TerrainState', _RELIABLE_10),
         TopicSpec('/planner/reference', 'downstep_msgs/msg/PlannerReference', _RELIABLE_10),
-        TopicSpec('/controller/status', 'downstep_msgs/msg/ControllerStatus',
-                  TopicQos(reliable=False, depth=10)),
+        TopicSpec(
+            '/controller/status',
+            'downstep_msgs/msg/ControllerStatus',
+            TopicQos(reliable=False, depth=10),
+        ),
     )
 }
 
@@ -102,4 +110,5 @@ def adapt_qos(offered: list[TopicQos]) -> TopicQos:
     return TopicQos(
         reliable=all(q.reliable for q in offered),
         transient_local=all(q.transient_local for q in offered),
-        depth=max(q.depth for q in offered))
+        depth=max(q.depth for q in offered),
+    )

@@ -32,8 +32,9 @@ class TopicSelection:
             try:
                 re.compile(self.exclude)
             except re.error as exc:
-                raise ValueError(f'--exclude {self.exclude!r} is not a regular expression: '
-                                 f'{exc}') from exc
+                raise ValueError(
+                    f'--exclude {self.exclude!r} is not a regular expression: {exc}'
+                ) from exc
 
     def wants(self, topic: str) -> bool:
         if self.exclude is not None and re.search(self.exclude, topic):
@@ -61,8 +62,9 @@ def subscription_qos(topic: str, offered: list[TopicQos], depth: int) -> TopicQo
         base = GRAPH_TOPICS[topic].qos
     else:
         return None
-    return TopicQos(reliable=base.reliable, transient_local=base.transient_local,
-                    depth=max(depth, base.depth))
+    return TopicQos(
+        reliable=base.reliable, transient_local=base.transient_local, depth=max(depth, base.depth)
+    )
 
 
 def fastdds_profile_xml(port_queue_capacity: int, localhost_range: bool) -> str:
@@ -76,11 +78,14 @@ def fastdds_profile_xml(port_queue_capacity: int, localhost_range: bool) -> str:
     """
     if port_queue_capacity < 1:
         raise ValueError(f'port_queue_capacity must be >= 1, got {port_queue_capacity}')
-    udp = ('' if localhost_range else
-           '    <transport_descriptor>\n'
-           '      <transport_id>recorder_udp</transport_id>\n'
-           '      <type>UDPv4</type>\n'
-           '    </transport_descriptor>\n')
+    udp = (
+        ''
+        if localhost_range
+        else '    <transport_descriptor>\n'
+        '      <transport_id>recorder_udp</transport_id>\n'
+        '      <type>UDPv4</type>\n'
+        '    </transport_descriptor>\n'
+    )
     udp_ref = '' if localhost_range else '        <transport_id>recorder_udp</transport_id>\n'
     return (
         '<?xml version="1.0" encoding="UTF-8" ?>\n'
@@ -102,4 +107,5 @@ def fastdds_profile_xml(port_queue_capacity: int, localhost_range: bool) -> str:
         '      <useBuiltinTransports>false</useBuiltinTransports>\n'
         '    </rtps>\n'
         '  </participant>\n'
-        '</profiles>\n')
+        '</profiles>\n'
+    )

@@ -45,8 +45,15 @@ class Recorder:
     the publisher's source time ('source') or the receive time ('receive').
     """
 
-    def __init__(self, node, writer: BagWriter, selection: TopicSelection, depth: int,
-                 publish_time: str = 'header', log=print):
+    def __init__(
+        self,
+        node,
+        writer: BagWriter,
+        selection: TopicSelection,
+        depth: int,
+        publish_time: str = 'header',
+        log=print,
+    ):
         if publish_time not in PUBLISH_TIMES:
             raise ValueError(f'publish_time {publish_time!r} not one of {PUBLISH_TIMES}')
         self._node = node
@@ -92,11 +99,16 @@ class Recorder:
             if recorded is None:
                 self._subscribe(topic, types[0], offered)
             elif recorded.type_name != types[0]:
-                self._skip(topic, f'publishers use type {types[0]}, recorded as '
-                                  f'{recorded.type_name}: later publishers ignored')
+                self._skip(
+                    topic,
+                    f'publishers use type {types[0]}, recorded as '
+                    f'{recorded.type_name}: later publishers ignored',
+                )
             elif not all(compatible(recorded.qos, q) for q in offered):
-                self._log(f'recorder: {topic}: a publisher QoS is incompatible with the '
-                          'subscription: re-subscribing with an adapted QoS')
+                self._log(
+                    f'recorder: {topic}: a publisher QoS is incompatible with the '
+                    'subscription: re-subscribing with an adapted QoS'
+                )
                 self._drainer.remove(recorded.subscription)
                 self._node.destroy_subscription(recorded.subscription)
                 del self._recorded[topic]
@@ -121,13 +133,16 @@ class Recorder:
             self._skip(topic, f'cannot be recorded: {exc}')
             return
         subscription = self._node.create_subscription(
-            msg_class, topic, _never_called, qos_profile(qos), raw=True)
+            msg_class, topic, _never_called, qos_profile(qos), raw=True
+        )
         stamped = self._publish_time == 'header' and has_leading_stamp(msg_class)
         self._drainer.add(subscription, self._make_handler(channel_id, stamped))
         self._recorded[topic] = _Recorded(topic, TypeName.parse(type_name).full, qos, subscription)
-        self._log(f'recorder: recording {topic} [{type_name}] '
-                  f'{"reliable" if qos.reliable else "best_effort"}'
-                  f'{", transient_local" if qos.transient_local else ""}, depth {qos.depth}')
+        self._log(
+            f'recorder: recording {topic} [{type_name}] '
+            f'{"reliable" if qos.reliable else "best_effort"}'
+            f'{", transient_local" if qos.transient_local else ""}, depth {qos.depth}'
+        )
 
     def _make_handler(self, channel_id: int, stamped: bool):
         write = self._writer.write
@@ -143,6 +158,7 @@ class Recorder:
             else:
                 t_pub = t_ns
             write(channel_id, data, t_ns, t_pub, info['publication_sequence_number'])
+
         return handle
 
     def destroy(self) -> None:
@@ -153,8 +169,9 @@ class Recorder:
 
 
 def _never_called(_msg) -> None:
-    raise AssertionError('recorder subscriptions are drained by SubscriptionDrainer, '
-                         'not by an executor')
+    raise AssertionError(
+        'recorder subscriptions are drained by SubscriptionDrainer, not by an executor'
+    )
 
 
 class SubscriptionDrainer:
@@ -188,7 +205,8 @@ class SubscriptionDrainer:
             return 0
         if self._wait_set is None:
             self._wait_set = _rclpy.WaitSet(
-                len(self._entries), 0, 0, 0, 0, 0, self._context.handle)
+                len(self._entries), 0, 0, 0, 0, 0, self._context.handle
+            )
         wait_set = self._wait_set
         wait_set.clear_entities()
         for subscription, _ in self._entries.values():
@@ -230,37 +248,90 @@ def default_bag_path() -> Path:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog='record_bag.py', description=DESCRIPTION,
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+        prog='record_bag.py',
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument('topics', nargs='*', metavar='TOPIC', help='topics to record')
-    parser.add_argument('--all', '-a', action='store_true',
-                        help='record every topic (but /rosout, /parameter_events)')
+    parser.add_argument(
+        '--all',
+        '-a',
+        action='store_true',
+        help='record every topic (but /rosout, /parameter_events)',
+    )
     parser.add_argument('--exclude', metavar='REGEX', help='do not record matching topics')
-    parser.add_argument('--output', '-o', type=Path, default=None,
-                        help='bag file (.mcap); default bags/recording_<date>_<time>.mcap')
+    parser.add_argument(
+        '--output',
+        '-o',
+        type=Path,
+        default=None,
+        help='bag file (.mcap); default bags/recording_<date>_<time>.mcap',
+    )
     parser.add_argument('--overwrite', action='store_true', help='replace an existing bag')
-    parser.add_argument('--duration', type=float, default=None, metavar='S',
-                        help='stop after S seconds of wall time (default: until SIGINT/SIGTERM)')
-    parser.add_argument('--compression', choices=COMPRESSIONS, default='auto',
-                        help='chunk compression; auto = zstd if installed, else lz4')
-    parser.add_argument('--chunk-size', type=int, default=4 * 1024 * 1024, metavar='BYTES',
-                        help='uncompressed chunk size (default 4 MiB)')
-    parser.add_argument('--queue-depth', type=int, default=2000, metavar='N',
-                        help='history depth of each subscription, the buffer that absorbs '
-                             'bursts (default 2000: 1 s at 2 kHz)')
-    parser.add_argument('--discovery-period', type=float, default=0.2, metavar='S',
-                        help='how often the graph is searched for new topics (default 0.2 s)')
-    parser.add_argument('--publish-time', choices=PUBLISH_TIMES, default='header',
-                        help='MCAP publish_time: header stamp of stamped types (default), '
-                             "the publisher's source time, or the receive time")
-    parser.add_argument('--batch-delay', type=float, default=0.002, metavar='S',
-                        help='pause after a wake-up so that messages are taken in batches '
-                             '(default 0.002 s; CPU cost halves, nothing is lost)')
-    parser.add_argument('--shm-queue', type=int, default=8192, metavar='N',
-                        help='Fast DDS shared-memory receive queue of the recorder [messages] '
-                             '(default 8192, about 0.5 s at 16 k msg/s; 0: Fast DDS default 512)')
-    parser.add_argument('--ready-file', type=Path, default=None,
-                        help='touch this file once the initial subscriptions exist')
+    parser.add_argument(
+        '--duration',
+        type=float,
+        default=None,
+        metavar='S',
+        help='stop after S seconds of wall time (default: until SIGINT/SIGTERM)',
+    )
+    parser.add_argument(
+        '--compression',
+        choices=COMPRESSIONS,
+        default='auto',
+        help='chunk compression; auto = zstd if installed, else lz4',
+    )
+    parser.add_argument(
+        '--chunk-size',
+        type=int,
+        default=4 * 1024 * 1024,
+        metavar='BYTES',
+        help='uncompressed chunk size (default 4 MiB)',
+    )
+    parser.add_argument(
+        '--queue-depth',
+        type=int,
+        default=2000,
+        metavar='N',
+        help='history depth of each subscription, the buffer that absorbs '
+        'bursts (default 2000: 1 s at 2 kHz)',
+    )
+    parser.add_argument(
+        '--discovery-period',
+        type=float,
+        default=0.2,
+        metavar='S',
+        help='how often the graph is searched for new topics (default 0.2 s)',
+    )
+    parser.add_argument(
+        '--publish-time',
+        choices=PUBLISH_TIMES,
+        default='header',
+        help='MCAP publish_time: header stamp of stamped types (default), '
+        "the publisher's source time, or the receive time",
+    )
+    parser.add_argument(
+        '--batch-delay',
+        type=float,
+        default=0.002,
+        metavar='S',
+        help='pause after a wake-up so that messages are taken in batches '
+        '(default 0.002 s; CPU cost halves, nothing is lost)',
+    )
+    parser.add_argument(
+        '--shm-queue',
+        type=int,
+        default=8192,
+        metavar='N',
+        help='Fast DDS shared-memory receive queue of the recorder [messages] '
+        '(default 8192, about 0.5 s at 16 k msg/s; 0: Fast DDS default 512)',
+    )
+    parser.add_argument(
+        '--ready-file',
+        type=Path,
+        default=None,
+        help='touch this file once the initial subscriptions exist',
+    )
     parser.add_argument('--node-name', default='recorder')
     return parser
 
@@ -330,8 +401,9 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
 
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    profile = configure_fastdds(args.shm_queue, args.output.parent,
-                                log=lambda text: print(text, flush=True))
+    profile = configure_fastdds(
+        args.shm_queue, args.output.parent, log=lambda text: print(text, flush=True)
+    )
     try:
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node(args.node_name)
@@ -339,9 +411,14 @@ def main(argv: list[str] | None = None) -> int:
         if profile is not None:
             profile.unlink(missing_ok=True)  # read at participant creation
     writer = BagWriter(args.output, compression=args.compression, chunk_size=args.chunk_size)
-    recorder = Recorder(node, writer, args.selection, args.queue_depth,
-                        publish_time=args.publish_time,
-                        log=lambda text: print(text, flush=True))
+    recorder = Recorder(
+        node,
+        writer,
+        args.selection,
+        args.queue_depth,
+        publish_time=args.publish_time,
+        log=lambda text: print(text, flush=True),
+    )
     status = 0
     t_start = time.monotonic()
     try:
@@ -366,14 +443,21 @@ def main(argv: list[str] | None = None) -> int:
         status = 1
     finally:
         recorder.destroy()
-        summary = writer.close(stopped_by=stop['why'],
-                               wall_duration_s=round(time.monotonic() - t_start, 3))
+        summary = writer.close(
+            stopped_by=stop['why'], wall_duration_s=round(time.monotonic() - t_start, 3)
+        )
         gaps = {t: n for t, n in summary.sequence_gaps.items() if n}  # None: several publishers
-        print(f'recorder: closed {args.output} (stopped by {stop["why"]}); messages:\n'
-              f'{format_counts(summary.counts)}\n'
-              + (f'recorder: WARNING: publisher sequence gaps (messages lost): {gaps}\n'
-                 if gaps else '')
-              + f'recorder: counts in {counts_path(args.output)}', flush=True)
+        print(
+            f'recorder: closed {args.output} (stopped by {stop["why"]}); messages:\n'
+            f'{format_counts(summary.counts)}\n'
+            + (
+                f'recorder: WARNING: publisher sequence gaps (messages lost): {gaps}\n'
+                if gaps
+                else ''
+            )
+            + f'recorder: counts in {counts_path(args.output)}',
+            flush=True,
+        )
         node.destroy_node()
         rclpy.try_shutdown()
     return status

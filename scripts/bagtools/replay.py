@@ -26,8 +26,9 @@ def bag_channels(path: str | os.PathLike) -> list[BagChannel]:
     with open(path, 'rb') as f:
         summary = make_reader(f).get_summary()
     if summary is None:
-        raise ValueError(f'{path} has no summary section (not closed properly?): '
-                         'replay needs an indexed MCAP')
+        raise ValueError(
+            f'{path} has no summary section (not closed properly?): replay needs an indexed MCAP'
+        )
     counts = summary.statistics.channel_message_counts if summary.statistics else {}
     channels = []
     for channel in sorted(summary.channels.values(), key=lambda c: c.topic):
@@ -41,13 +42,13 @@ def bag_channels(path: str | os.PathLike) -> list[BagChannel]:
     return channels
 
 
-def iter_bag_messages(path: str | os.PathLike,
-                      topics: list[str] | None = None) -> Iterator[tuple[str, int, bytes]]:
+def iter_bag_messages(
+    path: str | os.PathLike, topics: list[str] | None = None
+) -> Iterator[tuple[str, int, bytes]]:
     """(topic, log_time_ns, CDR bytes) in log-time order."""
     with open(path, 'rb') as f:
         reader = make_reader(f)
-        for _schema, channel, message in reader.iter_messages(topics=topics,
-                                                               log_time_order=True):
+        for _schema, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
             yield channel.topic, message.log_time, message.data
 
 

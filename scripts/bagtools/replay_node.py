@@ -17,21 +17,49 @@ nothing. Stops at the end of the bag (or, with --loop, on SIGINT/SIGTERM)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='replay_bag.sh', description=DESCRIPTION,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog='replay_bag.sh',
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument('bag', type=Path, help='the .mcap file')
-    parser.add_argument('--rate', '-r', type=float, default=1.0,
-                        help='playback speed factor (default 1; inf = as fast as possible)')
-    parser.add_argument('--topics', nargs='+', metavar='TOPIC', default=None,
-                        help='replay only these topics (default: all in the bag)')
+    parser.add_argument(
+        '--rate',
+        '-r',
+        type=float,
+        default=1.0,
+        help='playback speed factor (default 1; inf = as fast as possible)',
+    )
+    parser.add_argument(
+        '--topics',
+        nargs='+',
+        metavar='TOPIC',
+        default=None,
+        help='replay only these topics (default: all in the bag)',
+    )
     parser.add_argument('--loop', '-l', action='store_true', help='replay again and again')
-    parser.add_argument('--delay', type=float, default=1.0, metavar='S',
-                        help='wait S s after creating the publishers, for discovery (default 1)')
-    parser.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
-                        help='before that, wait up to S s until every topic has a subscriber '
-                             '(default 0: do not wait)')
-    parser.add_argument('--queue-depth', type=int, default=1000, metavar='N',
-                        help='least history depth of each publisher (default 1000)')
+    parser.add_argument(
+        '--delay',
+        type=float,
+        default=1.0,
+        metavar='S',
+        help='wait S s after creating the publishers, for discovery (default 1)',
+    )
+    parser.add_argument(
+        '--wait-for-subscribers',
+        type=float,
+        default=0.0,
+        metavar='S',
+        help='before that, wait up to S s until every topic has a subscriber '
+        '(default 0: do not wait)',
+    )
+    parser.add_argument(
+        '--queue-depth',
+        type=int,
+        default=1000,
+        metavar='N',
+        help='least history depth of each publisher (default 1000)',
+    )
     parser.add_argument('--node-name', default='replay')
     return parser
 
@@ -91,17 +119,25 @@ def main(argv: list[str] | None = None) -> int:
                 print(f'replay: skipping {channel.topic}: {exc}', file=sys.stderr, flush=True)
                 continue
             publishers[channel.topic] = node.create_publisher(
-                msg_class, channel.topic,
-                qos_profile(channel.qos, max(channel.qos.depth, args.queue_depth)))
+                msg_class,
+                channel.topic,
+                qos_profile(channel.qos, max(channel.qos.depth, args.queue_depth)),
+            )
             sent[channel.topic] = 0
         if '/clock' not in publishers:
-            print('replay: WARNING: no /clock replayed: nodes with use_sim_time will not run',
-                  file=sys.stderr, flush=True)
+            print(
+                'replay: WARNING: no /clock replayed: nodes with use_sim_time will not run',
+                file=sys.stderr,
+                flush=True,
+            )
         topics = sorted(publishers)
         print(f'replay: {args.bag}: {len(topics)} topics at rate {args.rate}', flush=True)
         deadline = time.monotonic() + args.wait_for_subscribers
-        while (time.monotonic() < deadline and stop['why'] is None
-               and any(p.get_subscription_count() == 0 for p in publishers.values())):
+        while (
+            time.monotonic() < deadline
+            and stop['why'] is None
+            and any(p.get_subscription_count() == 0 for p in publishers.values())
+        ):
             time.sleep(0.01)
         time.sleep(args.delay)
         t_start = time.monotonic()
@@ -122,16 +158,24 @@ def main(argv: list[str] | None = None) -> int:
             if not args.loop:
                 break
         t_end = time.monotonic()
-        unacked = [topic for topic, publisher in publishers.items()  # best effort: at once
-                   if not publisher.wait_for_all_acked(Duration(seconds=5.0))]
-        print(f'replay: done ({loops} pass{"es" if loops != 1 else ""} in '
-              f'{t_end - t_start:.2f} s, stopped by {stop["why"] or "end of bag"}); published:',
-              flush=True)
+        unacked = [
+            topic
+            for topic, publisher in publishers.items()  # best effort: at once
+            if not publisher.wait_for_all_acked(Duration(seconds=5.0))
+        ]
+        print(
+            f'replay: done ({loops} pass{"es" if loops != 1 else ""} in '
+            f'{t_end - t_start:.2f} s, stopped by {stop["why"] or "end of bag"}); published:',
+            flush=True,
+        )
         for topic in topics:
             print(f'  {topic:<32} {sent[topic]:>9d}', flush=True)
         if unacked:
-            print(f'replay: WARNING: not acknowledged by every subscriber within 5 s: {unacked}',
-                  file=sys.stderr, flush=True)
+            print(
+                f'replay: WARNING: not acknowledged by every subscriber within 5 s: {unacked}',
+                file=sys.stderr,
+                flush=True,
+            )
     except Exception as exc:  # noqa: BLE001
         print(f'replay: error: {exc!r}', file=sys.stderr, flush=True)
         status = 1

@@ -18,10 +18,25 @@ SCHEMA_ENCODING = 'ros2msg'
 # A field type at the start of a line ("geometry_msgs/Pose" in "geometry_msgs/Pose[] poses").
 _FIELD_TYPE_RE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
 _NAME_RE = re.compile(r'^[a-zA-Z][a-zA-Z0-9_]*$')
-PRIMITIVE_TYPES = frozenset({
-    'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
-    'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring',
-})
+PRIMITIVE_TYPES = frozenset(
+    {
+        'bool',
+        'byte',
+        'char',
+        'float32',
+        'float64',
+        'int8',
+        'uint8',
+        'int16',
+        'uint16',
+        'int32',
+        'uint32',
+        'int64',
+        'uint64',
+        'string',
+        'wstring',
+    }
+)
 
 
 class SchemaError(ValueError):
@@ -45,7 +60,8 @@ class TypeName:
         if len(parts) != 3 or not all(_NAME_RE.match(p) for p in parts):
             raise SchemaError(
                 f'message type name {type_name!r} not understood: expected '
-                "'package/Type' or 'package/msg/Type'")
+                "'package/Type' or 'package/msg/Type'"
+            )
         return cls(*parts)
 
     @property
@@ -74,8 +90,7 @@ def _ament_share_directory(package: str) -> str:
 class MessageDefinitionSource:
     """Builds (and caches) complete `ros2msg` definitions from the installed .msg files."""
 
-    def __init__(self, share_directory: Callable[[str], str] | None = None,
-                 max_depth: int = 50):
+    def __init__(self, share_directory: Callable[[str], str] | None = None, max_depth: int = 50):
         """`share_directory(package)` gives a package's share dir (default: the ament index)."""
         self._share_directory = share_directory or _ament_share_directory
         self._max_depth = max_depth
@@ -91,7 +106,8 @@ class MessageDefinitionSource:
             except Exception as exc:  # ament raises PackageNotFoundError (a KeyError)
                 raise SchemaError(
                     f'package {parsed.package!r} of {type_name!r} not found in the ament '
-                    'index: is the workspace sourced (scripts/env.sh)?') from exc
+                    'index: is the workspace sourced (scripts/env.sh)?'
+                ) from exc
             path = Path(share) / parsed.namespace / f'{parsed.name}.msg'
             try:
                 self._texts[parsed.full] = path.read_text()
@@ -129,5 +145,5 @@ def split_definition(full_text: str) -> dict[str, str]:
         header, _, body = part.partition('\n')
         if not header.startswith('MSG: '):
             raise SchemaError(f'malformed definition block header {header!r}')
-        out[header[len('MSG: '):]] = body
+        out[header[len('MSG: ') :]] = body
     return out

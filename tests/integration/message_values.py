@@ -13,9 +13,15 @@ import re
 import numpy as np
 
 _INTEGER_RANGES = {
-    'int8': (-2**7, 2**7 - 1), 'uint8': (0, 2**8 - 1), 'int16': (-2**15, 2**15 - 1),
-    'uint16': (0, 2**16 - 1), 'int32': (-2**31, 2**31 - 1), 'uint32': (0, 2**32 - 1),
-    'int64': (-2**63, 2**63 - 1), 'uint64': (0, 2**64 - 1), 'char': (0, 2**8 - 1),
+    'int8': (-(2**7), 2**7 - 1),
+    'uint8': (0, 2**8 - 1),
+    'int16': (-(2**15), 2**15 - 1),
+    'uint16': (0, 2**16 - 1),
+    'int32': (-(2**31), 2**31 - 1),
+    'uint32': (0, 2**32 - 1),
+    'int64': (-(2**63), 2**63 - 1),
+    'uint64': (0, 2**64 - 1),
+    'char': (0, 2**8 - 1),
     'byte': (0, 2**8 - 1),
 }
 _FLOATS = ('float', 'double', 'float32', 'float64', 'long double')
@@ -38,8 +44,12 @@ class FieldType:
         match = _SEQUENCE_RE.match(text)
         if match:
             inner = cls.parse(match.group(1))
-            return cls(inner.base, 'sequence', int(match.group(2)) if match.group(2) else None,
-                       inner.string_bound)
+            return cls(
+                inner.base,
+                'sequence',
+                int(match.group(2)) if match.group(2) else None,
+                inner.string_bound,
+            )
         match = _ARRAY_RE.match(text)
         if match:
             inner = cls.parse(match.group(1))
@@ -95,8 +105,11 @@ def fill(msg, values: DistinctValues | None = None, sequence_length: int = 3):
             else:
                 setattr(msg, name, values.scalar(field_type.base, field_type.string_bound))
             continue
-        n = (field_type.size if field_type.kind == 'array'
-             else min(sequence_length, field_type.size or sequence_length))
+        n = (
+            field_type.size
+            if field_type.kind == 'array'
+            else min(sequence_length, field_type.size or sequence_length)
+        )
         if field_type.nested:
             cls = message_class(field_type.base)
             setattr(msg, name, [fill(cls(), values, sequence_length) for _ in range(n)])
@@ -104,8 +117,11 @@ def fill(msg, values: DistinctValues | None = None, sequence_length: int = 3):
             # Two values only: a pattern that is not all default.
             setattr(msg, name, [i % 2 == 0 for i in range(n)])
         else:
-            setattr(msg, name, [values.scalar(field_type.base, field_type.string_bound)
-                                for _ in range(n)])
+            setattr(
+                msg,
+                name,
+                [values.scalar(field_type.base, field_type.string_bound) for _ in range(n)],
+            )
     return msg
 
 
@@ -139,7 +155,9 @@ def _same(a, b) -> bool:
 def differences(expected, actual) -> list[str]:
     """Every leaf path where `actual` differs from `expected` (empty: equal)."""
     exp, act = dict(leaves(expected)), dict(leaves(actual))
-    out = [f'{path}: expected {exp.get(path)!r}, got {act.get(path)!r}'
-           for path in sorted(set(exp) | set(act))
-           if path not in exp or path not in act or not _same(exp[path], act[path])]
+    out = [
+        f'{path}: expected {exp.get(path)!r}, got {act.get(path)!r}'
+        for path in sorted(set(exp) | set(act))
+        if path not in exp or path not in act or not _same(exp[path], act[path])
+    ]
     return out

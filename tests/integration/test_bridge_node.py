@@ -43,9 +43,13 @@ DT_NS = 500_000
 
 
 def qos(depth, transient_local=False):
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
-                                  else DurabilityPolicy.VOLATILE))
+    return QoSProfile(
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=(
+            DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE
+        ),
+    )
 
 
 class Bridge:
@@ -90,24 +94,39 @@ class FakeController:
         self.pub_inject = n.create_publisher(DownstepEvent, '/downstep/inject', qos(10))
         self.pub_release = n.create_publisher(Empty, '/cassie/release', qos(1))
         n.create_subscription(CassieState, '/cassie/state', self.on_state, qos(1))
-        n.create_subscription(Clock, '/clock',
-                              lambda m: self.clock_ns.append(m.clock.sec * 10**9
-                                                             + m.clock.nanosec), qos(1))
+        n.create_subscription(
+            Clock,
+            '/clock',
+            lambda m: self.clock_ns.append(m.clock.sec * 10**9 + m.clock.nanosec),
+            qos(1),
+        )
         n.create_subscription(CassieState, '/cassie/state/low_rate', self.low.append, qos(10))
         n.create_subscription(Odometry, '/cassie/odom', self.odom.append, qos(10))
         n.create_subscription(JointState, '/cassie/joint_states', self.joints.append, qos(10))
         for side in ('left', 'right'):
-            n.create_subscription(WrenchStamped, f'/cassie/foot_wrench/{side}',
-                                  self.wrench[side].append, qos(10))
+            n.create_subscription(
+                WrenchStamped, f'/cassie/foot_wrench/{side}', self.wrench[side].append, qos(10)
+            )
         n.create_subscription(TerrainState, '/downstep/terrain', self.terrain.append, qos(10))
-        n.create_subscription(DownstepEvent, '/downstep/announce', self.announce.append,
-                              qos(10, transient_local=True))
+        n.create_subscription(
+            DownstepEvent,
+            '/downstep/announce',
+            self.announce.append,
+            qos(10, transient_local=True),
+        )
         self.cmd = TorqueCommand()
 
     def on_state(self, m: CassieState):
-        self.states.append((m.tick, m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
-                            np.array(m.qpos), np.array(m.qvel), m.mode,
-                            m.left_foot_wrench.force.z))
+        self.states.append(
+            (
+                m.tick,
+                m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                np.array(m.qpos),
+                np.array(m.qvel),
+                m.mode,
+                m.left_foot_wrench.force.z,
+            )
+        )
         if self.stop_at_tick is not None and m.tick >= self.stop_at_tick:
             return
         self.cmd.header.stamp = m.header.stamp
@@ -122,8 +141,9 @@ class FakeController:
             if cond():
                 return True
             if not bridge.proc.running:
-                raise AssertionError(f'the bridge exited (rc {bridge.proc.poll()}):\n'
-                                     + bridge.output()[-3000:])
+                raise AssertionError(
+                    f'the bridge exited (rc {bridge.proc.poll()}):\n' + bridge.output()[-3000:]
+                )
         return False
 
     def last_tick(self) -> int:
@@ -142,8 +162,7 @@ def graph(processes, ros_node):
     def start(*params, torque_of_tick=None, stop_at_tick=None):
         count[0] += 1
         bridge = Bridge(processes, f'bridge{count[0]}', *params)
-        ctl = FakeController(ros_node(f'fake_controller{count[0]}'), torque_of_tick,
-                             stop_at_tick)
+        ctl = FakeController(ros_node(f'fake_controller{count[0]}'), torque_of_tick, stop_at_tick)
         return bridge, ctl
 
     return start
@@ -152,15 +171,16 @@ def graph(processes, ros_node):
 def test_state_at_2khz_with_monotonic_clock_and_ground_truth(graph):
     n = 2000  # 1 s of sim time
     bridge, ctl = graph('release_after_s:=0.5')
-    assert ctl.spin_until(lambda: ctl.last_tick() >= n, 120.0, bridge), \
+    assert ctl.spin_until(lambda: ctl.last_tick() >= n, 120.0, bridge), (
         f'only reached tick {ctl.last_tick()}:\n{bridge.output()[-2000:]}'
+    )
     ctl.spin_until(lambda: False, 0.3, bridge)  # collect the low-rate stragglers
     ticks = np.array([s[0] for s in ctl.states])
     stamps = np.array([s[1] for s in ctl.states])
     # Discovery may repeat state 0; after that every tick exactly once, in order.
     first = int(np.argmax(ticks > 0))
     assert (ticks[:first] == 0).all()
-    np.testing.assert_array_equal(np.diff(ticks[first - 1:]), 1)
+    np.testing.assert_array_equal(np.diff(ticks[first - 1 :]), 1)
     np.testing.assert_array_equal(stamps, ticks * DT_NS)  # 0.5 ms of sim time per tick
     clock = np.array(ctl.clock_ns)
     assert (np.diff(clock) >= 0).all() and clock[-1] >= n * DT_NS
@@ -170,9 +190,13 @@ def test_state_at_2khz_with_monotonic_clock_and_ground_truth(graph):
     assert modes[500] == CassieState.MODE_HELD and modes[1002] == CassieState.MODE_RUNNING
     # 200 Hz topics: every 10 ticks, stamped on multiples of 5 ms.
     k_last = ctl.last_tick()
-    for name, msgs in (('low_rate', ctl.low), ('odom', ctl.odom), ('joints', ctl.joints),
-                       ('wrench left', ctl.wrench['left']),
-                       ('wrench right', ctl.wrench['right'])):
+    for name, msgs in (
+        ('low_rate', ctl.low),
+        ('odom', ctl.odom),
+        ('joints', ctl.joints),
+        ('wrench left', ctl.wrench['left']),
+        ('wrench right', ctl.wrench['right']),
+    ):
         st = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs])
         st = np.unique(st)  # discovery repeats tick 0
         assert len(st) >= k_last // 10 - 1, name
@@ -199,16 +223,26 @@ def test_bad_inject_is_rejected_and_nothing_changes(graph):
     bridge, ctl = graph()
     assert ctl.spin_until(lambda: ctl.last_tick() >= 200, 60.0, bridge)
     assert ctl.spin_until(lambda: ctl.pub_inject.get_subscription_count() > 0, 10.0, bridge)
-    bad = [_event(0, math.nan), _event(0, -0.05), _event(0, 0.5), _event(9, 0.1),
-           _event(0, 0.1, length=-1.0)]
+    bad = [
+        _event(0, math.nan),
+        _event(0, -0.05),
+        _event(0, 0.5),
+        _event(9, 0.1),
+        _event(0, 0.1, length=-1.0),
+    ]
     n_terrain = len(ctl.terrain)
     for e in bad:
         ctl.pub_inject.publish(e)
     ctl.spin_until(lambda: bridge.output().count('REJECTED') >= len(bad), 10.0, bridge)
     out = bridge.output()
     assert out.count('REJECTED') == len(bad), out[-3000:]
-    for why in ('depth must be finite', 'depth must be >= 0', 'exceeds max_depth_m',
-                'unknown kind', 'length must be'):
+    for why in (
+        'depth must be finite',
+        'depth must be >= 0',
+        'exceeds max_depth_m',
+        'unknown kind',
+        'length must be',
+    ):
         assert why in out
     t_stop = ctl.last_tick() + 400  # 0.2 s of sim time: two 10 Hz terrain messages
     assert ctl.spin_until(lambda: ctl.last_tick() >= t_stop, 60.0, bridge)
@@ -267,8 +301,11 @@ def test_watchdog_damps_when_commands_stop_and_a_fresh_command_resumes(graph):
     # The controller answers again: damping ends, lockstep resumes.
     ctl.stop_at_tick = None
     k_resume = ctl.last_tick()
-    assert ctl.spin_until(lambda: any(s[4] == CassieState.MODE_HELD and s[0] > k_resume
-                                      for s in ctl.states[-50:]), 20.0, bridge)
+    assert ctl.spin_until(
+        lambda: any(s[4] == CassieState.MODE_HELD and s[0] > k_resume for s in ctl.states[-50:]),
+        20.0,
+        bridge,
+    )
     assert 'leaving damping mode' in bridge.output()
     k = ctl.last_tick()
     assert ctl.spin_until(lambda: ctl.last_tick() >= k + 200, 30.0, bridge)

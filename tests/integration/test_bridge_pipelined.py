@@ -67,15 +67,27 @@ class FakeController:
         self.pub.publish(self.cmd.pack(sec, nsec, tick, _torques(tick)))
 
 
-def run_bridge(processes, ros_node, name: str, latency: int, n_ticks: int, tmp_path: Path,
-               burn_s: float = 0.0) -> tuple[dict, dict]:
+def run_bridge(
+    processes, ros_node, name: str, latency: int, n_ticks: int, tmp_path: Path, burn_s: float = 0.0
+) -> tuple[dict, dict]:
     """Run a bridge to n_ticks (max_sim_time_s) against the fake controller; (states, stats)."""
     if not BRIDGE.is_file():
         pytest.fail(f'{BRIDGE} is not built: run scripts/setup.sh', pytrace=False)
     stats = tmp_path / f'{name}.json'
-    cmd = [str(BRIDGE), '--ros-args', '--params-file', str(PARAMS),
-           '-p', f'command_latency_ticks:={latency}', '-p', f'release_after_s:={RELEASE_S}',
-           '-p', f'max_sim_time_s:={n_ticks * 0.0005}', '-p', f'stats_path:={stats}']
+    cmd = [
+        str(BRIDGE),
+        '--ros-args',
+        '--params-file',
+        str(PARAMS),
+        '-p',
+        f'command_latency_ticks:={latency}',
+        '-p',
+        f'release_after_s:={RELEASE_S}',
+        '-p',
+        f'max_sim_time_s:={n_ticks * 0.0005}',
+        '-p',
+        f'stats_path:={stats}',
+    ]
     proc = processes.start(cmd, name=name)
     ctl = FakeController(ros_node(f'fake_{name}'), burn_s)
     deadline = time.monotonic() + 120.0
@@ -87,8 +99,9 @@ def run_bridge(processes, ros_node, name: str, latency: int, n_ticks: int, tmp_p
     return ctl.states, json.loads(stats.read_text())
 
 
-def test_latency_one_steps_tick_k_with_the_command_of_state_k_minus_1(processes, ros_node,
-                                                                       tmp_path):
+def test_latency_one_steps_tick_k_with_the_command_of_state_k_minus_1(
+    processes, ros_node, tmp_path
+):
     n = 600
     states, stats = run_bridge(processes, ros_node, 'pipelined', 1, n, tmp_path)
     assert stats['command_latency_ticks'] == 1 and stats['ticks'] == n
@@ -122,15 +135,16 @@ def test_two_pipelined_runs_fed_the_same_commands_are_identical(processes, ros_n
     assert not np.array_equal(a[0], a[n])  # the commands moved the robot
 
 
-def test_pipelined_is_faster_than_strict_against_a_300us_controller(processes, ros_node,
-                                                                   tmp_path):
+def test_pipelined_is_faster_than_strict_against_a_300us_controller(processes, ros_node, tmp_path):
     n = 2000  # 1 s of sim time
     _, strict = run_bridge(processes, ros_node, 'strict', 0, n, tmp_path, burn_s=300e-6)
     _, piped = run_bridge(processes, ros_node, 'piped', 1, n, tmp_path, burn_s=300e-6)
     ratio = piped['stepping_wall_s'] / strict['stepping_wall_s']
-    print(f'\nwall time of {n} ticks against a 300 us controller: strict '
-          f'{strict["stepping_wall_s"]:.3f} s (RTF {strict["stepping_rtf"]:.2f}, per tick '
-          f'{strict["tick_wall_median_us"]:.0f} us median), pipelined '
-          f'{piped["stepping_wall_s"]:.3f} s (RTF {piped["stepping_rtf"]:.2f}, '
-          f'{piped["tick_wall_median_us"]:.0f} us median); ratio {ratio:.2f}')
+    print(
+        f'\nwall time of {n} ticks against a 300 us controller: strict '
+        f'{strict["stepping_wall_s"]:.3f} s (RTF {strict["stepping_rtf"]:.2f}, per tick '
+        f'{strict["tick_wall_median_us"]:.0f} us median), pipelined '
+        f'{piped["stepping_wall_s"]:.3f} s (RTF {piped["stepping_rtf"]:.2f}, '
+        f'{piped["tick_wall_median_us"]:.0f} us median); ratio {ratio:.2f}'
+    )
     assert ratio < 1.0

@@ -34,13 +34,16 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
-CONTROLLER = (REPO_ROOT / 'ros2_ws/install/downstep_controller/lib/downstep_controller/'
-              'controller_node')
+CONTROLLER = (
+    REPO_ROOT / 'ros2_ws/install/downstep_controller/lib/downstep_controller/controller_node'
+)
 
 
 def qos(depth, reliable=True):
-    return QoSProfile(depth=depth, reliability=(ReliabilityPolicy.RELIABLE if reliable
-                                                else ReliabilityPolicy.BEST_EFFORT))
+    return QoSProfile(
+        depth=depth,
+        reliability=(ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT),
+    )
 
 
 class LockstepSim:
@@ -56,8 +59,9 @@ class LockstepSim:
         self.commands: list[TorqueCommand] = []
         self.status: list[ControllerStatus] = []
         n.create_subscription(TorqueCommand, '/cassie/torque_command', self.on_command, qos(2))
-        n.create_subscription(ControllerStatus, '/controller/status', self.status.append,
-                              qos(10, reliable=False))
+        n.create_subscription(
+            ControllerStatus, '/controller/status', self.status.append, qos(10, reliable=False)
+        )
 
     def publish(self) -> None:
         self.pub_state.publish(self.cdr.state_bytes(self.sim.observation()))
@@ -102,11 +106,18 @@ def test_answers_every_tick_before_and_after_a_reference(processes, ros_node):
         assert np.isfinite(m.torque).all()
     assert any(np.abs(m.torque).max() > 1.0 for m in loop.commands)  # it does hold the robot
     # A STAND reference of the planner is taken up.
-    ref = StepReference(stamp=loop.sim.t_s, t_ssp=1.0, knot_tau=np.array([0.0, 1.0]),
-                        z_com=np.array([0.8, 0.8]), dz_com=np.zeros(2),
-                        grf_stance=np.full(2, 160.0), dgrf_stance=np.zeros(2),
-                        grf_swing=np.full(2, 160.0), dgrf_swing=np.zeros(2),
-                        p_com_xy_stand=np.zeros((1, 2)))
+    ref = StepReference(
+        stamp=loop.sim.t_s,
+        t_ssp=1.0,
+        knot_tau=np.array([0.0, 1.0]),
+        z_com=np.array([0.8, 0.8]),
+        dz_com=np.zeros(2),
+        grf_stance=np.full(2, 160.0),
+        dgrf_stance=np.zeros(2),
+        grf_swing=np.full(2, 160.0),
+        dgrf_swing=np.zeros(2),
+        p_com_xy_stand=np.zeros((1, 2)),
+    )
     ref.t_step_start = loop.sim.t_s
     loop.pub_ref.publish(to_msg(ref))
     assert loop.node.wait_for(lambda: 'first reference' in proc.log(), 20.0), proc.tail()

@@ -32,20 +32,39 @@ T_STEP_S = 0.45  # planner.yaml: t_ssp_s + t_dsp_s [s]
 
 
 def run_downstep(ros_env: dict, domain: int, bag: Path, *args: str, timeout: float = 900.0):
-    cmd = ['bash', str(ROOT / 'scripts' / 'run_downstep.sh'), '--scenario', 'flat',
-           '--domain-id', str(domain), '--bag', str(bag), *args]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=ros_env,
-                         cwd=ROOT)
+    cmd = [
+        'bash',
+        str(ROOT / 'scripts' / 'run_downstep.sh'),
+        '--scenario',
+        'flat',
+        '--domain-id',
+        str(domain),
+        '--bag',
+        str(bag),
+        *args,
+    ]
+    res = subprocess.run(
+        cmd, capture_output=True, text=True, timeout=timeout, env=ros_env, cwd=ROOT
+    )
     logs = bag.parent / f'{bag.stem}-logs'
-    tails = ''.join(f'\n--- {p.name}\n' + '\n'.join(p.read_text(errors='replace')
-                                                      .splitlines()[-15:])
-                    for p in sorted(logs.glob('*.log'))) if logs.is_dir() else ''
+    tails = (
+        ''.join(
+            f'\n--- {p.name}\n' + '\n'.join(p.read_text(errors='replace').splitlines()[-15:])
+            for p in sorted(logs.glob('*.log'))
+        )
+        if logs.is_dir()
+        else ''
+    )
     return res, f'$ {" ".join(cmd)}\nrc {res.returncode}\n{res.stdout}\n{res.stderr}{tails}'
 
 
 def read_bag(bag: Path) -> dict:
-    topics = {'/cassie/odom', '/cassie/state/low_rate', '/cassie/foot_wrench/left',
-              '/cassie/foot_wrench/right'}
+    topics = {
+        '/cassie/odom',
+        '/cassie/state/low_rate',
+        '/cassie/foot_wrench/left',
+        '/cassie/foot_wrench/right',
+    }
     d = run_summary.read_topics(bag, topics)
     for t in topics:
         assert d.get(t), f'no {t} in the bag'
@@ -53,8 +72,12 @@ def read_bag(bag: Path) -> dict:
     low = d['/cassie/state/low_rate']
     out = dict(
         t_odom=np.array([run_summary._stamp(m) for _, m in odom]),
-        p_pelvis=np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
-                            m.pose.pose.position.z] for _, m in odom]),
+        p_pelvis=np.array(
+            [
+                [m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z]
+                for _, m in odom
+            ]
+        ),
         t_low=np.array([run_summary._stamp(m) for _, m in low]),
         contact=np.array([[m.left_contact, m.right_contact] for _, m in low]),
     )
@@ -90,8 +113,9 @@ def test_stands_5_s_after_release(ros_env, ros_domain, tmp_path):
 def test_walks_10_s_at_half_a_metre_per_second(ros_env, ros_domain, tmp_path):
     bag = tmp_path / 'walk.mcap'
     v, duration = 0.5, 10.0
-    res, report = run_downstep(ros_env, ros_domain, bag, '--speed', str(v), '--duration',
-                               str(duration))
+    res, report = run_downstep(
+        ros_env, ros_domain, bag, '--speed', str(v), '--duration', str(duration)
+    )
     assert res.returncode == 0, report
     b = read_bag(bag)
     t, p = b['t_odom'], b['p_pelvis']
@@ -110,5 +134,6 @@ def test_walks_10_s_at_half_a_metre_per_second(ros_env, ros_domain, tmp_path):
     n_steps = duration / T_STEP_S
     assert len(events) >= 0.8 * n_steps, f'{len(events)} touchdowns in {duration} s'
     sides = [s for _, s in events]
-    assert all(a != c for a, c in zip(sides, sides[1:], strict=False)), \
+    assert all(a != c for a, c in zip(sides, sides[1:], strict=False)), (
         f'touchdowns do not alternate: {sides}'
+    )

@@ -24,8 +24,9 @@ BAD = [
 
 
 def run_inject(args, env, timeout=60):
-    return subprocess.run([sys.executable, INJECT, *args], env=env, capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, INJECT, *args], env=env, capture_output=True, text=True, timeout=timeout
+    )
 
 
 @pytest.fixture
@@ -57,9 +58,23 @@ def test_a_good_event_arrives_with_the_right_fields(ros_env, inject_listener):
 
     node, received = inject_listener
     proc = subprocess.Popen(
-        [sys.executable, INJECT, '--kind', 'unplanned', '--height', '0.075', '--length', 'inf',
-         '--x-start', '1.25'], env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True)
+        [
+            sys.executable,
+            INJECT,
+            '--kind',
+            'unplanned',
+            '--height',
+            '0.075',
+            '--length',
+            'inf',
+            '--x-start',
+            '1.25',
+        ],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert node.wait_for(lambda: received or proc.poll() is not None, 30.0)
         node.spin_for(0.2)
@@ -81,9 +96,13 @@ def test_defaults_mean_one_step_and_automatic_placement(ros_env, inject_listener
     from downstep_msgs.msg import DownstepEvent
 
     node, received = inject_listener
-    proc = subprocess.Popen([sys.executable, INJECT, '--kind', 'planned', '--height', '0.1'],
-                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen(
+        [sys.executable, INJECT, '--kind', 'planned', '--height', '0.1'],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert node.wait_for(lambda: received or proc.poll() is not None, 30.0)
         _, err = proc.communicate(timeout=30)

@@ -35,9 +35,13 @@ def start_planner(processes, *params: str, name='planner'):
 def qos(depth, transient_local=False):
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
-                                  else DurabilityPolicy.VOLATILE))
+    return QoSProfile(
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=(
+            DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE
+        ),
+    )
 
 
 def state_msg(sim, t_s):
@@ -69,17 +73,23 @@ def test_closed_loop_stand_then_walk_and_announce(processes, ros_node):
 
     node = ros_node('planner_test')
     received = []
-    node.node.create_subscription(PlannerReference, '/planner/reference',
-                                  lambda m: received.append(m), qos(100))
+    node.node.create_subscription(
+        PlannerReference, '/planner/reference', lambda m: received.append(m), qos(100)
+    )
     state_pub = node.node.create_publisher(CassieState, '/cassie/state/low_rate', qos(10))
-    announce_pub = node.node.create_publisher(DownstepEvent, '/downstep/announce',
-                                              qos(10, transient_local=True))
+    announce_pub = node.node.create_publisher(
+        DownstepEvent, '/downstep/announce', qos(10, transient_local=True)
+    )
     ev = DownstepEvent(kind=DownstepEvent.KIND_PLANNED, depth=0.05, length=0.3, x_start=3.0)
     announce_pub.publish(ev)  # latched: the node gets it when it connects
     proc = start_planner(processes, 't_walk_start_s:=1.0', 'vx_mps:=0.4', 'accel_mps2:=1.0')
-    assert node.wait_for(lambda: state_pub.get_subscription_count() > 0
-                         and node.node.count_publishers('/planner/reference') > 0, 20.0), (
-        proc.tail())
+    assert node.wait_for(
+        lambda: (
+            state_pub.get_subscription_count() > 0
+            and node.node.count_publishers('/planner/reference') > 0
+        ),
+        20.0,
+    ), proc.tail()
 
     # the toy robot; its planner object is unused: references come from the node
     sim = LipSim(Planner(PlannerParams(use_surfaces=False)))

@@ -18,18 +18,25 @@ PER_TICK_TOPICS = ('/clock', '/cassie/state', '/cassie/torque_command', '/contro
 def read_bag_without_project(bag: Path) -> dict:
     """The standalone reader (mcap + mcap_ros2 only) in an environment without the workspace."""
     env = {'PATH': '/usr/bin:/bin', 'HOME': os.environ.get('HOME', '/tmp')}
-    result = subprocess.run([sys.executable, NODES / 'read_bag_standalone.py', bag], env=env,
-                            capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [sys.executable, NODES / 'read_bag_standalone.py', bag],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 0, result.stderr
     return json.loads(result.stdout)
 
 
 def start_recorder(processes, bag: Path, *args: str):
     ready = bag.with_suffix('.ready')
-    recorder = processes.start(['python', RECORD, '-o', bag, '--ready-file', ready, *args],
-                               'recorder')
+    recorder = processes.start(
+        ['python', RECORD, '-o', bag, '--ready-file', ready, *args], 'recorder'
+    )
     assert wait_for(lambda: ready.exists() or not recorder.running, 20.0) and recorder.running, (
-        f'recorder did not come up:\n{recorder.tail()}')
+        f'recorder did not come up:\n{recorder.tail()}'
+    )
     return recorder
 
 
@@ -39,16 +46,27 @@ def test_nothing_published_at_2khz_is_missing_from_the_bag(processes, tmp_path):
     recorder = start_recorder(processes, bag, '--all')
     report_path = tmp_path / 'sent.json'
     publisher = processes.start(
-        ['python', NODES / 'graph_publisher.py', '--rate', '2000', '--ticks', '3000',
-         '--settle', '0.5', '--report', report_path], 'publisher')
+        [
+            'python',
+            NODES / 'graph_publisher.py',
+            '--rate',
+            '2000',
+            '--ticks',
+            '3000',
+            '--settle',
+            '0.5',
+            '--report',
+            report_path,
+        ],
+        'publisher',
+    )
     assert publisher.wait(90) == 0, publisher.tail()
     report = json.loads(report_path.read_text())
     timing = {k: v for k, v in report.items() if k not in ('keys', 'sent')}
     # Nominally 2 kHz per topic; a loaded machine stalls the publisher now and then (it then
     # shifts its schedule instead of bursting, as a lockstep bridge would).
     assert report['achieved_rate_hz'] > 1000, timing
-    assert processes.stop(recorder) == 0 and recorder.stop_signal_used == 'SIGINT', (
-        recorder.tail())
+    assert processes.stop(recorder) == 0 and recorder.stop_signal_used == 'SIGINT', recorder.tail()
 
     bag_view = read_bag_without_project(bag)
     assert not bag_view['workspace_importable']  # decoded from the bag's schemas alone
@@ -62,8 +80,10 @@ def test_nothing_published_at_2khz_is_missing_from_the_bag(processes, tmp_path):
         assert got['schema_encoding'] == 'ros2msg' and got['message_encoding'] == 'cdr'
         assert got['qos_metadata']
         missing = sorted(set(keys) - set(got['keys']))
-        assert not missing, (f'{topic}: {len(missing)} of {len(keys)} missing, first '
-                             f'{missing[:5]}; publisher timing {timing}')
+        assert not missing, (
+            f'{topic}: {len(missing)} of {len(keys)} missing, first '
+            f'{missing[:5]}; publisher timing {timing}'
+        )
         assert got['keys'] == keys, f'{topic}: order or duplicates differ from what was sent'
         assert got['log_times'] == sorted(got['log_times']), f'{topic}: log_time not monotonic'
         assert got['publish_times'] == keys, f'{topic}: publish_time is not the header stamp'
@@ -79,19 +99,23 @@ def test_nothing_published_at_2khz_is_missing_from_the_bag(processes, tmp_path):
 
 @pytest.mark.ros
 def test_sigterm_closes_the_bag_and_discovered_topics_get_the_publisher_qos(
-        processes, ros_node, tmp_path):
+    processes, ros_node, tmp_path
+):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Header
 
     bag = tmp_path / 'discovered.mcap'
-    recorder = start_recorder(processes, bag, '/extra/best_effort', '/clock',
-                              '--discovery-period', '0.1')
+    recorder = start_recorder(
+        processes, bag, '/extra/best_effort', '/clock', '--discovery-period', '0.1'
+    )
     node = ros_node('extra_publisher')
     # Not a graph topic: the recorder must find it and subscribe best effort (a reliable
     # subscription would never match this publisher).
     pub = node.node.create_publisher(
-        Header, '/extra/best_effort',
-        QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        Header,
+        '/extra/best_effort',
+        QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT),
+    )
     ignored = node.node.create_publisher(Header, '/extra/not_selected', 10)
     assert node.wait_for(lambda: pub.get_subscription_count() > 0, 20.0), recorder.tail()
     node.spin_for(0.5)
@@ -119,13 +143,19 @@ def test_sigterm_closes_the_bag_and_discovered_topics_get_the_publisher_qos(
 def test_recorder_refuses_bad_arguments_before_starting(ros_env, tmp_path):
     existing = tmp_path / 'exists.mcap'
     existing.write_bytes(b'')
-    for args, needle in (([], 'nothing to record'),
-                         (['--all', '-o', str(existing)], 'exists'),
-                         (['relative/topic', '-o', str(tmp_path / 'x.mcap')], 'absolute'),
-                         (['--all', '--duration', '-1', '-o', str(tmp_path / 'y.mcap')],
-                          '--duration')):
-        result = subprocess.run([sys.executable, RECORD, *args], env=ros_env,
-                                capture_output=True, text=True, timeout=60)
+    for args, needle in (
+        ([], 'nothing to record'),
+        (['--all', '-o', str(existing)], 'exists'),
+        (['relative/topic', '-o', str(tmp_path / 'x.mcap')], 'absolute'),
+        (['--all', '--duration', '-1', '-o', str(tmp_path / 'y.mcap')], '--duration'),
+    ):
+        result = subprocess.run(
+            [sys.executable, RECORD, *args],
+            env=ros_env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert result.returncode == 2, (args, result.stderr)
         assert needle in result.stderr, (args, result.stderr)
     assert existing.read_bytes() == b''

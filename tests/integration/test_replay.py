@@ -34,9 +34,16 @@ def make_bag(path, ticks: int = TICKS) -> dict[str, list[bytes]]:
     from rosgraph_msgs.msg import Clock
 
     writer = BagWriter(path)
-    channels = {t: writer.add_topic(t, GRAPH_TOPICS[t].type_name, GRAPH_TOPICS[t].qos)
-                for t in ('/clock', '/cassie/state', '/cassie/torque_command',
-                          '/cassie/state/low_rate', '/downstep/announce')}
+    channels = {
+        t: writer.add_topic(t, GRAPH_TOPICS[t].type_name, GRAPH_TOPICS[t].qos)
+        for t in (
+            '/clock',
+            '/cassie/state',
+            '/cassie/torque_command',
+            '/cassie/state/low_rate',
+            '/downstep/announce',
+        )
+    }
     expected = {t: [] for t in channels}
     state, command, clock, event = CassieState(), TorqueCommand(), Clock(), DownstepEvent()
     state.qpos = [0.1] * 35
@@ -73,8 +80,12 @@ class RawCollector:
         for topic in topics:
             spec = GRAPH_TOPICS[topic]
             test_node.node.create_subscription(
-                message_class(spec.type_name), topic, self._callback(topic),
-                qos_profile(spec.qos, depth=4000), raw=True)
+                message_class(spec.type_name),
+                topic,
+                self._callback(topic),
+                qos_profile(spec.qos, depth=4000),
+                raw=True,
+            )
 
     def _callback(self, topic):
         def on_message(data: bytes) -> None:
@@ -83,6 +94,7 @@ class RawCollector:
                 self.first_wall = now
             self.last_wall = now
             self.received[topic].append(data)
+
         return on_message
 
     def total(self) -> int:
@@ -90,13 +102,17 @@ class RawCollector:
 
 
 def replay(processes, bag, *args):
-    return processes.start([REPLAY, bag, '--wait-for-subscribers', '20', '--delay', '0.5',
-                            *args], 'replay', through_env_sh=False)
+    return processes.start(
+        [REPLAY, bag, '--wait-for-subscribers', '20', '--delay', '0.5', *args],
+        'replay',
+        through_env_sh=False,
+    )
 
 
 @pytest.mark.ros
 def test_replayed_messages_arrive_with_the_same_counts_bytes_and_order(
-        processes, ros_node, tmp_path):
+    processes, ros_node, tmp_path
+):
     bag = tmp_path / 'source.mcap'
     expected = make_bag(bag)
     node = ros_node('replay_subscriber')
@@ -126,8 +142,9 @@ def test_topic_selection_and_rate(processes, ros_node, tmp_path):
     assert player.wait(1) == 0, player.tail()
     node.spin_for(0.3)
     assert aligned(collector.received['/clock']) == aligned(expected['/clock'])
-    assert (aligned(collector.received['/downstep/announce'])
-            == aligned(expected['/downstep/announce']))
+    assert aligned(collector.received['/downstep/announce']) == aligned(
+        expected['/downstep/announce']
+    )
     for topic in ('/cassie/state', '/cassie/torque_command', '/cassie/state/low_rate'):
         assert collector.received[topic] == [], f'{topic} was not selected'
     span_s = (TICKS - 1) / RATE_HZ / 4
@@ -141,8 +158,7 @@ def test_loop_replays_until_stopped(processes, ros_node, tmp_path):
     node = ros_node('replay_subscriber')
     collector = RawCollector(node, ['/clock'])
     player = replay(processes, bag, '--topics', '/clock', '--loop', '--rate', '2')
-    assert node.wait_for(lambda: len(collector.received['/clock']) >= 3 * 20, 30.0), (
-        player.tail())
+    assert node.wait_for(lambda: len(collector.received['/clock']) >= 3 * 20, 30.0), player.tail()
     player.send_signal(signal.SIGINT)
     assert player.wait(10) == 0, player.tail()
     got = collector.received['/clock']
@@ -155,11 +171,14 @@ def test_loop_replays_until_stopped(processes, ros_node, tmp_path):
 def test_bad_arguments_are_refused(ros_env, tmp_path):
     bag = tmp_path / 'source.mcap'
     make_bag(bag, ticks=5)
-    for args, needle in (([tmp_path / 'missing.mcap'], 'not found'),
-                         ([bag, '--rate', '0'], '--rate'),
-                         ([bag, '--rate', 'nan'], '--rate'),
-                         ([bag, '--topics', '/nope'], 'not in the bag')):
-        result = subprocess.run([REPLAY, *map(str, args)], env=ros_env, capture_output=True,
-                                text=True, timeout=60)
+    for args, needle in (
+        ([tmp_path / 'missing.mcap'], 'not found'),
+        ([bag, '--rate', '0'], '--rate'),
+        ([bag, '--rate', 'nan'], '--rate'),
+        ([bag, '--topics', '/nope'], 'not in the bag'),
+    ):
+        result = subprocess.run(
+            [REPLAY, *map(str, args)], env=ros_env, capture_output=True, text=True, timeout=60
+        )
         assert result.returncode == 2, (args, result.stdout, result.stderr)
         assert needle in result.stderr, (args, result.stderr)

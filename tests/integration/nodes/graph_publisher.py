@@ -39,23 +39,42 @@ def qos(depth: int, reliable: bool = True, transient_local: bool = False) -> QoS
     return QoSProfile(
         depth=depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
-                    else DurabilityPolicy.VOLATILE))
+        durability=(
+            DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE
+        ),
+    )
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument('--rate', type=float, default=2000.0, help='ticks per second [Hz]')
     parser.add_argument('--ticks', type=int, default=4000, help='number of ticks')
-    parser.add_argument('--depth', type=int, default=1,
-                        help='history depth of the per-tick reliable publishers (graph: 1)')
-    parser.add_argument('--wait-timeout', type=float, default=20.0,
-                        help='seconds to wait for a subscriber on every topic')
-    parser.add_argument('--max-catch-up', type=float, default=0.01, metavar='S',
-                        help='when further behind schedule than this, shift the schedule '
-                             'instead of bursting (default 0.01 s = 20 ticks at 2 kHz)')
-    parser.add_argument('--settle', type=float, default=0.0,
-                        help='seconds to wait after every topic matched, before publishing')
+    parser.add_argument(
+        '--depth',
+        type=int,
+        default=1,
+        help='history depth of the per-tick reliable publishers (graph: 1)',
+    )
+    parser.add_argument(
+        '--wait-timeout',
+        type=float,
+        default=20.0,
+        help='seconds to wait for a subscriber on every topic',
+    )
+    parser.add_argument(
+        '--max-catch-up',
+        type=float,
+        default=0.01,
+        metavar='S',
+        help='when further behind schedule than this, shift the schedule '
+        'instead of bursting (default 0.01 s = 20 ticks at 2 kHz)',
+    )
+    parser.add_argument(
+        '--settle',
+        type=float,
+        default=0.0,
+        help='seconds to wait after every topic matched, before publishing',
+    )
     parser.add_argument('--report', default=None, help='write the JSON report here too')
     args = parser.parse_args()
 
@@ -65,29 +84,40 @@ def main() -> int:
         '/clock': node.create_publisher(Clock, '/clock', qos(args.depth)),
         '/cassie/state': node.create_publisher(CassieState, '/cassie/state', qos(args.depth)),
         '/cassie/torque_command': node.create_publisher(
-            TorqueCommand, '/cassie/torque_command', qos(args.depth)),
+            TorqueCommand, '/cassie/torque_command', qos(args.depth)
+        ),
         '/controller/status': node.create_publisher(
-            ControllerStatus, '/controller/status', qos(10, reliable=False)),
+            ControllerStatus, '/controller/status', qos(10, reliable=False)
+        ),
         '/cassie/state/low_rate': node.create_publisher(
-            CassieState, '/cassie/state/low_rate', qos(10)),
+            CassieState, '/cassie/state/low_rate', qos(10)
+        ),
         '/downstep/terrain': node.create_publisher(TerrainState, '/downstep/terrain', qos(10)),
         '/planner/reference': node.create_publisher(
-            PlannerReference, '/planner/reference', qos(10)),
+            PlannerReference, '/planner/reference', qos(10)
+        ),
         '/downstep/announce': node.create_publisher(
-            DownstepEvent, '/downstep/announce', qos(10, transient_local=True)),
+            DownstepEvent, '/downstep/announce', qos(10, transient_local=True)
+        ),
     }
     t0 = time.monotonic()
     while any(p.get_subscription_count() == 0 for p in pubs.values()):
         if time.monotonic() - t0 > args.wait_timeout:
             missing = [t for t, p in pubs.items() if p.get_subscription_count() == 0]
-            print(f'graph_publisher: no subscriber on {missing} after {args.wait_timeout} s',
-                  file=sys.stderr, flush=True)
+            print(
+                f'graph_publisher: no subscriber on {missing} after {args.wait_timeout} s',
+                file=sys.stderr,
+                flush=True,
+            )
             return 3
         time.sleep(0.01)
     t_matched = time.monotonic() - t0
     time.sleep(args.settle)
-    print(f'graph_publisher: matched after {t_matched:.3f} s; publishing', file=sys.stderr,
-          flush=True)
+    print(
+        f'graph_publisher: matched after {t_matched:.3f} s; publishing',
+        file=sys.stderr,
+        flush=True,
+    )
 
     state = CassieState()
     state.header.frame_id = 'world'
@@ -179,18 +209,30 @@ def main() -> int:
         if time.perf_counter() - t_tick > max_tick_s:
             max_tick_s, max_tick_at = time.perf_counter() - t_tick, tick
     t_publish = time.perf_counter() - t_begin
-    unacked = [t for t, p in pubs.items()
-               if t != '/controller/status'
-               and not p.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))]
+    unacked = [
+        t
+        for t, p in pubs.items()
+        if t != '/controller/status'
+        and not p.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))
+    ]
     time.sleep(0.2)  # best effort: give the last samples time to be taken
-    report = {'sent': sent, 'keys': keys, 'rate_hz': args.rate, 'ticks': args.ticks,
-              'publish_wall_s': round(t_publish, 4),
-              'achieved_rate_hz': round(args.ticks / t_publish, 1),
-              'late_ticks': late_ticks, 'resyncs': resyncs, 'resync_s': round(t_lost_s, 4),
-              'max_late_s': round(max_late_s, 4),
-              'max_late_tick': max_late_tick, 'max_publish_tick_s': round(max_tick_s, 4),
-              'max_publish_tick_at': max_tick_at, 'match_wait_s': round(t_matched, 3),
-              'unacked_topics': unacked}
+    report = {
+        'sent': sent,
+        'keys': keys,
+        'rate_hz': args.rate,
+        'ticks': args.ticks,
+        'publish_wall_s': round(t_publish, 4),
+        'achieved_rate_hz': round(args.ticks / t_publish, 1),
+        'late_ticks': late_ticks,
+        'resyncs': resyncs,
+        'resync_s': round(t_lost_s, 4),
+        'max_late_s': round(max_late_s, 4),
+        'max_late_tick': max_late_tick,
+        'max_publish_tick_s': round(max_tick_s, 4),
+        'max_publish_tick_at': max_tick_at,
+        'match_wait_s': round(t_matched, 3),
+        'unacked_topics': unacked,
+    }
     text = json.dumps(report)
     print(json.dumps({k: v for k, v in report.items() if k != 'keys'}), flush=True)
     if args.report:

@@ -35,18 +35,25 @@ def main(path: str) -> int:
         if summary is not None:
             out['chunks'] = len(summary.chunk_indexes)
             out['compressions'] = sorted({c.compression for c in summary.chunk_indexes})
-            out['indexed_chunks'] = sum(1 for c in summary.chunk_indexes
-                                        if c.message_index_offsets)
+            out['indexed_chunks'] = sum(
+                1 for c in summary.chunk_indexes if c.message_index_offsets
+            )
             out['statistics_message_count'] = summary.statistics.message_count
             for channel in summary.channels.values():
                 schema = summary.schemas[channel.schema_id]
                 out['topics'][channel.topic] = {
-                    'schema': schema.name, 'schema_encoding': schema.encoding,
+                    'schema': schema.name,
+                    'schema_encoding': schema.encoding,
                     'message_encoding': channel.message_encoding,
                     'qos_metadata': 'offered_qos_profiles' in channel.metadata,
-                    'count': 0, 'keys': [], 'log_times': [], 'publish_times': []}
+                    'count': 0,
+                    'keys': [],
+                    'log_times': [],
+                    'publish_times': [],
+                }
         for _schema, channel, message, decoded in reader.iter_decoded_messages(
-                log_time_order=False):
+            log_time_order=False
+        ):
             entry = out['topics'][channel.topic]
             entry['count'] += 1
             entry['keys'].append(key_of(decoded))

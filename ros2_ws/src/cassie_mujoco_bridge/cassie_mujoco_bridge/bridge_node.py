@@ -48,8 +48,9 @@ def qos(depth: int, transient_local: bool = False) -> QoSProfile:
     return QoSProfile(
         depth=depth,
         reliability=ReliabilityPolicy.RELIABLE,
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
-                    else DurabilityPolicy.VOLATILE),
+        durability=(
+            DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE
+        ),
     )
 
 
@@ -77,10 +78,13 @@ class BridgeNode(Node):
         self.p = p = declare_params(self, BridgeParams())
         self.log = self.get_logger()
         self.sim = sim = CassieSim(p.sim, p.terrain)
-        self.log.info(f'model {sim.model_path}; mode {p.mode}; release at '
-                      f'{p.release_after_s if p.release_after_s >= 0 else "never (topic only)"} s')
-        self.fill = conv.MessageFiller(sim.dt, sim.joint_names, sim.joint_qpos_adr,
-                                       sim.joint_dof_adr, sim.joint_actuator)
+        self.log.info(
+            f'model {sim.model_path}; mode {p.mode}; release at '
+            f'{p.release_after_s if p.release_after_s >= 0 else "never (topic only)"} s'
+        )
+        self.fill = conv.MessageFiller(
+            sim.dt, sim.joint_names, sim.joint_qpos_adr, sim.joint_dof_adr, sim.joint_actuator
+        )
         self.cdr = conv.CdrWriter(sim.dt, sim.model.nq, sim.model.nv)  # per-tick fast path
         self.n_low = p.decimation('low_rate_hz')
         self.n_truth = p.decimation('ground_truth_rate_hz')
@@ -88,8 +92,9 @@ class BridgeNode(Node):
 
         self.pub_clock = self.create_publisher(Clock, '/clock', qos(1))
         # keep_last 1; 2 when pipelined (see step_lockstep)
-        self.pub_state = self.create_publisher(CassieState, '/cassie/state',
-                                               qos(1 + p.command_latency_ticks))
+        self.pub_state = self.create_publisher(
+            CassieState, '/cassie/state', qos(1 + p.command_latency_ticks)
+        )
         self.pub_low = self.create_publisher(CassieState, '/cassie/state/low_rate', qos(10))
         self.pub_odom = self.create_publisher(Odometry, '/cassie/odom', qos(10))
         self.pub_joints = self.create_publisher(JointState, '/cassie/joint_states', qos(10))
@@ -97,13 +102,18 @@ class BridgeNode(Node):
             self.create_publisher(WrenchStamped, '/cassie/foot_wrench/left', qos(10)),
             self.create_publisher(WrenchStamped, '/cassie/foot_wrench/right', qos(10)),
         )
-        self.pub_announce = self.create_publisher(DownstepEvent, '/downstep/announce',
-                                                  qos(10, transient_local=True))
+        self.pub_announce = self.create_publisher(
+            DownstepEvent, '/downstep/announce', qos(10, transient_local=True)
+        )
         self.pub_terrain = self.create_publisher(TerrainState, '/downstep/terrain', qos(10))
         # keep_last 1; 2 when pipelined: the controller may answer state k + 1 before the
         # command of state k is taken
-        self.create_subscription(TorqueCommand, '/cassie/torque_command', self.on_command,
-                                 qos(1 + p.command_latency_ticks))
+        self.create_subscription(
+            TorqueCommand,
+            '/cassie/torque_command',
+            self.on_command,
+            qos(1 + p.command_latency_ticks),
+        )
         self.create_subscription(Empty, '/cassie/release', self.on_release, qos(1))
         self.create_subscription(DownstepEvent, '/downstep/inject', self.on_inject, qos(10))
 
@@ -124,8 +134,14 @@ class BridgeNode(Node):
         self.terrain_version = -1
         # late_ticks: realtime ticks stepped with a command that answers an older state than the
         # current one; stale_ticks: older than the previous one (more than one tick of delay).
-        self.stats = dict(ignored_commands=0, bad_commands=0, late_ticks=0, stale_ticks=0,
-                          overruns=0, watchdog_trips=0)
+        self.stats = dict(
+            ignored_commands=0,
+            bad_commands=0,
+            late_ticks=0,
+            stale_ticks=0,
+            overruns=0,
+            watchdog_trips=0,
+        )
         self.mj_warnings: dict[str, int] = {}
         self.t_wall0 = time.monotonic()
         self.t_next = math.nan  # realtime: wall time of the next tick
@@ -170,8 +186,10 @@ class BridgeNode(Node):
     def check_warnings(self) -> None:
         w = self.sim.warnings()
         if w != self.mj_warnings:
-            self.log.error(f'MuJoCo warnings at t = {self.sim.t_s:.4f} s: {w} (a diverged '
-                           'state is reset by MuJoCo: the run is no longer meaningful)')
+            self.log.error(
+                f'MuJoCo warnings at t = {self.sim.t_s:.4f} s: {w} (a diverged '
+                'state is reset by MuJoCo: the run is no longer meaningful)'
+            )
             self.mj_warnings = w
 
     # --- callbacks -----------------------------------------------------------------------------
@@ -181,8 +199,10 @@ class BridgeNode(Node):
         tau = conv.torque_from_command(msg)
         if tau is None:
             self.stats['bad_commands'] += 1
-            self.log.warn(f'command for tick {msg.tick} ignored: its torques are not finite',
-                          throttle_duration_sec=1.0)
+            self.log.warn(
+                f'command for tick {msg.tick} ignored: its torques are not finite',
+                throttle_duration_sec=1.0,
+            )
             return
         now = time.monotonic()
         if sim.mode == MODE_DAMPING:
@@ -193,8 +213,9 @@ class BridgeNode(Node):
                 return
             sim.set_damping(False)
             self.t_last_command = now
-            self.log.info(f'fresh command for tick {msg.tick} at t = {sim.t_s:.4f} s: '
-                          'leaving damping mode')
+            self.log.info(
+                f'fresh command for tick {msg.tick} at t = {sim.t_s:.4f} s: leaving damping mode'
+            )
         if self.lockstep:
             if self.resync and sim.tick - self.latency <= msg.tick <= sim.tick:
                 self.base_tick = int(msg.tick)
@@ -224,8 +245,11 @@ class BridgeNode(Node):
         latency 1 (the state before does not exist or went unanswered), which is why the state
         topic then has a depth of 2 (a controller that has not taken state k + 1 yet when state
         k + 2 comes must not lose it)."""
-        while (self.torque_tick == self.needed_tick() and self.sim.mode != MODE_DAMPING
-               and not self.stop_due()):
+        while (
+            self.torque_tick == self.needed_tick()
+            and self.sim.mode != MODE_DAMPING
+            and not self.stop_due()
+        ):
             self.step(self.torque)
 
     def on_release(self, _msg: Empty) -> None:
@@ -236,8 +260,10 @@ class BridgeNode(Node):
     def on_inject(self, msg: DownstepEvent) -> None:
         req = conv.request_from_event(msg)
         d = self.sim.inject(req)
-        what = (f'downstep kind={req.kind} depth={req.depth_m!r} length={req.length_m!r} '
-                f'x_start={req.x_start_m!r}')
+        what = (
+            f'downstep kind={req.kind} depth={req.depth_m!r} length={req.length_m!r} '
+            f'x_start={req.x_start_m!r}'
+        )
         if not d.accepted:
             self.log.warn(f'{what} REJECTED: {d.reason}')
             return
@@ -253,17 +279,18 @@ class BridgeNode(Node):
         elif ch.what == 'placement_rejected':
             self.log.warn(f'{t}: automatic placement REJECTED: {ch.reason}; terrain unchanged')
         elif ch.what == 'dropped':
-            self.log.info(f'{t}: unplanned section dropped by {ch.section.depth_m:g} m '
-                          f'({ch.reason})')
+            self.log.info(
+                f'{t}: unplanned section dropped by {ch.section.depth_m:g} m ({ch.reason})'
+            )
         elif ch.what == 'passed':
             self.log.info(f'{t}: the robot passed the section {ch.reason}'.rstrip())
 
     def after_placement(self, section) -> None:
         if section.kind is Kind.PLANNED:
-            self.pub_announce.publish(conv.announce_event(section,
-                                                          self.fill.stamp_ns(self.sim.tick)))
-        self.pub_terrain.publish(self.fill.fill_terrain(self.sim.terrain.status(),
-                                                        self.sim.tick))
+            self.pub_announce.publish(
+                conv.announce_event(section, self.fill.stamp_ns(self.sim.tick))
+            )
+        self.pub_terrain.publish(self.fill.fill_terrain(self.sim.terrain.status(), self.sim.tick))
         self.terrain_version = self.sim.terrain.geometry_version
 
     # --- the loop's periodic work --------------------------------------------------------------
@@ -279,9 +306,11 @@ class BridgeNode(Node):
             sim.set_damping(True)
             self.resync = True
             self.stats['watchdog_trips'] += 1
-            self.log.warn(f'watchdog: no command for {now - self.t_last_command:.3f} s '
-                          f'(limit {self.watchdog_s} s) at t = {sim.t_s:.4f} s: damping mode, '
-                          'commands ignored until a fresh one arrives')
+            self.log.warn(
+                f'watchdog: no command for {now - self.t_last_command:.3f} s '
+                f'(limit {self.watchdog_s} s) at t = {sim.t_s:.4f} s: damping mode, '
+                'commands ignored until a fresh one arrives'
+            )
             self.t_next = now
         if self.lockstep and sim.mode != MODE_DAMPING:
             return
@@ -317,29 +346,44 @@ class BridgeNode(Node):
             return dict(stepped_ticks=len(t))
         dt = np.diff(np.frombuffer(t, dtype=np.float64))
         wall = t[-1] - t[0]
-        return dict(stepped_ticks=len(t), stepping_wall_s=wall,
-                    stepping_rtf=n * self.sim.dt / wall if wall > 0 else math.nan,
-                    tick_wall_median_us=float(np.median(dt) * 1e6),
-                    tick_wall_p99_us=float(np.percentile(dt, 99) * 1e6),
-                    tick_wall_max_us=float(dt.max() * 1e6))
+        return dict(
+            stepped_ticks=len(t),
+            stepping_wall_s=wall,
+            stepping_rtf=n * self.sim.dt / wall if wall > 0 else math.nan,
+            tick_wall_median_us=float(np.median(dt) * 1e6),
+            tick_wall_p99_us=float(np.percentile(dt, 99) * 1e6),
+            tick_wall_max_us=float(dt.max() * 1e6),
+        )
 
     def summary(self) -> str:
         wall = time.monotonic() - self.t_wall0
         s = self.sim
         w = self.tick_wall_stats()
-        ticks = (f'; per tick {w["tick_wall_median_us"]:.0f} us median, '
-                 f'{w["tick_wall_p99_us"]:.0f} us p99' if 'tick_wall_median_us' in w else '')
-        return (f'{s.tick} ticks, sim {s.t_s:.3f} s in {wall:.2f} s wall '
-                f'({s.t_s / wall if wall > 0 else 0.0:.2f}x real time){ticks}; ' +
-                ', '.join(f'{k} {v}' for k, v in self.stats.items()))
+        ticks = (
+            f'; per tick {w["tick_wall_median_us"]:.0f} us median, '
+            f'{w["tick_wall_p99_us"]:.0f} us p99'
+            if 'tick_wall_median_us' in w
+            else ''
+        )
+        return (
+            f'{s.tick} ticks, sim {s.t_s:.3f} s in {wall:.2f} s wall '
+            f'({s.t_s / wall if wall > 0 else 0.0:.2f}x real time){ticks}; '
+            + ', '.join(f'{k} {v}' for k, v in self.stats.items())
+        )
 
     def write_stats(self) -> None:
         """The run's statistics as JSON at stats_path (for scripts/bench_loop.py)."""
         if not self.p.stats_path:
             return
-        out = dict(mode=self.p.mode, command_latency_ticks=self.latency, ticks=self.sim.tick,
-                   sim_time_s=self.sim.t_s, wall_s=time.monotonic() - self.t_wall0,
-                   **self.tick_wall_stats(), **self.stats)
+        out = dict(
+            mode=self.p.mode,
+            command_latency_ticks=self.latency,
+            ticks=self.sim.tick,
+            sim_time_s=self.sim.t_s,
+            wall_s=time.monotonic() - self.t_wall0,
+            **self.tick_wall_stats(),
+            **self.stats,
+        )
         with open(self.p.stats_path, 'w') as f:
             json.dump(out, f, indent=2)
 

@@ -133,8 +133,8 @@ class MessageFiller:
         w = o.flat[FLAT['wrench']].tolist()
         for i, m in enumerate(self.wrenches):
             set_stamp(m.header.stamp, o.tick * self.dt_ns)
-            _point(m.wrench.force, w[6 * i:6 * i + 3])
-            _point(m.wrench.torque, w[6 * i + 3:6 * i + 6])
+            _point(m.wrench.force, w[6 * i : 6 * i + 3])
+            _point(m.wrench.torque, w[6 * i + 3 : 6 * i + 6])
         return self.wrenches
 
     def fill_terrain(self, s: TerrainStatus, tick: int) -> TerrainState:
@@ -204,10 +204,29 @@ class CdrWriter:
         q0 = FLAT_QPOS + self.nq
         w, x, y, z = v[3:7]
         return self.state.pack(
-            self._header, sec, nsec, len(self._frame), self._frame, o.tick,
-            self.nq, *v[FLAT_QPOS:q0], self.nv, *v[q0:],
-            v[0], v[1], v[2], x, y, z, w, *v[7:37], o.contact[0], o.contact[1],
-            *v[39:49], o.mode)
+            self._header,
+            sec,
+            nsec,
+            len(self._frame),
+            self._frame,
+            o.tick,
+            self.nq,
+            *v[FLAT_QPOS:q0],
+            self.nv,
+            *v[q0:],
+            v[0],
+            v[1],
+            v[2],
+            x,
+            y,
+            z,
+            w,
+            *v[7:37],
+            o.contact[0],
+            o.contact[1],
+            *v[39:49],
+            o.mode,
+        )
 
 
 def announce_event(section: Section, t_ns: int) -> DownstepEvent:
@@ -223,8 +242,12 @@ def announce_event(section: Section, t_ns: int) -> DownstepEvent:
 
 
 def request_from_event(msg: DownstepEvent) -> DownstepRequest:
-    return DownstepRequest(kind=int(msg.kind), depth_m=float(msg.depth),
-                           length_m=float(msg.length), x_start_m=float(msg.x_start))
+    return DownstepRequest(
+        kind=int(msg.kind),
+        depth_m=float(msg.depth),
+        length_m=float(msg.length),
+        x_start_m=float(msg.x_start),
+    )
 
 
 def torque_from_command(msg: TorqueCommand) -> np.ndarray | None:

@@ -46,8 +46,9 @@ class TerrainParams:
         _non_negative('terrain.min_swing_s', self.min_swing_s)
         _positive('terrain.ground_half_width_m', self.ground_half_width_m)
         _positive('terrain.ground_thickness_m', self.ground_thickness_m)
-        if not (math.isfinite(self.default_length_m)
-                and self.default_length_m >= self.min_length_m):
+        if not (
+            math.isfinite(self.default_length_m) and self.default_length_m >= self.min_length_m
+        ):
             raise ValueError(
                 f'terrain.default_length_m must be finite and >= min_length_m '
                 f'({self.min_length_m} m), got {self.default_length_m!r}'
@@ -86,8 +87,12 @@ class SimParams:
             )
         if not self.keyframe:
             raise ValueError('sim.keyframe must name a keyframe of the model, got an empty string')
-        for name in ('hold_kp_n_per_m', 'hold_kd_ns_per_m', 'hold_kr_nm_per_rad',
-                     'hold_dr_nms_per_rad'):
+        for name in (
+            'hold_kp_n_per_m',
+            'hold_kd_ns_per_m',
+            'hold_kr_nm_per_rad',
+            'hold_dr_nms_per_rad',
+        ):
             _non_negative(f'sim.{name}', getattr(self, name))
         if len(self.damping_kd_nms_per_rad) != 5:
             raise ValueError(
@@ -126,21 +131,27 @@ class BridgeParams:
         for name in ('low_rate_hz', 'ground_truth_rate_hz', 'terrain_rate_hz'):
             self.decimation(name)  # raises when the rate does not divide the tick rate
         if not math.isfinite(self.release_after_s):
-            raise ValueError(f'release_after_s must be finite (< 0 = never), got '
-                             f'{self.release_after_s!r}')
+            raise ValueError(
+                f'release_after_s must be finite (< 0 = never), got {self.release_after_s!r}'
+            )
         _positive('watchdog_realtime_s', self.watchdog_realtime_s)
         _positive('watchdog_lockstep_s', self.watchdog_lockstep_s)
         _positive('discovery_period_s', self.discovery_period_s)
         if self.realtime_max_catchup_ticks < 1:
-            raise ValueError('realtime_max_catchup_ticks must be an integer >= 1, got '
-                             f'{self.realtime_max_catchup_ticks!r}')
+            raise ValueError(
+                'realtime_max_catchup_ticks must be an integer >= 1, got '
+                f'{self.realtime_max_catchup_ticks!r}'
+            )
         if self.command_latency_ticks not in (0, 1):
-            raise ValueError('command_latency_ticks must be 0 (strict lockstep) or 1 (pipelined: '
-                             f'tick k stepped with the command of state k - 1), got '
-                             f'{self.command_latency_ticks!r}')
+            raise ValueError(
+                'command_latency_ticks must be 0 (strict lockstep) or 1 (pipelined: '
+                f'tick k stepped with the command of state k - 1), got '
+                f'{self.command_latency_ticks!r}'
+            )
         if not math.isfinite(self.max_sim_time_s):
-            raise ValueError(f'max_sim_time_s must be finite (< 0 = no limit), got '
-                             f'{self.max_sim_time_s!r}')
+            raise ValueError(
+                f'max_sim_time_s must be finite (< 0 = no limit), got {self.max_sim_time_s!r}'
+            )
 
     def decimation(self, rate_name: str) -> int:
         """Ticks between two publications of the rate `rate_name` (must divide 1/timestep)."""

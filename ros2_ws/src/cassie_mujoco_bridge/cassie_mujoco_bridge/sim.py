@@ -31,10 +31,18 @@ _TERRAIN_RGBA = {
 }
 
 # Layout of CassieObservation.flat (one float64 vector per tick; qpos and qvel at the end).
-FLAT = dict(p_pelvis=slice(0, 3), quat_pelvis=slice(3, 7), v_pelvis=slice(7, 10),
-            w_pelvis=slice(10, 13), p_com=slice(13, 16), v_com=slice(16, 19),
-            feet=slice(19, 25), wrench=slice(25, 37), contact=slice(37, 39),
-            torque=slice(39, 49))
+FLAT = dict(
+    p_pelvis=slice(0, 3),
+    quat_pelvis=slice(3, 7),
+    v_pelvis=slice(7, 10),
+    w_pelvis=slice(10, 13),
+    p_com=slice(13, 16),
+    v_com=slice(16, 19),
+    feet=slice(19, 25),
+    wrench=slice(25, 37),
+    contact=slice(37, 39),
+    torque=slice(39, 49),
+)
 FLAT_QPOS = 49  # qpos starts here, qvel follows it
 
 
@@ -44,8 +52,9 @@ class CassieObservation:
 
     __slots__ = ('tick', 't_s', 'flat', 'contact', 'mode', '_nq')
 
-    def __init__(self, tick: int, t_s: float, flat: np.ndarray, contact: tuple, mode: int,
-                 nq: int):
+    def __init__(
+        self, tick: int, t_s: float, flat: np.ndarray, contact: tuple, mode: int, nq: int
+    ):
         self.tick = tick  # ticks since reset [-]
         self.t_s = t_s  # sim time [s]
         self.flat = flat  # everything below in one float64 vector
@@ -55,11 +64,11 @@ class CassieObservation:
 
     @property
     def qpos(self) -> np.ndarray:  # (nq,) [m, rad; quaternions w x y z]
-        return self.flat[FLAT_QPOS:FLAT_QPOS + self._nq]
+        return self.flat[FLAT_QPOS : FLAT_QPOS + self._nq]
 
     @property
     def qvel(self) -> np.ndarray:  # (nv,) [m/s, rad/s]
-        return self.flat[FLAT_QPOS + self._nq:]
+        return self.flat[FLAT_QPOS + self._nq :]
 
     @property
     def p_pelvis_in_world(self) -> np.ndarray:  # (3,) [m]
@@ -113,14 +122,29 @@ def _build_model(path: str, terrain: TerrainParams) -> mujoco.MjModel:
     for g in list(spec.worldbody.geoms):
         if g.type == mujoco.mjtGeom.mjGEOM_PLANE and (g.contype or g.conaffinity):
             contact = contact or dict(
-                condim=g.condim, friction=list(g.friction), solref=list(g.solref),
-                solimp=list(g.solimp), margin=g.margin, gap=g.gap, priority=g.priority,
-                solmix=g.solmix, material=g.material)
+                condim=g.condim,
+                friction=list(g.friction),
+                solref=list(g.solref),
+                solimp=list(g.solimp),
+                margin=g.margin,
+                gap=g.gap,
+                priority=g.priority,
+                solmix=g.solmix,
+                material=g.material,
+            )
             spec.delete(g)
     if contact is None:  # no floor in the file: MuJoCo's defaults for the contact
-        contact = dict(condim=3, friction=[1.0, 0.005, 0.0001], solref=[0.02, 1.0],
-                       solimp=[0.9, 0.95, 0.001, 0.5, 2.0], margin=0.0, gap=0.0, priority=0,
-                       solmix=1.0, material='')
+        contact = dict(
+            condim=3,
+            friction=[1.0, 0.005, 0.0001],
+            solref=[0.02, 1.0],
+            solimp=[0.9, 0.95, 0.001, 0.5, 2.0],
+            margin=0.0,
+            gap=0.0,
+            priority=0,
+            solmix=1.0,
+            material='',
+        )
     L, W, T = terrain.ground_half_length_m, terrain.ground_half_width_m, terrain.ground_thickness_m
     for name in TERRAIN_GEOMS:
         kw = dict(contact)
@@ -129,16 +153,24 @@ def _build_model(path: str, terrain: TerrainParams) -> mujoco.MjModel:
             kw['rgba'] = list(_TERRAIN_RGBA[name])
         # contype 0 / conaffinity 15 as the reference floor: every robot collision group hits it,
         # the boxes never collide with each other. Explicit, since cassie.xml's default is 0/0.
-        spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[L, W, T / 2],
-                                pos=[0.0, 0.0, -T / 2], contype=0, conaffinity=15, **kw)
+        spec.worldbody.add_geom(
+            name=name,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[L, W, T / 2],
+            pos=[0.0, 0.0, -T / 2],
+            contype=0,
+            conaffinity=15,
+            **kw,
+        )
     return spec.compile()
 
 
 class CassieSim:
     """Cassie in MuJoCo on the downstep terrain; see the module docstring for the tick order."""
 
-    def __init__(self, params: SimParams | None = None,
-                 terrain_params: TerrainParams | None = None):
+    def __init__(
+        self, params: SimParams | None = None, terrain_params: TerrainParams | None = None
+    ):
         self.params = params or SimParams()
         self.terrain_params = terrain_params or TerrainParams()
         self.model_path = resolve_model_path(self.params.model_path)
@@ -149,8 +181,10 @@ class CassieSim:
         idx = self.idx = CassieIndices.from_model(m)
         self._key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, self.params.keyframe)
         if self._key < 0:
-            raise ValueError(f'the model has no keyframe {self.params.keyframe!r} '
-                             f'(the default is {HOME_KEYFRAME!r})')
+            raise ValueError(
+                f'the model has no keyframe {self.params.keyframe!r} '
+                f'(the default is {HOME_KEYFRAME!r})'
+            )
         # Torques: joint side, clamped to gear * ctrlrange; ctrl = tau / gear.
         self._act = idx.actuator_ids
         self._act_is_range = bool(np.array_equal(idx.actuator_ids, np.arange(m.nu)))
@@ -179,8 +213,9 @@ class CassieSim:
         self._geom_side = [-1] * m.ngeom
         for i, side in enumerate(SIDES):
             self._geom_side[idx.foot_geom[side]] = i
-        self._terrain_gids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
-                              for n in TERRAIN_GEOMS]
+        self._terrain_gids = [
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in TERRAIN_GEOMS
+        ]
         self._is_terrain = [False] * m.ngeom
         for g in self._terrain_gids:
             self._is_terrain[g] = True
@@ -193,10 +228,10 @@ class CassieSim:
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
         self._xfrc_pelvis = d.xfrc_applied[self._pelvis]
         self._xmat_pelvis = d.xmat[self._pelvis].reshape(3, 3)
-        self._free_q = d.qpos[qa:qa + 7]
-        self._free_v = d.qvel[da:da + 6]
-        self._v_lin = d.qvel[da:da + 3]
-        self._w_body = d.qvel[da + 3:da + 6]
+        self._free_q = d.qpos[qa : qa + 7]
+        self._free_v = d.qvel[da : da + 6]
+        self._v_lin = d.qvel[da : da + 3]
+        self._w_body = d.qvel[da + 3 : da + 6]
         self._com = d.subtree_com[self._pelvis]
         self._com_vel = d.subtree_linvel[self._pelvis]
         self._foot_xpos = [d.geom_xpos[g] for g in self._foot_gids]
@@ -220,8 +255,8 @@ class CassieSim:
         self.held = True
         self.damping = False
         self._tau[:] = 0.0
-        self._hold_p = tuple(d.qpos[self._qa:self._qa + 3].tolist())
-        self._hold_q = tuple(d.qpos[self._qa + 3:self._qa + 7].tolist())
+        self._hold_p = tuple(d.qpos[self._qa : self._qa + 3].tolist())
+        self._hold_q = tuple(d.qpos[self._qa + 3 : self._qa + 7].tolist())
         self.terrain.reset()
         self._terrain_version = -1
         self._apply_terrain_geometry()
@@ -311,12 +346,25 @@ class CassieSim:
 
     def observation(self) -> CassieObservation:
         mujoco.mj_subtreeVel(self.model, self.data)
-        flat = np.concatenate((
-            self._free_q, self._v_lin, self._xmat_pelvis @ self._w_body, self._com,
-            self._com_vel, self._foot_xpos[0], self._foot_xpos[1], self._wrench,
-            self._contact_f, self._tau, self._qpos, self._qvel))
-        return CassieObservation(self.tick, self.tick * self.dt, flat, self._contact, self.mode,
-                                 self._nq)
+        flat = np.concatenate(
+            (
+                self._free_q,
+                self._v_lin,
+                self._xmat_pelvis @ self._w_body,
+                self._com,
+                self._com_vel,
+                self._foot_xpos[0],
+                self._foot_xpos[1],
+                self._wrench,
+                self._contact_f,
+                self._tau,
+                self._qpos,
+                self._qvel,
+            )
+        )
+        return CassieObservation(
+            self.tick, self.tick * self.dt, flat, self._contact, self.mode, self._nq
+        )
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo's warning counters that are not zero (e.g. mjWARN_BADQACC: the state was
@@ -359,8 +407,12 @@ class CassieSim:
         kp, kd = p.hold_kp_n_per_m, p.hold_kd_ns_per_m
         kr, dr = p.hold_kr_nm_per_rad * k, p.hold_dr_nms_per_rad
         self._xfrc_pelvis[:] = (
-            kp * (tx - x) - kd * vx, kp * (ty - y) - kd * vy, kp * (tz - z) - kd * vz,
-            kr * ex - dr * wx, kr * ey - dr * wy, kr * ez - dr * wz,
+            kp * (tx - x) - kd * vx,
+            kp * (ty - y) - kd * vy,
+            kp * (tz - z) - kd * vz,
+            kr * ex - dr * wx,
+            kr * ey - dr * wy,
+            kr * ez - dr * wz,
         )
 
     def _collect_contacts(self) -> None:

@@ -162,8 +162,9 @@ class Terrain:
         s = self._section
         if s is None:
             return TerrainStatus(False, 0, 0.0, 0.0, math.nan, math.nan, math.nan)
-        return TerrainStatus(True, int(s.kind), s.depth_m, self._depth_now, s.x_start_m,
-                             s.x_end_m, self._drop_time)
+        return TerrainStatus(
+            True, int(s.kind), s.depth_m, self._depth_now, s.x_start_m, s.x_end_m, self._drop_time
+        )
 
     def ground_boxes(self) -> dict[str, tuple[float, float]]:
         """Centre x and TOP z of each ground box ('before', 'section', 'after') [m]."""
@@ -189,41 +190,59 @@ class Terrain:
         """
         p = self.params
         if self.phase in UNDER_WAY:
-            return Decision(False, f'an event is under way (phase {self.phase.value}); '
-                            'wait until the robot has passed the section', None)
+            return Decision(
+                False,
+                f'an event is under way (phase {self.phase.value}); '
+                'wait until the robot has passed the section',
+                None,
+            )
         if self._section is not None and math.isinf(self._section.x_end_m):
-            return Decision(False, 'a curb (infinite section) is in place; reset the simulation '
-                            'to inject another downstep', None)
+            return Decision(
+                False,
+                'a curb (infinite section) is in place; reset the simulation '
+                'to inject another downstep',
+                None,
+            )
         try:
             kind = Kind(int(req.kind))
         except ValueError:
-            return Decision(False, f'unknown kind {req.kind!r}; accepted: 0 (PLANNED), '
-                            '1 (UNPLANNED)', None)
+            return Decision(
+                False, f'unknown kind {req.kind!r}; accepted: 0 (PLANNED), 1 (UNPLANNED)', None
+            )
         d = float(req.depth_m)
         if not math.isfinite(d):
             return Decision(False, f'depth must be finite, got {d!r}', None)
         if d < 0.0:
             return Decision(False, f'depth must be >= 0 m (positive = down), got {d!r}', None)
         if d > p.max_depth_m:
-            return Decision(False, f'depth {d:g} m exceeds max_depth_m = {p.max_depth_m:g} m',
-                            None)
+            return Decision(
+                False, f'depth {d:g} m exceeds max_depth_m = {p.max_depth_m:g} m', None
+            )
         length = float(req.length_m)
         if math.isnan(length) or length == 0.0:
             length = p.default_length_m
         elif length == math.inf:
             pass
         elif not (p.min_length_m <= length <= p.ground_half_length_m):
-            return Decision(False, f'length must be 0/NaN (default {p.default_length_m:g} m), '
-                            f'inf (a curb) or within [{p.min_length_m:g}, '
-                            f'{p.ground_half_length_m:g}] m, got {length!r}', None)
+            return Decision(
+                False,
+                f'length must be 0/NaN (default {p.default_length_m:g} m), '
+                f'inf (a curb) or within [{p.min_length_m:g}, '
+                f'{p.ground_half_length_m:g}] m, got {length!r}',
+                None,
+            )
         x0 = float(req.x_start_m)
         if math.isnan(x0):
             # Automatic placement: resolved at the next touchdown (see `_place_at_touchdown`).
             self._pending = (kind, d, length)
             self._track_from(feet, t_s)
-            return Decision(True, 'accepted; placed at the next touchdown '
-                            f'({p.auto_place_steps_ahead} step(s) of '
-                            f'{p.expected_step_length_m:g} m ahead of the landing foot)', None)
+            return Decision(
+                True,
+                'accepted; placed at the next touchdown '
+                f'({p.auto_place_steps_ahead} step(s) of '
+                f'{p.expected_step_length_m:g} m ahead of the landing foot)',
+                None,
+            )
         if not math.isfinite(x0):
             return Decision(False, f'x_start must be finite or NaN (automatic), got {x0!r}', None)
         section = Section(kind, d, x0, x0 + length, t_s, '')
@@ -265,8 +284,12 @@ class Terrain:
             top = LEVEL_Z_M + self.params.approach_height_m
             for i in (0, 1):
                 f = feet[i]
-                if (not f.contact and s.x_start_m <= f.x_m <= s.x_end_m
-                        and f.z_m - self.foot_radius_m < top and f.z_m < self._z_prev[i]):
+                if (
+                    not f.contact
+                    and s.x_start_m <= f.x_m <= s.x_end_m
+                    and f.z_m - self.foot_radius_m < top
+                    and f.z_m < self._z_prev[i]
+                ):
                     self._depth_now = s.depth_m
                     self._drop_time = t_s
                     self._stage = Phase.LOWERED
@@ -278,9 +301,14 @@ class Terrain:
             e = self.foot_half_extent_m
             if all(f.x_m - e > s.x_end_m for f in feet):
                 self._stage = Phase.PASSED
-                change = TerrainChange('passed', t_s, s,
-                                       '' if math.isfinite(self._drop_time)
-                                       or s.kind is Kind.PLANNED else 'passed without a drop')
+                change = TerrainChange(
+                    'passed',
+                    t_s,
+                    s,
+                    ''
+                    if math.isfinite(self._drop_time) or s.kind is Kind.PLANNED
+                    else 'passed without a drop',
+                )
         self._z_prev[0] = feet[0].z_m
         self._z_prev[1] = feet[1].z_m
         return change
@@ -298,13 +326,17 @@ class Terrain:
         e = self.foot_half_extent_m
         for side, f in zip(SIDES, feet, strict=True):
             if f.contact and f.x_m + e > s.x_start_m and f.x_m - e < s.x_end_m:
-                return (f'the section [{s.x_start_m:.3f}, {s.x_end_m:.3f}] m would lie under the '
-                        f'{side} foot in contact (x = {f.x_m:.3f} m); place it ahead of the feet')
+                return (
+                    f'the section [{s.x_start_m:.3f}, {s.x_end_m:.3f}] m would lie under the '
+                    f'{side} foot in contact (x = {f.x_m:.3f} m); place it ahead of the feet'
+                )
         far = self.params.ground_half_length_m / 2.0
         for side, f in zip(SIDES, feet, strict=True):
             if abs(f.x_m - s.x_start_m) > far:
-                return (f'x_start {s.x_start_m:.3f} m is more than {far:g} m from the {side} '
-                        f'foot (x = {f.x_m:.3f} m)')
+                return (
+                    f'x_start {s.x_start_m:.3f} m is more than {far:g} m from the {side} '
+                    f'foot (x = {f.x_m:.3f} m)'
+                )
         return ''
 
     def _place_at_touchdown(self, i: int, feet: Sequence[FootState], t_s: float) -> TerrainChange:
@@ -341,8 +373,13 @@ class Terrain:
 
     @staticmethod
     def _placed_text(s: Section) -> str:
-        what = 'lowered' if s.kind is Kind.PLANNED else 'armed (level until the swing foot ' \
-            'approaches)'
+        what = (
+            'lowered'
+            if s.kind is Kind.PLANNED
+            else 'armed (level until the swing foot approaches)'
+        )
         who = f', {s.landing_side} foot expected to land in it' if s.landing_side else ''
-        return (f'{s.kind.name.lower()} section of {s.depth_m:g} m over [{s.x_start_m:.3f}, '
-                f'{s.x_end_m:.3f}] m {what}{who}')
+        return (
+            f'{s.kind.name.lower()} section of {s.depth_m:g} m over [{s.x_start_m:.3f}, '
+            f'{s.x_end_m:.3f}] m {what}{who}'
+        )

@@ -36,8 +36,9 @@ def sim():
 
 
 def test_cdr_state_equals_rclpy_serialization(sim):
-    fill = MessageFiller(sim.dt, sim.joint_names, sim.joint_qpos_adr, sim.joint_dof_adr,
-                         sim.joint_actuator)
+    fill = MessageFiller(
+        sim.dt, sim.joint_names, sim.joint_qpos_adr, sim.joint_dof_adr, sim.joint_actuator
+    )
     cdr = CdrWriter(sim.dt, sim.model.nq, sim.model.nv)
     o = sim.observation()
     msg = fill.fill_state(o)

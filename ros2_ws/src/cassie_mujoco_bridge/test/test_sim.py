@@ -143,9 +143,14 @@ def test_bad_events_change_nothing_in_the_simulation(model_name):
     run(sim, 50, pd)
     geoms = sim.model.geom_pos[sim._terrain_gids].copy()
     q, v, ncon = sim.data.qpos.copy(), sim.data.qvel.copy(), sim.data.ncon
-    for bad in (DownstepRequest(0, math.nan, 0.0, 0.5), DownstepRequest(0, -0.1, 0.0, 0.5),
-                DownstepRequest(0, 0.5, 0.0, 0.5), DownstepRequest(3, 0.1, 0.0, 0.5),
-                DownstepRequest(0, 0.1, -1.0, 0.5), DownstepRequest(0, 0.1, 0.0, -0.2)):
+    for bad in (
+        DownstepRequest(0, math.nan, 0.0, 0.5),
+        DownstepRequest(0, -0.1, 0.0, 0.5),
+        DownstepRequest(0, 0.5, 0.0, 0.5),
+        DownstepRequest(3, 0.1, 0.0, 0.5),
+        DownstepRequest(0, 0.1, -1.0, 0.5),
+        DownstepRequest(0, 0.1, 0.0, -0.2),
+    ):
         d = sim.inject(bad)
         assert not d.accepted and d.reason
     assert np.array_equal(sim.model.geom_pos[sim._terrain_gids], geoms)
@@ -166,8 +171,12 @@ def test_terrain_geoms_collide_with_the_robot(model_name):
         g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
         assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 15
     # No floor plane is left that would hold a foot up over a lowered section.
-    planes = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE
-              and (m.geom_contype[g] or m.geom_conaffinity[g])]
+    planes = [
+        g
+        for g in range(m.ngeom)
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE
+        and (m.geom_contype[g] or m.geom_conaffinity[g])
+    ]
     assert planes == []
 
 
@@ -188,8 +197,17 @@ def _trace(sim, torques, inject_at=100, release_at=200):
             sim.release()
         sim.step(tau)
         o = sim.observation()
-        states.append(np.concatenate([o.qpos, o.qvel, o.wrench_feet_in_world.ravel(),
-                                      o.p_com_in_world, o.v_com_in_world]))
+        states.append(
+            np.concatenate(
+                [
+                    o.qpos,
+                    o.qvel,
+                    o.wrench_feet_in_world.ravel(),
+                    o.p_com_in_world,
+                    o.v_com_in_world,
+                ]
+            )
+        )
     return np.array(states)
 
 
@@ -265,8 +283,12 @@ def test_static_balance_of_the_foot_wrenches(model_name):
         x_hold = sim.data.xipos[sim.idx.pelvis_body]
         f_grav = np.array([0.0, 0.0, -M * G])
         F.append(w[:, :3].sum(0) + hold[:3] + f_grav)
-        T.append(sum(w[i, 3:] + np.cross(o.p_feet_in_world[i], w[i, :3]) for i in (0, 1))
-                 + hold[3:] + np.cross(x_hold, hold[:3]) + np.cross(o.p_com_in_world, f_grav))
+        T.append(
+            sum(w[i, 3:] + np.cross(o.p_feet_in_world[i], w[i, :3]) for i in (0, 1))
+            + hold[3:]
+            + np.cross(x_hold, hold[:3])
+            + np.cross(o.p_com_in_world, f_grav)
+        )
     F, T = np.mean(F, 0), np.mean(T, 0)
     assert o.wrench_feet_in_world[:, 2].sum() > 0.3 * M * G  # the feet carry weight
     np.testing.assert_allclose(F, 0.0, atol=1.0)  # [N], against a weight of ~327 N
@@ -294,8 +316,9 @@ def test_damping_mode_ignores_commands(model_name):
         sim.step(np.full(sim.model.nu, 50.0))
         o = sim.observation()
         assert o.mode == MODE_DAMPING
-        np.testing.assert_allclose(o.applied_torque,
-                                   np.clip(-kd * v, sim.torque_lower, sim.torque_upper))
+        np.testing.assert_allclose(
+            o.applied_torque, np.clip(-kd * v, sim.torque_lower, sim.torque_upper)
+        )
     sim.set_damping(False)
     sim.step(np.full(sim.model.nu, 1.0))
     np.testing.assert_allclose(sim.observation().applied_torque, 1.0)

@@ -106,8 +106,11 @@ def test_unplanned_drops_only_when_the_swing_foot_approaches():
     assert first is not None and first[1] == 'dropped'
     k = first[0]
     # Expected: first tick with the foot above the section, bottom below 5 cm, descending.
-    expect = next(i for i in range(1, len(xs))
-                  if 0.15 <= xs[i] <= 0.45 and zs[i] - R < 0.05 and zs[i] < zs[i - 1])
+    expect = next(
+        i
+        for i in range(1, len(xs))
+        if 0.15 <= xs[i] <= 0.45 and zs[i] - R < 0.05 and zs[i] < zs[i - 1]
+    )
     assert k == expect
     assert t.phase is Phase.LOWERED and t.current_depth_m == 0.1
     assert t.status().drop_time_s == pytest.approx(k * DT)
@@ -116,27 +119,34 @@ def test_unplanned_drops_only_when_the_swing_foot_approaches():
 
 def test_unplanned_does_not_drop_for_a_high_or_rising_foot_or_one_outside():
     t = make(approach_height_m=0.05)
-    assert t.request(req(kind=Kind.UNPLANNED, depth=0.1, length=0.3, x_start=0.15),
-                     standing(), 0.0).accepted
+    assert t.request(
+        req(kind=Kind.UNPLANNED, depth=0.1, length=0.3, x_start=0.15), standing(), 0.0
+    ).accepted
     # Passing high over the section (never below 5 cm while above it), landing beyond it.
     first, _, _ = swing(t, -0.2, 0.6, apex=0.3, n=400)
     assert first is None or first[1] != 'dropped'
     assert t.current_depth_m == 0.0
     # Rising slowly inside the approach band above the section: no drop.
     t2 = make(approach_height_m=0.05)
-    assert t2.request(req(kind=Kind.UNPLANNED, depth=0.1, length=0.3, x_start=0.15),
-                      standing(), 0.0).accepted
+    assert t2.request(
+        req(kind=Kind.UNPLANNED, depth=0.1, length=0.3, x_start=0.15), standing(), 0.0
+    ).accepted
     for k, z in enumerate(np.linspace(R + 0.001, R + 0.04, 50)):
-        assert t2.update((FootState(0.0, R, True), FootState(0.3, float(z), False)),
-                         k * DT) is None
+        assert (
+            t2.update((FootState(0.0, R, True), FootState(0.3, float(z), False)), k * DT) is None
+        )
     # Descending low but beside the section (x < x_start): no drop.
     for k, z in enumerate(np.linspace(R + 0.04, R + 0.001, 50)):
-        assert t2.update((FootState(0.0, R, True), FootState(0.1, float(z), False)),
-                         (60 + k) * DT) is None
+        assert (
+            t2.update((FootState(0.0, R, True), FootState(0.1, float(z), False)), (60 + k) * DT)
+            is None
+        )
     assert t2.current_depth_m == 0.0
     # ... and the same descent above it drops.
-    changes = [t2.update((FootState(0.0, R, True), FootState(0.3, float(z), False)),
-                         (120 + k) * DT) for k, z in enumerate(np.linspace(R + 0.04, R, 5))]
+    changes = [
+        t2.update((FootState(0.0, R, True), FootState(0.3, float(z), False)), (120 + k) * DT)
+        for k, z in enumerate(np.linspace(R + 0.04, R, 5))
+    ]
     assert [c.what for c in changes if c] == ['dropped']
 
 
@@ -145,16 +155,18 @@ def test_unplanned_does_not_drop_for_a_high_or_rising_foot_or_one_outside():
 
 def test_automatic_placement_at_the_next_touchdown():
     L = 0.3
-    t = make(expected_step_length_m=L, default_length_m=0.3, auto_place_steps_ahead=1,
-             min_swing_s=0.1)
+    t = make(
+        expected_step_length_m=L, default_length_m=0.3, auto_place_steps_ahead=1, min_swing_s=0.1
+    )
     d = t.request(req(kind=Kind.PLANNED, depth=0.1, x_start=math.nan), standing(), 0.0)
     assert d.accepted and d.section is None
     assert t.phase is Phase.PENDING and not t.status().active
     # A short lift-off (chatter, 10 ms in the air) is not a touchdown.
     k = 0
     for _ in range(20):
-        assert t.update((FootState(0.0, R, True), FootState(0.0, R + 0.001, False)), k * DT) \
-            is None
+        assert (
+            t.update((FootState(0.0, R, True), FootState(0.0, R + 0.001, False)), k * DT) is None
+        )
         k += 1
     assert t.update(standing(), k * DT) is None
     k += 1

@@ -9,8 +9,12 @@ import os
 import numpy as np
 import scipy
 
-_SYMBOLS = ('scipy_openblas_set_num_threads64_', 'scipy_openblas_set_num_threads',
-            'openblas_set_num_threads64_', 'openblas_set_num_threads')
+_SYMBOLS = (
+    'scipy_openblas_set_num_threads64_',
+    'scipy_openblas_set_num_threads',
+    'openblas_set_num_threads64_',
+    'openblas_set_num_threads',
+)
 
 
 def limit_blas_threads(n: int = 1) -> int:
@@ -20,8 +24,10 @@ def limit_blas_threads(n: int = 1) -> int:
     milliseconds whenever another process runs; the controller's matrices are tiny.
     """
     done = 0
-    dirs = [os.path.join(os.path.dirname(os.path.dirname(mod.__file__)), f'{mod.__name__}.libs')
-            for mod in (np, scipy)]
+    dirs = [
+        os.path.join(os.path.dirname(os.path.dirname(mod.__file__)), f'{mod.__name__}.libs')
+        for mod in (np, scipy)
+    ]
     for d in dirs:
         for path in glob.glob(os.path.join(d, '*openblas*.so*')):
             try:

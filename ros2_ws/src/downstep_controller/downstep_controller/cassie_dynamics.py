@@ -108,11 +108,17 @@ class CassieDynamics:
                 ]
                 if len(eq) != 1:
                     raise ValueError(
-                        f'expected one connect equality between {b1_name} and {b2_name}')
+                        f'expected one connect equality between {b1_name} and {b2_name}'
+                    )
                 e = eq[0]
                 rows.append(
-                    (int(m.eq_obj1id[e]), m.eq_data[e, 0:3].copy(),
-                     int(m.eq_obj2id[e]), m.eq_data[e, 3:6].copy(), b1_name)
+                    (
+                        int(m.eq_obj1id[e]),
+                        m.eq_data[e, 0:3].copy(),
+                        int(m.eq_obj2id[e]),
+                        m.eq_data[e, 3:6].copy(),
+                        b1_name,
+                    )
                 )
             self._connects[side] = rows
         self._tarsus_body = {
@@ -141,16 +147,27 @@ class CassieDynamics:
             add_point((side, 'center'), self.foot_body[side], c)
         # closed-chain point pairs per leg, in _connects order; which of them is planar
         self._chain_pairs = [
-            [(self._pt[(side, f'chain{k}a')], self._pt[(side, f'chain{k}b')], 'plantar' in c[4])
-             for k, c in enumerate(self._connects[side])] for side in SIDES]
+            [
+                (self._pt[(side, f'chain{k}a')], self._pt[(side, f'chain{k}b')], 'plantar' in c[4])
+                for k, c in enumerate(self._connects[side])
+            ]
+            for side in SIDES
+        ]
         pairs = [pr for leg in self._chain_pairs for pr in leg]
-        self._chain_index = (np.array([a for a, _, _ in pairs]),
-                             np.array([b for _, b, _ in pairs]),
-                             np.array([pl for _, _, pl in pairs]))
+        self._chain_index = (
+            np.array([a for a, _, _ in pairs]),
+            np.array([b for _, b, _ in pairs]),
+            np.array([pl for _, _, pl in pairs]),
+        )
         # one tarsus per planar loop, in leg order
-        self._tarsus_ids = np.array([
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f'{side}-tarsus')
-            for side, leg in zip(SIDES, self._chain_pairs, strict=True) for _, _, pl in leg if pl])
+        self._tarsus_ids = np.array(
+            [
+                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f'{side}-tarsus')
+                for side, leg in zip(SIDES, self._chain_pairs, strict=True)
+                for _, _, pl in leg
+                if pl
+            ]
+        )
         self._pt_body = np.array(bodies)
         self._pt_local = np.array(local)
         self._pt_offset = np.array(offset)
@@ -210,8 +227,11 @@ class CassieDynamics:
     # ------------------------------------------------------------------ points
     def point(self, body: int, p_in_world: np.ndarray) -> PointKinematics:
         """Jacobian and Jdot*qdot of the world point p attached to `body`."""
-        return PointKinematics(p_in_world.copy(), self.point_jacobian(body, p_in_world),
-                               self.point_bias_acc(body, p_in_world))
+        return PointKinematics(
+            p_in_world.copy(),
+            self.point_jacobian(body, p_in_world),
+            self.point_bias_acc(body, p_in_world),
+        )
 
     def point_jacobian(self, body: int, p_in_world: np.ndarray) -> np.ndarray:
         """Translational Jacobian (3 x nv) of the world point p attached to `body`."""

@@ -68,11 +68,15 @@ class CassieSim:
         mujoco.mj_subtreeVel(self.model, d)
         feet = [d.geom_xpos[g].copy() for g in self._foot_geoms]
         return Observation(
-            t_s=float(d.time), qpos=d.qpos.copy(), qvel=d.qvel.copy(),
+            t_s=float(d.time),
+            qpos=d.qpos.copy(),
+            qvel=d.qvel.copy(),
             p_com_in_world=d.subtree_com[pelvis].copy(),
             v_com_in_world=d.subtree_linvel[pelvis].copy(),
-            p_left_foot_in_world=feet[0], p_right_foot_in_world=feet[1],
-            contact=self.contact_flags(), tick=self.tick,
+            p_left_foot_in_world=feet[0],
+            p_right_foot_in_world=feet[1],
+            contact=self.contact_flags(),
+            tick=self.tick,
         )
 
     def _hold_wrench(self) -> np.ndarray:
@@ -109,8 +113,9 @@ class StandingReference:
             self._xy = 0.5 * (obs.p_left_foot_in_world[:2] + obs.p_right_foot_in_world[:2])
             if self.z_com is None:
                 self.z_com = float(obs.p_com_in_world[2])
-        return ReferenceSample(t_s=obs.t_s, z_com=self.z_com, xy_com=self._xy.copy(),
-                               heading=self.heading)
+        return ReferenceSample(
+            t_s=obs.t_s, z_com=self.z_com, xy_com=self._xy.copy(), heading=self.heading
+        )
 
 
 @dataclass
@@ -130,8 +135,11 @@ class RunLog:
     t_fall_s: float = np.nan
 
     def arrays(self) -> dict:
-        return {k: np.asarray(v) for k, v in self.__dict__.items() if isinstance(v, list)
-                and k != 'status'}
+        return {
+            k: np.asarray(v)
+            for k, v in self.__dict__.items()
+            if isinstance(v, list) and k != 'status'
+        }
 
 
 def quat_to_rpy(q: np.ndarray) -> np.ndarray:
@@ -142,11 +150,16 @@ def quat_to_rpy(q: np.ndarray) -> np.ndarray:
     return np.array([roll, pitch, yaw])
 
 
-def run(sim: CassieSim, controller: TaskSpaceController,
-        reference: Callable[[Observation], ReferenceSample], duration_s: float,
-        fall_height_m: float = 0.6, keep_status: bool = True,
-        on_tick: Callable[[Observation, ReferenceSample, np.ndarray, ControllerStatus], None]
-        | None = None) -> RunLog:
+def run(
+    sim: CassieSim,
+    controller: TaskSpaceController,
+    reference: Callable[[Observation], ReferenceSample],
+    duration_s: float,
+    fall_height_m: float = 0.6,
+    keep_status: bool = True,
+    on_tick: Callable[[Observation, ReferenceSample, np.ndarray, ControllerStatus], None]
+    | None = None,
+) -> RunLog:
     """Run the lockstep loop for duration_s of sim time; stop early when the pelvis falls."""
     log = RunLog()
     n = int(round(duration_s / sim.model.opt.timestep))
@@ -199,10 +212,14 @@ class PlannerReference:
         if obs.t_s >= self._t_next - 1e-9:
             self._t_next = obs.t_s + self.period_s
             pobs = self._obs_type(
-                t_s=obs.t_s, p_com_in_world=obs.p_com_in_world, v_com_in_world=obs.v_com_in_world,
+                t_s=obs.t_s,
+                p_com_in_world=obs.p_com_in_world,
+                v_com_in_world=obs.v_com_in_world,
                 p_left_foot_in_world=obs.p_left_foot_in_world,
                 p_right_foot_in_world=obs.p_right_foot_in_world,
-                left_contact=bool(obs.contact[0]), right_contact=bool(obs.contact[1]))
+                left_contact=bool(obs.contact[0]),
+                right_contact=bool(obs.contact[1]),
+            )
             for ref in self.planner.update(pobs):
                 self.buffer.add(ref)
                 self.published.append((obs.t_s, ref))
@@ -210,8 +227,9 @@ class PlannerReference:
         return self._evaluate(active, obs.t_s)
 
 
-def walking_summary(log: RunLog, t_from_s: float, v_cmd_mps: float, heading_rad: float = 0.0
-                    ) -> dict:
+def walking_summary(
+    log: RunLog, t_from_s: float, v_cmd_mps: float, heading_rad: float = 0.0
+) -> dict:
     """Figures of a walking run from the simulated data: speed, heading, height, contacts.
 
     Mean speed = CoM displacement along the heading over [t_from_s, end] / duration.
@@ -230,11 +248,16 @@ def walking_summary(log: RunLog, t_from_s: float, v_cmd_mps: float, heading_rad:
     contacts = a['contact'][s].astype(int)
     touchdowns = int(np.sum(np.diff(contacts, axis=0) == 1))
     return {
-        'valid': True, 'fell': bool(log.fell), 't_fall_s': float(log.t_fall_s),
-        't_end_s': float(t[-1]), 'mean_speed_mps': v, 'speed_error': (v - v_cmd_mps) / v_cmd_mps,
+        'valid': True,
+        'fell': bool(log.fell),
+        't_fall_s': float(log.t_fall_s),
+        't_end_s': float(t[-1]),
+        'mean_speed_mps': v,
+        'speed_error': (v - v_cmd_mps) / v_cmd_mps,
         'lateral_drift_m': lateral,
         'max_heading_error_deg': float(np.degrees(np.abs(yaw_err).max())),
         'pelvis_z_min_m': float(a['pelvis_pos'][s, 2].min()),
         'com_z_range_m': [float(a['com'][s, 2].min()), float(a['com'][s, 2].max())],
-        'touchdowns': touchdowns, 'distance_m': float(d @ h),
+        'touchdowns': touchdowns,
+        'distance_m': float(d @ h),
     }

@@ -62,8 +62,13 @@ class TaskSpaceController:
         self.params = params
         self.dyn = CassieDynamics(model_path)
         nu = len(self.dyn.idx.actuated_dof)
-        kw = dict(max_iter=params.osqp_max_iter, eps_abs=params.osqp_eps_abs,
-                  eps_rel=params.osqp_eps_rel, rho=params.osqp_rho, polish=params.osqp_polish)
+        kw = dict(
+            max_iter=params.osqp_max_iter,
+            eps_abs=params.osqp_eps_abs,
+            eps_rel=params.osqp_eps_rel,
+            rho=params.osqp_rho,
+            polish=params.osqp_polish,
+        )
         # one workspace per number of stance feet (fixed dense sparsity each)
         self._solvers = {n: DenseQPSolver(nu, nu + tsc.ROWS_PER_FOOT * n, **kw) for n in (1, 2)}
         self._tau_last = np.zeros(nu)
@@ -173,7 +178,8 @@ class TaskSpaceController:
             status.t_assembly_s += time.perf_counter() - ta
             self.last_qp = qp
             res: QPResult = self._solvers[len(plan.stance)].solve(
-                qp.P, qp.q, qp.A, qp.lb, qp.ub, x_warm=self._tau_last)
+                qp.P, qp.q, qp.A, qp.lb, qp.ub, x_warm=self._tau_last
+            )
             status.attempts += 1
             status.qp_status, status.qp_iterations = res.status, res.iterations
             status.qp_solve_time_s += res.solve_time_s

@@ -49,8 +49,10 @@ NODE_PARAMS = {
 
 
 def qos(depth: int, reliable: bool = True) -> QoSProfile:
-    return QoSProfile(depth=depth, reliability=(ReliabilityPolicy.RELIABLE if reliable
-                                                else ReliabilityPolicy.BEST_EFFORT))
+    return QoSProfile(
+        depth=depth,
+        reliability=(ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT),
+    )
 
 
 def default_params_file() -> Path:
@@ -92,8 +94,9 @@ def declare_params(node: Node) -> tuple[ControllerParams, dict]:
     overrides = set(getattr(node, '_parameter_overrides', {}))
     unknown = sorted(overrides - set(names) - set(NODE_PARAMS) - {'use_sim_time'})
     if unknown:
-        raise ValueError(f'unknown parameter(s) {unknown}; accepted: '
-                         f'{sorted(names + list(NODE_PARAMS))}')
+        raise ValueError(
+            f'unknown parameter(s) {unknown}; accepted: {sorted(names + list(NODE_PARAMS))}'
+        )
     values = {}
     for name in names:
         v, d = node.get_parameter(name).value, getattr(defaults, name)
@@ -114,8 +117,10 @@ class ControllerNode(Node):
         self.p, extra = declare_params(self)
         self.model_path = resolve_model_path(extra['model_path'])
         self.ctl = TaskSpaceController(self.p, self.model_path)
-        self.log.info(f'model {self.model_path}; params {extra["params_file"]}; force embedding '
-                      f'{"on" if self.p.grf_band_enabled else "off"}')
+        self.log.info(
+            f'model {self.model_path}; params {extra["params_file"]}; force embedding '
+            f'{"on" if self.p.grf_band_enabled else "off"}'
+        )
         self.decoder = conv.StateDecoder()
         self.cmd = conv.CommandWriter()
         self.status = conv.StatusWriter()
@@ -124,13 +129,15 @@ class ControllerNode(Node):
         # depth 2: answering state k + 1 before a pipelined bridge took command k must not
         # replace command k (GRAPH.md: keep_last 1 in strict lockstep, where it changes nothing)
         self.pub_cmd = self.create_publisher(TorqueCommand, '/cassie/torque_command', qos(2))
-        self.pub_status = self.create_publisher(StatusMsg, '/controller/status',
-                                                qos(10, reliable=False))
+        self.pub_status = self.create_publisher(
+            StatusMsg, '/controller/status', qos(10, reliable=False)
+        )
         # depth 2: a pipelined bridge (command_latency_ticks 1) publishes two states back to
         # back when its pipeline starts; neither may be lost
         self.create_subscription(CassieState, '/cassie/state', self.on_state, qos(2), raw=True)
-        self.create_subscription(PlannerReference, '/planner/reference', self.on_reference,
-                                 qos(10))
+        self.create_subscription(
+            PlannerReference, '/planner/reference', self.on_reference, qos(10)
+        )
         self._dq = self.ctl.dyn.idx.actuated_dof
         self.n_ticks = 0
         self.n_references = 0
@@ -151,8 +158,10 @@ class ControllerNode(Node):
             self.log.error(f'reference of step {msg.step_index} ignored: {e}')
             return
         if self.n_references == 0:
-            self.log.info(f'first reference (step {ref.step_index}, mode {ref.mode}) at '
-                          f't = {ref.stamp:.4f} s')
+            self.log.info(
+                f'first reference (step {ref.step_index}, mode {ref.mode}) at '
+                f't = {ref.stamp:.4f} s'
+            )
         self.buffer.add(ref)
         self.n_references += 1
 
@@ -162,8 +171,9 @@ class ControllerNode(Node):
             sec, nsec, tick = self.decoder.stamp_and_tick(raw)
         except Exception as e:  # not even the tick: nothing can answer it
             self.n_errors += 1
-            self.log.error(f'unreadable /cassie/state ({len(raw)} bytes): {e}',
-                           throttle_duration_sec=1.0)
+            self.log.error(
+                f'unreadable /cassie/state ({len(raw)} bytes): {e}', throttle_duration_sec=1.0
+            )
             return
         obs = None
         try:
@@ -171,10 +181,16 @@ class ControllerNode(Node):
             tau, status = self.compute(obs)
         except Exception as e:  # never leave a tick unanswered: joint damping (or zero)
             self.n_errors += 1
-            self.log.error(f'tick {tick}: controller failed ({type(e).__name__}: {e}); '
-                           'answering with joint damping', throttle_duration_sec=1.0)
-            tau = (np.zeros(conv.N_TORQUE) if obs is None
-                   else -self.p.fallback_kd * obs.qvel[self._dq])
+            self.log.error(
+                f'tick {tick}: controller failed ({type(e).__name__}: {e}); '
+                'answering with joint damping',
+                throttle_duration_sec=1.0,
+            )
+            tau = (
+                np.zeros(conv.N_TORQUE)
+                if obs is None
+                else -self.p.fallback_kd * obs.qvel[self._dq]
+            )
             status = ControllerStatus(fallback_in_use=True)
         self.pub_cmd.publish(self.cmd.pack(sec, nsec, tick, tau.tolist()))
         dt = time.perf_counter() - t0
@@ -206,11 +222,16 @@ class ControllerNode(Node):
     def summary(self) -> str:
         n = min(self.n_ticks, len(self._tick_times))
         t = self._tick_times[:n] * 1e6
-        timing = (f'callback median {np.median(t):.0f} us, p99 {np.percentile(t, 99):.0f} us '
-                  f'(last {n})' if n else 'no ticks')
-        return (f'{self.n_ticks} ticks answered (last {self.last_tick}), {self.n_references} '
-                f'references, {self.n_standing} standing ticks before the first, '
-                f'{self.n_fallback} fallback, {self.n_errors} errors; {timing}')
+        timing = (
+            f'callback median {np.median(t):.0f} us, p99 {np.percentile(t, 99):.0f} us (last {n})'
+            if n
+            else 'no ticks'
+        )
+        return (
+            f'{self.n_ticks} ticks answered (last {self.last_tick}), {self.n_references} '
+            f'references, {self.n_standing} standing ticks before the first, '
+            f'{self.n_fallback} fallback, {self.n_errors} errors; {timing}'
+        )
 
 
 def main(args=None) -> int:

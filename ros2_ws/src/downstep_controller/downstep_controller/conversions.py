@@ -45,8 +45,9 @@ class StateDecoder:
     def _compute(self, raw: bytes):
         """Byte offsets (absolute, including the encapsulation header) of every field."""
         if len(raw) < 16 or raw[:2] != ENCAPSULATION[:2]:
-            raise ValueError(f'not a little-endian CDR CassieState ({len(raw)} bytes, '
-                             f'header {raw[:4]!r})')
+            raise ValueError(
+                f'not a little-endian CDR CassieState ({len(raw)} bytes, header {raw[:4]!r})'
+            )
         base = 4
         off = 8  # payload offset after header.stamp (sec int32, nanosec uint32)
         (n_frame,) = _U32.unpack_from(raw, base + off)
@@ -78,20 +79,34 @@ class StateDecoder:
         off += 1
         size = base + off
         if len(raw) < size:
-            raise ValueError(f'CassieState of {len(raw)} bytes, expected {size} for nq = {nq}, '
-                             f'nv = {nv}')
+            raise ValueError(
+                f'CassieState of {len(raw)} bytes, expected {size} for nq = {nq}, nv = {nv}'
+            )
         key = (len(raw), n_frame, nq, nv)
-        layout = dict(tick=base + o_tick, nq_at=base + o_nq, nv_at=base + o_nv, nq=nq, nv=nv,
-                      qpos=base + o_qpos, qvel=base + o_qvel, flat=base + o_flat,
-                      contact=base + o_contact, torque=base + o_torque, mode=base + o_mode)
+        layout = dict(
+            tick=base + o_tick,
+            nq_at=base + o_nq,
+            nv_at=base + o_nv,
+            nq=nq,
+            nv=nv,
+            qpos=base + o_qpos,
+            qvel=base + o_qvel,
+            flat=base + o_flat,
+            contact=base + o_contact,
+            torque=base + o_torque,
+            mode=base + o_mode,
+        )
         return key, layout
 
     def layout(self, raw: bytes) -> dict:
         lay = self._layout
-        if (lay is None or len(raw) != self._key[0]
-                or _U32.unpack_from(raw, lay['nq_at'])[0] != lay['nq']
-                or _U32.unpack_from(raw, lay['nv_at'])[0] != lay['nv']
-                or _U32.unpack_from(raw, 12)[0] != self._key[1]):
+        if (
+            lay is None
+            or len(raw) != self._key[0]
+            or _U32.unpack_from(raw, lay['nq_at'])[0] != lay['nq']
+            or _U32.unpack_from(raw, lay['nv_at'])[0] != lay['nv']
+            or _U32.unpack_from(raw, 12)[0] != self._key[1]
+        ):
             self._key, self._layout = self._compute(raw)
         return self._layout
 
@@ -100,7 +115,7 @@ class StateDecoder:
         lay = self.layout(raw)
         sec, nsec = _STAMP.unpack_from(raw, 4)
         flat = np.frombuffer(raw, np.float64, 37, lay['flat'])
-        c = raw[lay['contact']:lay['contact'] + 2]
+        c = raw[lay['contact'] : lay['contact'] + 2]
         obs = Observation(
             t_s=sec + 1e-9 * nsec,
             qpos=np.frombuffer(raw, np.float64, lay['nq'], lay['qpos']).copy(),
@@ -141,8 +156,9 @@ class CommandWriter:
         self._struct = struct.Struct(''.join(fmt))
 
     def pack(self, sec: int, nsec: int, tick: int, torque) -> bytes:
-        return self._struct.pack(ENCAPSULATION, sec, nsec, len(self._frame), self._frame, tick,
-                                 *torque)
+        return self._struct.pack(
+            ENCAPSULATION, sec, nsec, len(self._frame), self._frame, tick, *torque
+        )
 
 
 class StatusWriter:
@@ -178,26 +194,51 @@ class StatusWriter:
         s.tick_time_s (e.g. with the node's whole callback time)."""
         gz, lo, hi = s.grf_z.tolist(), s.grf_lower.tolist(), s.grf_upper.tolist()
         return self._struct.pack(
-            ENCAPSULATION, sec, nsec, len(self._frame), self._frame, tick,
-            int(s.domain), int(s.stance_leg), int(s.qp_status), int(s.qp_iterations),
-            float(s.qp_solve_time_s), float(s.tick_time_s if tick_time_s is None
-                                            else tick_time_s),
-            bool(s.backup_in_use), bool(s.fallback_in_use),
-            gz[0], gz[1], lo[0], hi[0], lo[1], hi[1],
-            float(s.z_com_desired), float(s.z_com_actual))
+            ENCAPSULATION,
+            sec,
+            nsec,
+            len(self._frame),
+            self._frame,
+            tick,
+            int(s.domain),
+            int(s.stance_leg),
+            int(s.qp_status),
+            int(s.qp_iterations),
+            float(s.qp_solve_time_s),
+            float(s.tick_time_s if tick_time_s is None else tick_time_s),
+            bool(s.backup_in_use),
+            bool(s.fallback_in_use),
+            gz[0],
+            gz[1],
+            lo[0],
+            hi[0],
+            lo[1],
+            hi[1],
+            float(s.z_com_desired),
+            float(s.z_com_actual),
+        )
 
 
 def status_fields(s) -> dict:
     """The ControllerStatus message's fields (for the slow path / tests)."""
     return dict(
-        domain=int(Domain(s.domain)), stance_leg=int(Leg(s.stance_leg)),
-        qp_status=int(s.qp_status), qp_iterations=int(s.qp_iterations),
-        qp_solve_time=float(s.qp_solve_time_s), tick_time=float(s.tick_time_s),
-        backup_in_use=bool(s.backup_in_use), fallback_in_use=bool(s.fallback_in_use),
-        grf_left_z=float(s.grf_z[0]), grf_right_z=float(s.grf_z[1]),
-        grf_left_lower=float(s.grf_lower[0]), grf_left_upper=float(s.grf_upper[0]),
-        grf_right_lower=float(s.grf_lower[1]), grf_right_upper=float(s.grf_upper[1]),
-        z_com_desired=float(s.z_com_desired), z_com_actual=float(s.z_com_actual))
+        domain=int(Domain(s.domain)),
+        stance_leg=int(Leg(s.stance_leg)),
+        qp_status=int(s.qp_status),
+        qp_iterations=int(s.qp_iterations),
+        qp_solve_time=float(s.qp_solve_time_s),
+        tick_time=float(s.tick_time_s),
+        backup_in_use=bool(s.backup_in_use),
+        fallback_in_use=bool(s.fallback_in_use),
+        grf_left_z=float(s.grf_z[0]),
+        grf_right_z=float(s.grf_z[1]),
+        grf_left_lower=float(s.grf_lower[0]),
+        grf_left_upper=float(s.grf_upper[0]),
+        grf_right_lower=float(s.grf_lower[1]),
+        grf_right_upper=float(s.grf_upper[1]),
+        z_com_desired=float(s.z_com_desired),
+        z_com_actual=float(s.z_com_actual),
+    )
 
 
 def torque_is_finite(torque: np.ndarray) -> bool:

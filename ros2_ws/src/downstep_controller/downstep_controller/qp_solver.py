@@ -35,8 +35,18 @@ class DenseQPSolver:
     so every tick only writes the value arrays (`update(Px=..., Ax=...)`) and warm-starts.
     """
 
-    def __init__(self, n: int, m: int, *, max_iter=200, eps_abs=1e-5, eps_rel=1e-5, rho=0.1,
-                 polish=False, accept_prim_res=1.0):
+    def __init__(
+        self,
+        n: int,
+        m: int,
+        *,
+        max_iter=200,
+        eps_abs=1e-5,
+        eps_rel=1e-5,
+        rho=0.1,
+        polish=False,
+        accept_prim_res=1.0,
+    ):
         self.n, self.m = n, m
         rows, cols = np.triu_indices(n)
         order = np.lexsort((rows, cols))  # CSC: by column, then row
@@ -49,9 +59,20 @@ class DenseQPSolver:
         self._accept_prim_res = accept_prim_res
         self._solver = osqp.OSQP()
         self._solver.setup(
-            P0 + sparse.identity(n, format='csc'), np.zeros(n), A0, -np.ones(m), np.ones(m),
-            verbose=False, max_iter=int(max_iter), eps_abs=eps_abs, eps_rel=eps_rel, rho=rho,
-            polishing=polish, warm_starting=True, adaptive_rho=True, check_termination=5,
+            P0 + sparse.identity(n, format='csc'),
+            np.zeros(n),
+            A0,
+            -np.ones(m),
+            np.ones(m),
+            verbose=False,
+            max_iter=int(max_iter),
+            eps_abs=eps_abs,
+            eps_rel=eps_rel,
+            rho=rho,
+            polishing=polish,
+            warm_starting=True,
+            adaptive_rho=True,
+            check_termination=5,
         )
         self._x = np.zeros(n)
         self._y = np.zeros(m)

@@ -79,8 +79,9 @@ class OutputBuilder:
                 return [float(x)] * n
             return x
 
-        self.rows.append((name, J, vec(jdot_qdot), vec(err), vec(derr), vec(ydd_d), vec(kp),
-                          vec(kd), vec(w)))
+        self.rows.append(
+            (name, J, vec(jdot_qdot), vec(err), vec(derr), vec(ydd_d), vec(kp), vec(kd), vec(w))
+        )
 
     def build(self) -> Outputs:
         labels = tuple((r[0], r[1].shape[0]) for r in self.rows)
@@ -124,33 +125,76 @@ def pelvis_outputs(out: OutputBuilder, dyn: CassieDynamics, ref, p: ControllerPa
     w = dyn.body_angular_velocity(dyn.idx.pelvis_body)
     R_d = rpy_to_matrix(ref.pelvis_roll, ref.pelvis_pitch, ref.heading)
     H = rot_z(ref.heading).T
-    out.add('pelvis_rot', H @ J_rot, H @ alpha_bias, H @ rotation_error(R, R_d), H @ w, 0.0,
-            p.kp_pelvis_rot, p.kd_pelvis_rot, p.w_pelvis_rot)
+    out.add(
+        'pelvis_rot',
+        H @ J_rot,
+        H @ alpha_bias,
+        H @ rotation_error(R, R_d),
+        H @ w,
+        0.0,
+        p.kp_pelvis_rot,
+        p.kd_pelvis_rot,
+        p.w_pelvis_rot,
+    )
 
 
-def com_outputs(out: OutputBuilder, dyn: CassieDynamics, ref, p: ControllerParams,
-                xy_target: np.ndarray | None, constant_xy_velocity: bool = False) -> None:
+def com_outputs(
+    out: OutputBuilder,
+    dyn: CassieDynamics,
+    ref,
+    p: ControllerParams,
+    xy_target: np.ndarray | None,
+    constant_xy_velocity: bool = False,
+) -> None:
     """z_com (always); the horizontal CoM (STAND only, when xy_target is given); in DSP
     (constant_xy_velocity) a zero horizontal CoM acceleration, the H-LIP's DSP model (Sec. III-B,
     "in DSP, we assume a constant horizontal CoM velocity")."""
     p_com, v_com, J, jd = dyn.com()
     if xy_target is not None:
-        out.add('com_xy', J[:2], jd[:2], p_com[:2] - xy_target, v_com[:2], 0.0,
-                p.kp_com_xy, p.kd_com_xy, p.w_com_xy)
+        out.add(
+            'com_xy',
+            J[:2],
+            jd[:2],
+            p_com[:2] - xy_target,
+            v_com[:2],
+            0.0,
+            p.kp_com_xy,
+            p.kd_com_xy,
+            p.w_com_xy,
+        )
     elif constant_xy_velocity and p.w_dsp_com_acc > 0.0:
         out.add('com_xy_acc', J[:2], jd[:2], 0.0, 0.0, 0.0, 0.0, 0.0, p.w_dsp_com_acc)
-    out.add('com_z', J[2], jd[2], p_com[2] - ref.z_com, v_com[2] - ref.dz_com, ref.ddz_com,
-            p.kp_com_z, p.kd_com_z, p.w_com_z)
+    out.add(
+        'com_z',
+        J[2],
+        jd[2],
+        p_com[2] - ref.z_com,
+        v_com[2] - ref.dz_com,
+        ref.ddz_com,
+        p.kp_com_z,
+        p.kd_com_z,
+        p.w_com_z,
+    )
 
 
-def swing_outputs(out: OutputBuilder, dyn: CassieDynamics, ref, swing_side: str,
-                  p: ControllerParams) -> None:
+def swing_outputs(
+    out: OutputBuilder, dyn: CassieDynamics, ref, swing_side: str, p: ControllerParams
+) -> None:
     """Swing foot x, y, z (capsule centre), pitch alpha_sw and yaw gamma_sw (towards heading)."""
     b = dyn.foot_body[swing_side]
     k = dyn.foot_center_kinematics(swing_side)
     v = k.J @ dyn.data.qvel
-    out.add('swing_pos', k.J, k.Jdot_qdot, k.p_in_world - ref.p_swing, v - ref.v_swing,
-            ref.a_swing, p.kp_swing_pos, p.kd_swing_pos, p.w_swing_pos)
+    out.add(
+        'swing_pos',
+        k.J,
+        k.Jdot_qdot,
+        k.p_in_world - ref.p_swing,
+        v - ref.v_swing,
+        ref.a_swing,
+        p.kp_swing_pos,
+        p.kd_swing_pos,
+        p.w_swing_pos,
+    )
     _, J_rot, alpha_bias = dyn.body_rotation(b)
     w = dyn.body_angular_velocity(b)
     _, _, line = dyn.foot_frame(swing_side)
@@ -158,12 +202,29 @@ def swing_outputs(out: OutputBuilder, dyn: CassieDynamics, ref, swing_side: str,
     # pitch of the foot line above the horizontal: theta_dot = (t x e_z) . omega
     a_pitch = np.array([t[1], -t[0], 0.0])  # t x e_z
     pitch = np.arctan2(line[2], np.hypot(line[0], line[1]))
-    out.add('swing_pitch', a_pitch @ J_rot, a_pitch @ alpha_bias,
-            pitch - ref.swing_foot_pitch, a_pitch @ w, 0.0,
-            p.kp_swing_rot, p.kd_swing_rot, p.w_swing_rot)
+    out.add(
+        'swing_pitch',
+        a_pitch @ J_rot,
+        a_pitch @ alpha_bias,
+        pitch - ref.swing_foot_pitch,
+        a_pitch @ w,
+        0.0,
+        p.kp_swing_rot,
+        p.kd_swing_rot,
+        p.w_swing_rot,
+    )
     yaw = np.arctan2(line[1], line[0])
-    out.add('swing_yaw', J_rot[2], alpha_bias[2], wrap_angle(yaw - ref.heading), w[2], 0.0,
-            p.kp_swing_rot, p.kd_swing_rot, p.w_swing_rot)
+    out.add(
+        'swing_yaw',
+        J_rot[2],
+        alpha_bias[2],
+        wrap_angle(yaw - ref.heading),
+        w[2],
+        0.0,
+        p.kp_swing_rot,
+        p.kd_swing_rot,
+        p.w_swing_rot,
+    )
 
 
 @functools.lru_cache(maxsize=4)
@@ -257,11 +318,12 @@ class QPMatrices:
     def contact_forces(self, tau: np.ndarray) -> np.ndarray:
         """Contact part of F_h for a torque (n_feet x 5, CassieDynamics.contact_rows order)."""
         F = self.f0 + self.F_tau @ tau
-        return F[self.n_internal:].reshape(-1, CONTACT_ROWS_PER_FOOT)
+        return F[self.n_internal :].reshape(-1, CONTACT_ROWS_PER_FOOT)
 
 
-def contact_stabilisation(dyn: CassieDynamics, J: np.ndarray, n_int: int, stance_sides: tuple,
-                          p: ControllerParams) -> np.ndarray:
+def contact_stabilisation(
+    dyn: CassieDynamics, J: np.ndarray, n_int: int, stance_sides: tuple, p: ControllerParams
+) -> np.ndarray:
     """Right-hand side b of the stance rows: J_c qdd + Jdot_c qd = b (zero rows elsewhere).
 
     b = -Kd_c (J_c qd) - Kp_c e, with e on the two vertical rows of a foot = each point's height
@@ -285,9 +347,15 @@ def contact_stabilisation(dyn: CassieDynamics, J: np.ndarray, n_int: int, stance
     return b
 
 
-def formulate(dyn: CassieDynamics, outputs: Outputs, stance_sides: tuple, grf_desired,
-              p: ControllerParams, w_tau_extra: dict | None = None,
-              w_cop: float | None = None) -> QPMatrices:
+def formulate(
+    dyn: CassieDynamics,
+    outputs: Outputs,
+    stance_sides: tuple,
+    grf_desired,
+    p: ControllerParams,
+    w_tau_extra: dict | None = None,
+    w_cop: float | None = None,
+) -> QPMatrices:
     """The QP matrices over tau for the state loaded in `dyn` (call dyn.update first).
 
     grf_desired: F^d per stance side (N; NaN = no band on that foot).
@@ -300,7 +368,7 @@ def formulate(dyn: CassieDynamics, outputs: Outputs, stance_sides: tuple, grf_de
     # Rows of D^-1 [J^T | B | C] from MuJoCo's sparse factorisation of D (mj_solveM).
     Y = np.empty((nh + nu + 1, dyn.nv))
     Y[:nh] = J
-    Y[nh:nh + nu] = dyn.B.T
+    Y[nh : nh + nu] = dyn.B.T
     Y[-1] = C
     X = np.empty_like(Y)
     dyn.solve_mass(X, Y)
@@ -333,12 +401,13 @@ def formulate(dyn: CassieDynamics, outputs: Outputs, stance_sides: tuple, grf_de
     sw = np.sqrt(outputs.w)
     Zo = GH * sw[:, None]
     Zo[:, nu] -= outputs.ydd_cmd * sw
-    Z = np.concatenate([Zo, math.sqrt(p.w_force) * xc,
-                        math.sqrt(w_cop) * (_cop_selection(n_feet) @ xc)])
+    Z = np.concatenate(
+        [Zo, math.sqrt(p.w_force) * xc, math.sqrt(w_cop) * (_cop_selection(n_feet) @ xc)]
+    )
     M = Z[:, :nu].T @ Z
     M *= 2.0
     P, q = np.ascontiguousarray(M[:, :nu]), M[:, nu].copy()
-    P.flat[::nu + 1] += 2.0 * p.w_torque
+    P.flat[:: nu + 1] += 2.0 * p.w_torque
     for i, w in (w_tau_extra or {}).items():
         P[i, i] += 2.0 * w
 
@@ -357,5 +426,6 @@ def formulate(dyn: CassieDynamics, outputs: Outputs, stance_sides: tuple, grf_de
     tau_max = dyn.idx.torque_limit
     lb = np.concatenate([-tau_max, lo - s0])
     ub = np.concatenate([tau_max, hi - s0])
-    return QPMatrices(P, q, A, lb, ub, a0, A_tau, f0, F_tau, n_int, G, h, outputs,
-                      tuple(stance_sides), bounds)
+    return QPMatrices(
+        P, q, A, lb, ub, a0, A_tau, f0, F_tau, n_int, G, h, outputs, tuple(stance_sides), bounds
+    )

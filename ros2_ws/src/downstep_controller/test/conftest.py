@@ -5,8 +5,9 @@ from pathlib import Path
 import pytest
 
 REFERENCE_MODEL = Path('/work/shared/models/agility_cassie/scene.xml')
-PROJECT_MODEL = (Path(__file__).resolve().parents[2] / 'cassie_mujoco_bridge' / 'models'
-                 / 'scene.xml')
+PROJECT_MODEL = (
+    Path(__file__).resolve().parents[2] / 'cassie_mujoco_bridge' / 'models' / 'scene.xml'
+)
 
 
 @pytest.fixture(scope='session')

@@ -108,8 +108,9 @@ def test_mass_matrix_and_bias_reproduce_mujoco_forward(dyn):
         dyn.update(q, v)
         lhs = dyn.D @ d.qacc + dyn.C
         np.testing.assert_allclose(lhs, d.qfrc_constraint + d.qfrc_actuator, atol=1e-8)
-        np.testing.assert_allclose(dyn.B @ (d.ctrl[dyn.idx.actuator_ids] * dyn.idx.gear),
-                                   d.qfrc_actuator, atol=1e-9)
+        np.testing.assert_allclose(
+            dyn.B @ (d.ctrl[dyn.idx.actuator_ids] * dyn.idx.gear), d.qfrc_actuator, atol=1e-9
+        )
 
 
 def test_holonomic_rows_full_rank_and_span_mujoco_constraint_forces(dyn):
@@ -125,7 +126,7 @@ def test_holonomic_rows_full_rank_and_span_mujoco_constraint_forces(dyn):
     J, _, n_int = dyn.holonomic(SIDES)
     s = np.linalg.svd(J, compute_uv=False)
     assert s[-1] / s[0] > 1e-3
-    no_springs = np.r_[0:n_int - 4, n_int:J.shape[0]]
+    no_springs = np.r_[0 : n_int - 4, n_int : J.shape[0]]
     x, *_ = np.linalg.lstsq(J[no_springs].T, d.qfrc_constraint, rcond=None)
     resid = J[no_springs].T @ x - d.qfrc_constraint
     assert np.abs(resid).max() < 1e-3 * max(1.0, np.abs(d.qfrc_constraint).max())

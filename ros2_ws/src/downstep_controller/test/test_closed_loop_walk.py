@@ -41,12 +41,8 @@ def test_walks_short_on_flat_ground(model_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('v_mps', [
-    0.3, 0.6,
-    pytest.param(0.9, marks=pytest.mark.xfail(
-        reason='walks 60 s but 23 % slow: early touchdowns (T_ssp 0.33 vs the planned 0.35) '
-               'bias the H-LIP deadbeat stepping (README, "Status")', strict=False)),
-])
+@pytest.mark.long  # about 4 min each: scripts/test.sh --long
+@pytest.mark.parametrize('v_mps', [0.3, 0.6, 0.9])
 def test_walks_sixty_seconds(model_path, v_mps):
     """The issue's goal: 60 s without falling, mean speed within 15 %, heading kept."""
     log, pp = walk(model_path, v_mps, 62.0, t_walk_start_s=2.0)

@@ -39,8 +39,9 @@ def _vec(p):
 @pytest.mark.parametrize('frame_id', ['world', '', 'a-much-longer-frame'])
 def test_state_decoder_reads_what_rclpy_serialised(sim, frame_id):
     o = sim.observation()
-    fill = MessageFiller(sim.dt, sim.joint_names, sim.joint_qpos_adr, sim.joint_dof_adr,
-                         sim.joint_actuator)
+    fill = MessageFiller(
+        sim.dt, sim.joint_names, sim.joint_qpos_adr, sim.joint_dof_adr, sim.joint_actuator
+    )
     msg = fill.fill_state(o)
     msg.header.frame_id = frame_id  # another frame length: other offsets
     msg.left_contact, msg.right_contact = True, False
@@ -56,8 +57,11 @@ def test_state_decoder_reads_what_rclpy_serialised(sim, frame_id):
     np.testing.assert_array_equal(obs.p_left_foot_in_world, _vec(msg.left_foot_position))
     np.testing.assert_array_equal(obs.p_right_foot_in_world, _vec(msg.right_foot_position))
     assert obs.contact.tolist() == [True, False]
-    assert StateDecoder.stamp_and_tick(raw) == (msg.header.stamp.sec, msg.header.stamp.nanosec,
-                                               msg.tick)
+    assert StateDecoder.stamp_and_tick(raw) == (
+        msg.header.stamp.sec,
+        msg.header.stamp.nanosec,
+        msg.tick,
+    )
     # the bridge's own fast path decodes the same, and a cached layout is re-checked
     raw2 = CdrWriter(sim.dt, sim.model.nq, sim.model.nv).state_bytes(o)
     obs2, _ = dec.decode(raw2)
@@ -76,19 +80,31 @@ def test_command_bytes_deserialise_to_the_command():
     raw = CommandWriter().pack(12, 345_000_000, 2_000_123, tau.tolist())
     m = deserialize_message(raw, TorqueCommand)
     assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (
-        12, 345_000_000, 'world')
+        12,
+        345_000_000,
+        'world',
+    )
     assert m.tick == 2_000_123
     np.testing.assert_array_equal(m.torque, tau)
     assert len(raw) == len(serialize_message(m))
 
 
 def test_status_bytes_deserialise_to_the_status():
-    s = ControllerStatus(domain=Domain.DSP, stance_leg=Leg.RIGHT, qp_status=7,
-                         qp_iterations=200, qp_solve_time_s=1.5e-4, tick_time_s=1.2e-3,
-                         backup_in_use=True, fallback_in_use=False,
-                         grf_z=np.array([100.0, 220.0]), grf_lower=np.array([math.nan, 150.0]),
-                         grf_upper=np.array([math.nan, 300.0]), z_com_desired=0.85,
-                         z_com_actual=0.84)
+    s = ControllerStatus(
+        domain=Domain.DSP,
+        stance_leg=Leg.RIGHT,
+        qp_status=7,
+        qp_iterations=200,
+        qp_solve_time_s=1.5e-4,
+        tick_time_s=1.2e-3,
+        backup_in_use=True,
+        fallback_in_use=False,
+        grf_z=np.array([100.0, 220.0]),
+        grf_lower=np.array([math.nan, 150.0]),
+        grf_upper=np.array([math.nan, 300.0]),
+        z_com_desired=0.85,
+        z_com_actual=0.84,
+    )
     raw = StatusWriter().pack(3, 500_000, 6001, s, tick_time_s=2e-3)
     m = deserialize_message(raw, StatusMsg)
     expected = StatusMsg(**{**status_fields(s), 'tick_time': 2e-3})
@@ -107,6 +123,7 @@ def test_decode_is_much_faster_than_rclpy(sim):
     raw = CdrWriter(sim.dt, sim.model.nq, sim.model.nv).state_bytes(sim.observation())
     dec = StateDecoder()
     ours = min(timeit.repeat(lambda: dec.decode(raw), number=200, repeat=5)) / 200
-    theirs = min(timeit.repeat(lambda: deserialize_message(raw, CassieState), number=20,
-                               repeat=5)) / 20
+    theirs = (
+        min(timeit.repeat(lambda: deserialize_message(raw, CassieState), number=20, repeat=5)) / 20
+    )
     assert ours < 0.5 * theirs, f'{ours * 1e6:.1f} us vs rclpy {theirs * 1e6:.1f} us'

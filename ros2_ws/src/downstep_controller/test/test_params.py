@@ -12,9 +12,18 @@ def test_defaults_valid():
     ControllerParams()
 
 
-@pytest.mark.parametrize('field,value', [('mu', 0.0), ('grf_c', 1.0), ('grf_c', 0.0),
-                                         ('kp_com_z', -1.0), ('w_torque', float('nan')),
-                                         ('osqp_max_iter', 0), ('grf_band_enabled', 1)])
+@pytest.mark.parametrize(
+    'field,value',
+    [
+        ('mu', 0.0),
+        ('grf_c', 1.0),
+        ('grf_c', 0.0),
+        ('kp_com_z', -1.0),
+        ('w_torque', float('nan')),
+        ('osqp_max_iter', 0),
+        ('grf_band_enabled', 1),
+    ],
+)
 def test_invalid_values_rejected(field, value):
     with pytest.raises(ValueError, match=field):
         ControllerParams(**{field: value})

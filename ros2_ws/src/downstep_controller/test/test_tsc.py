@@ -95,12 +95,15 @@ def test_elimination_is_exact_for_any_torque(dyn):
         assert qp.A.shape == (10 + tsc.ROWS_PER_FOOT * len(sides), 10)
 
 
-@pytest.mark.parametrize('domain,stance,grf', [
-    (Domain.STAND, Leg.LEFT, [163.0, 163.0]),
-    (Domain.DSP, Leg.LEFT, [220.0, 110.0]),
-    (Domain.SSP, Leg.LEFT, [327.0, np.nan]),
-    (Domain.SSP, Leg.RIGHT, [np.nan, 327.0]),
-])
+@pytest.mark.parametrize(
+    'domain,stance,grf',
+    [
+        (Domain.STAND, Leg.LEFT, [163.0, 163.0]),
+        (Domain.DSP, Leg.LEFT, [220.0, 110.0]),
+        (Domain.SSP, Leg.LEFT, [327.0, np.nan]),
+        (Domain.SSP, Leg.RIGHT, [np.nan, 327.0]),
+    ],
+)
 def test_qp_solutions_satisfy_constraints_on_random_states(dyn, domain, stance, grf):
     rng = np.random.default_rng(11)
     p = ControllerParams()
@@ -156,8 +159,13 @@ def test_quadratic_form_is_the_stated_cost(dyn):
     def cost(tau):
         e = qp.G @ tau + qp.h - o.ydd_cmd
         fc = qp.contact_forces(tau)[0]
-        return (np.sum(o.w * e ** 2) + p.w_torque * tau @ tau + 0.7 * tau[4] ** 2
-                + p.w_force * fc @ fc + 2e-4 * (fc[tsc.F1_Z] - fc[tsc.F2_Z]) ** 2)
+        return (
+            np.sum(o.w * e**2)
+            + p.w_torque * tau @ tau
+            + 0.7 * tau[4] ** 2
+            + p.w_force * fc @ fc
+            + 2e-4 * (fc[tsc.F1_Z] - fc[tsc.F2_Z]) ** 2
+        )
 
     def quad(tau):
         return 0.5 * tau @ qp.P @ tau + qp.q @ tau

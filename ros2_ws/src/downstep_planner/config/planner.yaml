@@ -16,6 +16,10 @@ planner_node:
     max_step_x_m: 0.6  # |sagittal step size| limit [m]
     min_width_m: 0.12  # lateral foot distance limits [m]
     max_width_m: 0.45  # [m]
+    t_ssp_estimate_gain: 0.3  # H-LIP touchdown-time estimate: weight per measured SSP [-]
+    speed_integral_gain: 0.15  # outer speed loop gain per touchdown (0: off) [-]
+    speed_correction_max_mps: 0.15  # |outer speed correction| bound [m/s]
+    deadbeat_gain_model: 'nominal'  # K: 'nominal' (nominal H-LIP) or 'expected' [-]
     t_walk_start_s: 2.0  # sim time walking starts (stand before) [s]; inf: stand
     t_stand_after_release_s: 0.8  # ... but at least this long after the release [s]
     first_stance_leg: 'left'  # stance leg of the first step: 'left' or 'right'
@@ -40,7 +44,7 @@ planner_node:
     surface_extrapolate_m: 0.125  # surfaces: linear past 10 cm up to this, then clamp [m]
     unplanned_section_length_m: 0.2  # assumed length of a detected lowered section [m]
     default_section_length_m: 0.35  # planned section length when announced as NaN/0 [m]
-    section_margin_m: 0.08  # planned: keep the foot this far inside the section [m]
+    section_margin_m: 0.12  # foot point this far inside a planned section and beyond its far edge for later steps (foot half extent 0.10 + 0.02) [m]
     detect_blend_s: 0.08  # unplanned: blend from the nominal to the surfaces [s]
     knot_spacing_s: 0.02  # Hermite knot spacing of the surface parts [s]
     use_surfaces: true  # z_com / GRF from the human surfaces during downsteps [-]

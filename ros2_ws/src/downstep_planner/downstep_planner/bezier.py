@@ -110,8 +110,14 @@ def swing_vertical_ctrl(
     dz_ds_end = -v_touchdown_mps * t_ssp_s
     return bezier_fit(
         5,
-        [(0.0, 0, z0_m), (0.0, 1, 0.0), (s_a, 0, z_a), (s_a, 1, 0.0), (1.0, 0, zf_m),
-         (1.0, 1, dz_ds_end)],
+        [
+            (0.0, 0, z0_m),
+            (0.0, 1, 0.0),
+            (s_a, 0, z_a),
+            (s_a, 1, 0.0),
+            (1.0, 0, zf_m),
+            (1.0, 1, dz_ds_end),
+        ],
     )
 
 
@@ -138,6 +144,12 @@ def descent_ctrl(
     z_end = z_now_m + 0.5 * (vz_now_mps + v_end) * tb + v_end * (T - tb)
     return bezier_fit(
         5,
-        [(0.0, 0, z_now_m), (0.0, 1, vz_now_mps * T), (0.0, 2, 0.0), (1.0, 0, z_end),
-         (1.0, 1, v_end * T), (1.0, 2, 0.0)],
+        [
+            (0.0, 0, z_now_m),
+            (0.0, 1, vz_now_mps * T),
+            (0.0, 2, 0.0),
+            (1.0, 0, z_end),
+            (1.0, 1, v_end * T),
+            (1.0, 2, 0.0),
+        ],
     )

@@ -13,10 +13,29 @@ from downstep_planner.planner import PlannerObservation
 from downstep_planner.reference import MODE_STAND, StepReference
 from downstep_planner.reference_sample import Leg
 
-_ARRAYS = ('swing_bezier_x', 'swing_bezier_y', 'swing_bezier_z', 'knot_tau', 'z_com', 'dz_com',
-           'grf_stance', 'dgrf_stance', 'grf_swing', 'dgrf_swing')
-_SCALARS = ('t_step_start', 't_ssp', 't_dsp', 'heading', 'velocity_x', 'velocity_y',
-            'ground_height', 'slope', 'downstep_depth')
+_ARRAYS = (
+    'swing_bezier_x',
+    'swing_bezier_y',
+    'swing_bezier_z',
+    'knot_tau',
+    'z_com',
+    'dz_com',
+    'grf_stance',
+    'dgrf_stance',
+    'grf_swing',
+    'dgrf_swing',
+)
+_SCALARS = (
+    't_step_start',
+    't_ssp',
+    't_dsp',
+    'heading',
+    'velocity_x',
+    'velocity_y',
+    'ground_height',
+    'slope',
+    'downstep_depth',
+)
 
 
 def seconds(stamp: Time) -> float:
@@ -56,10 +75,15 @@ def from_msg(m: PlannerReference) -> StepReference:
     kw = {name: float(getattr(m, name)) for name in _SCALARS}
     for name in _ARRAYS:
         kw[name] = np.asarray(getattr(m, name), dtype=float)
-    ref = StepReference(stamp=seconds(m.header.stamp), step_index=int(m.step_index),
-                        stance_leg=Leg(int(m.stance_leg)), mode=int(m.mode),
-                        downstep_status=int(m.downstep_status),
-                        steps_since_downstep=int(m.steps_since_downstep), **kw)
+    ref = StepReference(
+        stamp=seconds(m.header.stamp),
+        step_index=int(m.step_index),
+        stance_leg=Leg(int(m.stance_leg)),
+        mode=int(m.mode),
+        downstep_status=int(m.downstep_status),
+        steps_since_downstep=int(m.steps_since_downstep),
+        **kw,
+    )
     if ref.mode == MODE_STAND:
         ref.p_com_xy_stand = np.column_stack([kw['swing_bezier_x'], kw['swing_bezier_y']])
         ref.swing_bezier_x = ref.swing_bezier_y = np.zeros(0)
@@ -73,10 +97,15 @@ def _vec(p) -> np.ndarray:
 def obs_from_state(m: CassieState) -> PlannerObservation:
     """PlannerObservation of a CassieState (world frame, sim time)."""
     return PlannerObservation(
-        t_s=seconds(m.header.stamp), p_com_in_world=_vec(m.com_position),
-        v_com_in_world=_vec(m.com_velocity), p_left_foot_in_world=_vec(m.left_foot_position),
-        p_right_foot_in_world=_vec(m.right_foot_position), left_contact=bool(m.left_contact),
-        right_contact=bool(m.right_contact), running=int(m.mode) == CassieState.MODE_RUNNING)
+        t_s=seconds(m.header.stamp),
+        p_com_in_world=_vec(m.com_position),
+        v_com_in_world=_vec(m.com_velocity),
+        p_left_foot_in_world=_vec(m.left_foot_position),
+        p_right_foot_in_world=_vec(m.right_foot_position),
+        left_contact=bool(m.left_contact),
+        right_contact=bool(m.right_contact),
+        running=int(m.mode) == CassieState.MODE_RUNNING,
+    )
 
 
 def announce_args(m: DownstepEvent) -> tuple[float, float, float] | None:

@@ -40,8 +40,9 @@ class PenetrationDetector:
     def reset(self) -> None:
         self.state = DetectionState()
 
-    def update(self, t_s: float, z_foot_m: float, z_expected_m: float, contact: bool,
-               step_size_m: float) -> DetectionState:
+    def update(
+        self, t_s: float, z_foot_m: float, z_expected_m: float, contact: bool, step_size_m: float
+    ) -> DetectionState:
         """One tick: foot point height, the expected foot height at touchdown, contact flag."""
         st = self.state
         if st.final:

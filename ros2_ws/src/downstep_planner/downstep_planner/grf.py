@@ -66,8 +66,9 @@ def leg_split(t_s, F, dF, events_s):
     return FA, dFA, F - FA, dF - dFA
 
 
-def trial_grf_sampler(trial: Trial, mass_kg: float, g_mps2: float = 9.81,
-                      lam: float | None = 1e-6):
+def trial_grf_sampler(
+    trial: Trial, mass_kg: float, g_mps2: float = 9.81, lam: float | None = 1e-6
+):
     """A function ts -> (F_A, dF_A, F_B, dF_B) for a trial: smoothing splines of the measured
     per-leg GRFs if the trial carries them, else F = m (g + z'') split by `leg_split`."""
     if trial.grf_a_n is not None and trial.grf_b_n is not None:

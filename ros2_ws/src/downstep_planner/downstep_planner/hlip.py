@@ -144,9 +144,15 @@ class Hlip:
         M = np.block([[np.eye(2), -self.A], [-self.A, np.eye(2)]])
         rhs = np.concatenate([self.B * u_right, self.B * u_left])  # unknowns [x_sr, x_sl]
         x = np.linalg.solve(M, rhs)
-        return self._memo(key, HlipOrbitP2(
-            x_pre_stance_right=x[:2], x_pre_stance_left=x[2:], u_left_m=u_left, u_right_m=u_right
-        ))
+        return self._memo(
+            key,
+            HlipOrbitP2(
+                x_pre_stance_right=x[:2],
+                x_pre_stance_left=x[2:],
+                u_left_m=u_left,
+                u_right_m=u_right,
+            ),
+        )
 
     def _memo(self, key, orb):
         if len(self._orbits) > 512:
@@ -154,9 +160,17 @@ class Hlip:
         self._orbits[key] = orb
         return orb
 
-    def step_size(self, x_pre: np.ndarray, x_orbit: np.ndarray, u_orbit_m: float) -> float:
-        """u = u^H-LIP + K_db (x - x^H-LIP), x the (predicted) pre-impact state."""
-        return float(u_orbit_m + self.K_db @ (np.asarray(x_pre) - np.asarray(x_orbit)))
+    def step_size(
+        self,
+        x_pre: np.ndarray,
+        x_orbit: np.ndarray,
+        u_orbit_m: float,
+        gain: np.ndarray | None = None,
+    ) -> float:
+        """u = u^H-LIP + K (x - x^H-LIP), x the (predicted) pre-impact state; K = K_db unless
+        `gain` is given."""
+        K = self.K_db if gain is None else np.asarray(gain, dtype=float)
+        return float(u_orbit_m + K @ (np.asarray(x_pre) - np.asarray(x_orbit)))
 
     def predict_pre_impact(self, x_now: np.ndarray, t_remaining_s: float) -> np.ndarray:
         """The H-LIP pre-impact state from the current SSP state after t_remaining_s of SSP."""

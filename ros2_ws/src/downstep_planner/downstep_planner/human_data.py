@@ -73,8 +73,10 @@ def _loadmat(path: Path, name: str):
     import scipy.io
 
     if not path.is_file():
-        raise FileNotFoundError(f'{path} not found (give the human data folder, or set '
-                                f'DOWNSTEP_SHARED to the shared folder)')
+        raise FileNotFoundError(
+            f'{path} not found (give the human data folder, or set '
+            f'DOWNSTEP_SHARED to the shared folder)'
+        )
     return scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)[name]
 
 
@@ -92,16 +94,18 @@ def load_mat_trials(data_dir: str | Path | None = None) -> dict[tuple[str, float
             if events.shape != (7,):
                 raise ValueError(f'{key}: expected 7 events, got {events.shape}')
             out[(kind, h)] = Trial(
-                kind=kind, depth_m=h, t_s=np.asarray(c.t, dtype=float),
-                x_com_m=np.asarray(c.x, dtype=float), z_com_m=np.asarray(c.y, dtype=float),
-                dz_com_mps=np.asarray(c.dy, dtype=float), events_s=events,
+                kind=kind,
+                depth_m=h,
+                t_s=np.asarray(c.t, dtype=float),
+                x_com_m=np.asarray(c.x, dtype=float),
+                z_com_m=np.asarray(c.y, dtype=float),
+                dz_com_mps=np.asarray(c.dy, dtype=float),
+                events_s=events,
             )
     return out
 
 
-def load_csv_trial(
-    path: str | Path, kind: str, depth_m: float, events_s=None
-) -> Trial:
+def load_csv_trial(path: str | Path, kind: str, depth_m: float, events_s=None) -> Trial:
     """One trial from a CSV file (format in the module docstring)."""
     path = Path(path)
     events = events_s
@@ -120,8 +124,10 @@ def load_csv_trial(
     names = tuple(header or ())
     for col in ('t_s', 'x_com_m', 'z_com_m'):
         if col not in names:
-            raise ValueError(f'{path}: missing column {col!r}; columns are {names}; need t_s, '
-                             f'x_com_m, z_com_m and optionally grf_a_n, grf_b_n')
+            raise ValueError(
+                f'{path}: missing column {col!r}; columns are {names}; need t_s, '
+                f'x_com_m, z_com_m and optionally grf_a_n, grf_b_n'
+            )
     table = np.array(rows, dtype=float).reshape(-1, len(names))
     data = {n: table[:, i] for i, n in enumerate(names)}
     if events is None:
@@ -133,10 +139,17 @@ def load_csv_trial(
         raise ValueError(f'kind must be one of {KINDS}, got {kind!r}')
     grf_a = np.asarray(data['grf_a_n'], float) if 'grf_a_n' in names else None
     grf_b = np.asarray(data['grf_b_n'], float) if 'grf_b_n' in names else None
-    return Trial(kind=kind, depth_m=float(depth_m), t_s=np.asarray(data['t_s'], float),
-                 x_com_m=np.asarray(data['x_com_m'], float),
-                 z_com_m=np.asarray(data['z_com_m'], float), dz_com_mps=None, events_s=events,
-                 grf_a_n=grf_a, grf_b_n=grf_b)
+    return Trial(
+        kind=kind,
+        depth_m=float(depth_m),
+        t_s=np.asarray(data['t_s'], float),
+        x_com_m=np.asarray(data['x_com_m'], float),
+        z_com_m=np.asarray(data['z_com_m'], float),
+        dz_com_mps=None,
+        events_s=events,
+        grf_a_n=grf_a,
+        grf_b_n=grf_b,
+    )
 
 
 def write_csv_trial(trial: Trial, path: str | Path) -> None:

@@ -35,6 +35,13 @@ class PlannerParams:
     max_step_x_m: float = 0.6  # |sagittal step size| limit [m]
     min_width_m: float = 0.12  # lateral foot distance limits [m]
     max_width_m: float = 0.45  # [m]
+    t_ssp_estimate_gain: float = 0.3  # weight of each measured nominal SSP in the running
+    #   estimate of the touchdown time that the H-LIP predicts with (0: nominal t_ssp_s) [-]
+    speed_integral_gain: float = 0.15  # outer speed loop: correction += gain * (v_cmd - v_2step)
+    #   at every touchdown, added to the P1 orbit speed (0: off) [-]
+    speed_correction_max_mps: float = 0.15  # |outer speed correction| bound [m/s]
+    deadbeat_gain_model: str = 'nominal'  # K of the step size: 'nominal' (K_db of the nominal
+    #   H-LIP at the nominal SSP end) or 'expected' (K_db of the expected-duration H-LIP) [-]
 
     # --- start-up
     t_walk_start_s: float = 2.0  # sim time walking starts (stand before) [s]; inf: stand
@@ -67,7 +74,8 @@ class PlannerParams:
     surface_extrapolate_m: float = 0.125  # surfaces: linear past 10 cm up to this, then clamp [m]
     unplanned_section_length_m: float = 0.2  # assumed length of a detected lowered section [m]
     default_section_length_m: float = 0.35  # planned section length when announced as NaN/0 [m]
-    section_margin_m: float = 0.08  # planned: keep the foot this far inside the section [m]
+    section_margin_m: float = 0.12  # foot point this far inside a planned section, and beyond
+    # its far edge for the steps after it (foot half extent 0.10 m + 2 cm) [m]
     detect_blend_s: float = 0.08  # unplanned: blend from the nominal to the surfaces [s]
     knot_spacing_s: float = 0.02  # Hermite knot spacing of the surface parts [s]
     use_surfaces: bool = True  # z_com / GRF from the human surfaces during downsteps [-]
@@ -75,41 +83,81 @@ class PlannerParams:
 
     def __post_init__(self) -> None:
         positive = (
-            'mass_kg', 'g_mps2', 'z_com_m', 't_ssp_s', 'step_width_m', 'accel_mps2',
-            'max_step_x_m', 'max_width_m', 't_weight_shift_s', 't_stand_ramp_s', 't_stand_shift_s',
+            'mass_kg',
+            'g_mps2',
+            'z_com_m',
+            't_ssp_s',
+            'step_width_m',
+            'accel_mps2',
+            'max_step_x_m',
+            'max_width_m',
+            't_weight_shift_s',
+            't_stand_ramp_s',
+            't_stand_shift_s',
             'stand_republish_s',
-            'swing_clearance_m', 'replan_min_interval_s', 'max_extension_s', 'descent_speed_mps',
-            'descent_blend_s', 'penetration_threshold_m', 'max_depth_m', 'surface_extrapolate_m',
-            'unplanned_section_length_m', 'default_section_length_m', 'detect_blend_s',
+            'swing_clearance_m',
+            'replan_min_interval_s',
+            'max_extension_s',
+            'descent_speed_mps',
+            'descent_blend_s',
+            'penetration_threshold_m',
+            'max_depth_m',
+            'surface_extrapolate_m',
+            'unplanned_section_length_m',
+            'default_section_length_m',
+            'detect_blend_s',
             'knot_spacing_s',
         )
         for name in positive:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f'{name} must be a finite number > 0, got {v!r}')
-        non_negative = ('foot_height_m', 't_dsp_s', 't_stand_after_release_s', 'step_up_margin_m',
-                        'v_touchdown_mps', 'replan_threshold_m', 't_publish_ahead_s',
-                        'min_width_m', 'stand_shift_m', 'section_margin_m')
+        non_negative = (
+            'foot_height_m',
+            't_dsp_s',
+            't_stand_after_release_s',
+            'step_up_margin_m',
+            'v_touchdown_mps',
+            'replan_threshold_m',
+            't_publish_ahead_s',
+            'min_width_m',
+            'stand_shift_m',
+            'section_margin_m',
+            'speed_correction_max_mps',
+        )
         for name in non_negative:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ValueError(f'{name} must be a finite number >= 0, got {v!r}')
         if not (self.t_walk_start_s >= 0.0):  # inf allowed: stand for ever
-            raise ValueError(f't_walk_start_s must be >= 0 (inf: never walk), got '
-                             f'{self.t_walk_start_s!r}')
+            raise ValueError(
+                f't_walk_start_s must be >= 0 (inf: never walk), got {self.t_walk_start_s!r}'
+            )
+        for name in ('t_ssp_estimate_gain', 'speed_integral_gain'):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and 0.0 <= v <= 1.0):
+                raise ValueError(f'{name} must be in [0, 1] (0: off), got {v!r}')
         for name in ('freeze_phase', 'early_touchdown_min_phase'):
             v = getattr(self, name)
             if not 0.0 < v <= 1.0:
                 raise ValueError(f'{name} must be in (0, 1], got {v!r}')
+        if self.deadbeat_gain_model not in ('nominal', 'expected'):
+            raise ValueError(
+                f"deadbeat_gain_model must be 'nominal' or 'expected', got "
+                f'{self.deadbeat_gain_model!r}'
+            )
         if self.first_stance_leg not in ('left', 'right'):
-            raise ValueError(f"first_stance_leg must be 'left' or 'right', got "
-                             f'{self.first_stance_leg!r}')
+            raise ValueError(
+                f"first_stance_leg must be 'left' or 'right', got {self.first_stance_leg!r}"
+            )
         if self.min_width_m >= self.max_width_m:
-            raise ValueError(f'min_width_m ({self.min_width_m}) must be < max_width_m '
-                             f'({self.max_width_m})')
+            raise ValueError(
+                f'min_width_m ({self.min_width_m}) must be < max_width_m ({self.max_width_m})'
+            )
         if not self.min_width_m <= self.step_width_m <= self.max_width_m:
-            raise ValueError(f'step_width_m must lie in [min_width_m, max_width_m], got '
-                             f'{self.step_width_m}')
+            raise ValueError(
+                f'step_width_m must lie in [min_width_m, max_width_m], got {self.step_width_m}'
+            )
         if not 0.3 <= self.z_com_m <= 1.2:
             raise ValueError(f'z_com_m must be in [0.3, 1.2] m for Cassie, got {self.z_com_m}')
 
@@ -119,8 +167,9 @@ class PlannerParams:
         known = {f.name for f in fields(cls)}
         unknown = set(values) - known
         if unknown:
-            raise ValueError(f'unknown planner parameters {sorted(unknown)}; accepted: '
-                             f'{sorted(known)}')
+            raise ValueError(
+                f'unknown planner parameters {sorted(unknown)}; accepted: {sorted(known)}'
+            )
         return cls(**values)
 
     @classmethod

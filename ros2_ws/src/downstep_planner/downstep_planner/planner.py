@@ -31,7 +31,7 @@ from downstep_planner.bezier import (
     swing_vertical_ctrl,
 )
 from downstep_planner.detection import PenetrationDetector
-from downstep_planner.hlip import Hlip, slope_from_depth
+from downstep_planner.hlip import Hlip, slope_from_depth, ssp_transition
 from downstep_planner.params import PlannerParams
 from downstep_planner.reference import (
     DOWNSTEP_DETECTED,
@@ -61,8 +61,10 @@ class PlannerObservation:
     running: bool = True  # the robot is free (bridge MODE_RUNNING), not held [-]
 
     def foot(self, leg: Leg) -> np.ndarray:
-        return np.asarray(self.p_left_foot_in_world if leg == Leg.LEFT
-                          else self.p_right_foot_in_world, dtype=float)
+        return np.asarray(
+            self.p_left_foot_in_world if leg == Leg.LEFT else self.p_right_foot_in_world,
+            dtype=float,
+        )
 
     def contact(self, leg: Leg) -> bool:
         return bool(self.left_contact if leg == Leg.LEFT else self.right_contact)
@@ -184,6 +186,9 @@ class Planner:
         self.log: list[tuple[float, str]] = []  # (sim time, event) for tests and the node's log
         self._z_ground0: float | None = None
         self._prev_step_size = 0.0  # sagittal size of the last completed step [m]
+        self._t_ssp_est = p.t_ssp_s  # running estimate of the nominal steps' actual SSP [s]
+        self._dvx_mps = 0.0  # outer speed correction added to the P1 orbit speed [m/s]
+        self._td_hist: list = []  # (t, CoM xy) at the last nominal touchdowns (speed loop)
         self._stand_ref: StepReference | None = None
         self._shift_sent = False
         self._t_released = math.nan  # first sim time the robot was free [s]
@@ -211,7 +216,8 @@ class Planner:
         """
         if not depth_m > 0.0 or not math.isfinite(x_start_m):
             raise ValueError(
-                f'need depth_m > 0 and a finite x_start_m, got {depth_m}, {x_start_m}')
+                f'need depth_m > 0 and a finite x_start_m, got {depth_m}, {x_start_m}'
+            )
         if not (length_m > 0.0):  # NaN or 0: one step
             length_m = self.p.default_section_length_m
         depth = min(depth_m, self.p.max_depth_m)
@@ -219,8 +225,12 @@ class Planner:
             if sec.planned and abs(sec.x_start_m - x_start_m) < 1e-6:
                 return  # transient_local re-delivery of the same event
         self.sections.append(Section(x_start_m, x_start_m + length_m, depth, planned=True))
-        self.log.append((self._t_now, f'announce depth {depth:.3f} x [{x_start_m:.3f}, '
-                                      f'{x_start_m + length_m:.3f})'))
+        self.log.append(
+            (
+                self._t_now,
+                f'announce depth {depth:.3f} x [{x_start_m:.3f}, {x_start_m + length_m:.3f})',
+            )
+        )
 
     def ground_at(self, x_m: float) -> float:
         """Expected ground height at world x [m] (base ground minus known sections)."""
@@ -251,8 +261,9 @@ class Planner:
                 self._t_released = t
                 self._t_walk = max(self.p.t_walk_start_s, t + self.p.t_stand_after_release_s)
                 if self._t_walk > self.p.t_walk_start_s:
-                    self.log.append((t, f'released at {t:.3f} s: walking from '
-                                        f'{self._t_walk:.3f} s'))
+                    self.log.append(
+                        (t, f'released at {t:.3f} s: walking from {self._t_walk:.3f} s')
+                    )
             if t - self._t_stand_pub >= self.p.stand_republish_s and not out:
                 out.append(self._stand_ref)  # again: a controller that joined late gets it
             if out:
@@ -296,7 +307,8 @@ class Planner:
                 if swing_contact and phase >= p.early_touchdown_min_phase:
                     if cur.t_ssp_end - t > 0.006:  # more than about one planner period early
                         self.log.append(
-                            (t, f'step {cur.index}: early touchdown at phase {phase:.2f}'))
+                            (t, f'step {cur.index}: early touchdown at phase {phase:.2f}')
+                        )
                     cur.t_ssp = t - cur.t_start
                     self._touchdown(cur, obs, out)
                     return
@@ -351,13 +363,13 @@ class Planner:
         u = float(np.hypot(*(cur.p_target[:2] - cur.p_stance[:2])))
         z_foot = float(obs.foot(cur.swing)[2])
         contact = obs.contact(cur.swing)
-        last_depth = self.detector.state.depth_m
         st = self.detector.update(t, z_foot, self._z_expected0, contact, u)
         if not st.detected:
             return False
         if not was:
-            self.log.append((t, f'step {cur.index}: unplanned downstep detected, depth '
-                                f'{st.depth_m:.3f} m'))
+            self.log.append(
+                (t, f'step {cur.index}: unplanned downstep detected, depth {st.depth_m:.3f} m')
+            )
             if not cur.extending:
                 self._start_extension(cur, obs)
                 self._push_next(cur, t, out)
@@ -367,12 +379,20 @@ class Planner:
             self.episode.t_td1_pred = cur.ext_start + p.max_extension_s
             out.append(self._publish(cur, t))
             return True
-        changed = abs(st.depth_m - last_depth) > 0.005 and (
-            t - cur.last_pub_t >= p.replan_min_interval_s)
+        # against the depth last used (published), not last tick's: the estimate grows by
+        # about descent_speed / 200 Hz = 4 mm per tick, less than the 5 mm threshold; and no
+        # re-plan interval (the extension's horizontal re-plan publishes every tick, which
+        # kept the depth at its first 1.6 cm until contact)
+        changed = abs(st.depth_m - cur.depth_m) > 0.005
         if st.final:
             self._set_detected_depth(cur, st.depth_m)
-            self.log.append((t, f'step {cur.index}: touchdown on the downstep, measured depth '
-                                f'{st.depth_m:.3f} m'))
+            self.log.append(
+                (
+                    t,
+                    f'step {cur.index}: touchdown on the downstep, measured depth '
+                    f'{st.depth_m:.3f} m',
+                )
+            )
             cur.t_ssp = t - cur.t_start
             self._touchdown(cur, obs, out)
             return True
@@ -386,8 +406,9 @@ class Planner:
         cur.depth_m = depth
         base = self._z_ground0
         x = float(cur.p_target[0])
-        sec = next((s for s in self.sections if not s.planned and s.x_start_m <= x < s.x_end_m),
-                   None)
+        sec = next(
+            (s for s in self.sections if not s.planned and s.x_start_m <= x < s.x_end_m), None
+        )
         if sec is None:
             half = 0.5 * p.unplanned_section_length_m
             sec = Section(x - half, x + half, depth, planned=False)
@@ -395,8 +416,9 @@ class Planner:
         sec.depth_m = depth
         cur.z_ground_target = base - depth
         cur.p_target[2] = cur.z_ground_target + p.foot_height_m
-        cur.slope_rad = slope_from_depth(depth, float(np.hypot(*(cur.p_target[:2]
-                                                                   - cur.p_stance[:2]))))
+        cur.slope_rad = slope_from_depth(
+            depth, float(np.hypot(*(cur.p_target[:2] - cur.p_stance[:2])))
+        )
         if self.episode is not None and self.episode.k0 == cur.index:
             self.episode.depth_m = depth
             self.episode.durations = self._durations(False, depth)
@@ -404,6 +426,7 @@ class Planner:
     def _touchdown(self, cur: _Step, obs: PlannerObservation, out: list) -> None:
         cur.touched = True
         cur.t_touch = obs.t_s
+        self._measure_step(cur, obs)
         ep = self.episode
         if ep is not None:
             if cur.index == ep.k0:
@@ -440,9 +463,15 @@ class Planner:
         stance = Leg.LEFT if p.first_stance_leg == 'left' else Leg.RIGHT
         t0 = max(self._t_walk, obs.t_s)
         step = _Step(
-            index=0, stance=stance, t_start=t0, t_ssp=p.t_ssp_s, t_dsp=p.t_dsp_s,
-            p_stance=obs.foot(stance), p_liftoff=obs.foot(stance.other),
-            p_target=obs.foot(stance.other), z_ground_stance=self._z_ground0,
+            index=0,
+            stance=stance,
+            t_start=t0,
+            t_ssp=p.t_ssp_s,
+            t_dsp=p.t_dsp_s,
+            p_stance=obs.foot(stance),
+            p_liftoff=obs.foot(stance.other),
+            p_target=obs.foot(stance.other),
+            z_ground_stance=self._z_ground0,
             z_ground_target=self._z_ground0,
         )
         self._replan_target(step, obs)
@@ -454,9 +483,15 @@ class Planner:
         stance = cur.swing
         p_stance = cur.p_target.copy() if preliminary else obs.foot(stance)
         nxt = _Step(
-            index=cur.index + 1, stance=stance, t_start=cur.t_end, t_ssp=p.t_ssp_s,
-            t_dsp=p.t_dsp_s, p_stance=p_stance, p_liftoff=obs.foot(cur.stance),
-            p_target=obs.foot(cur.stance), z_ground_stance=cur.z_ground_target,
+            index=cur.index + 1,
+            stance=stance,
+            t_start=cur.t_end,
+            t_ssp=p.t_ssp_s,
+            t_dsp=p.t_dsp_s,
+            p_stance=p_stance,
+            p_liftoff=obs.foot(cur.stance),
+            p_target=obs.foot(cur.stance),
+            z_ground_stance=cur.z_ground_target,
             z_ground_target=cur.z_ground_target,
         )
         ep = self.episode
@@ -483,17 +518,28 @@ class Planner:
 
     def _start_episode(self, step: _Step, planned: bool, t_detect: float = math.nan) -> None:
         p = self.p
-        ep = _Episode(planned=planned, depth_m=step.depth_m, k0=step.index, leg_a=step.stance,
-                      t_vlo=step.t_start + 0.5 * p.t_ssp_s,
-                      durations=self._durations(planned, step.depth_m), t_detect=t_detect)
+        ep = _Episode(
+            planned=planned,
+            depth_m=step.depth_m,
+            k0=step.index,
+            leg_a=step.stance,
+            t_vlo=step.t_start + 0.5 * p.t_ssp_s,
+            durations=self._durations(planned, step.depth_m),
+            t_detect=t_detect,
+        )
         self.episode = ep
         if not planned and self.surfaces is not None:
             ep.blend = None
             nominal = np.array(self._nominal_vertical(step, t_detect))
             surf = np.array(self._surface_vertical(step, t_detect, ep))
             ep.blend = nominal - surf
-        self.log.append((self._t_now, f'downstep episode ({"planned" if planned else "unplanned"}'
-                                      f', {step.depth_m:.3f} m) on step {step.index}'))
+        self.log.append(
+            (
+                self._t_now,
+                f'downstep episode ({"planned" if planned else "unplanned"}'
+                f', {step.depth_m:.3f} m) on step {step.index}',
+            )
+        )
 
     def _maybe_planned_downstep(self, step: _Step) -> None:
         """Designate `step` as the planned downstep step (n_ds = 0) if its target is in an
@@ -508,11 +554,14 @@ class Planner:
         if step.n_ds >= 0:
             return
         for sec in self.sections:
-            if sec.planned and sec.x_start_m - p.section_margin_m <= step.p_target[0] < \
-                    sec.x_end_m:
+            if (
+                sec.planned
+                and sec.x_start_m - p.section_margin_m <= step.p_target[0] < sec.x_end_m
+            ):
                 self._designate(step, sec, None)
-                self.log.append((self._t_now, f'step {step.index}: planned downstep of '
-                                              f'{sec.depth_m:.3f} m'))
+                self.log.append(
+                    (self._t_now, f'step {step.index}: planned downstep of {sec.depth_m:.3f} m')
+                )
                 return
 
     def _designate(self, step: _Step, sec: Section, ep: _Episode | None) -> None:
@@ -528,7 +577,8 @@ class Planner:
     # ---- H-LIP placement --------------------------------------------------------------------
 
     def _hlip_for(self, step: _Step) -> Hlip:
-        key = (round(step.t_ssp, 4), round(step.t_dsp, 4))
+        """The H-LIP of the step's expected durations (`_expected_t_ssp`, its T_DSP)."""
+        key = (round(self._expected_t_ssp(step), 4), round(step.t_dsp, 4))
         h = self._hlips.get(key)
         if h is None:
             h = Hlip(self.p.z_com_m, max(0.05, key[0]), max(0.0, key[1]), self.p.g_mps2)
@@ -536,6 +586,82 @@ class Planner:
                 self._hlips.clear()
             self._hlips[key] = h
         return h
+
+    @staticmethod
+    def _nominal(step: _Step) -> bool:
+        """A flat-ground step with the nominal timing (no downstep role)."""
+        return step.n_ds < 0 and step.downstep_status == DOWNSTEP_NONE
+
+    def _expected_t_ssp(self, step: _Step) -> float:
+        """The SSP duration the H-LIP predicts with [s].
+
+        A touched or extending step: its own (the impact has happened / is "now"). A nominal
+        step not yet touched down: the running estimate of the actual SSP of nominal steps
+        (`_measure_step`), so that the pre-impact state is predicted at the expected touchdown
+        and (A, B, K_db, orbits) are those of the step durations that actually happen. Any
+        other step (downstep timing): its planned T_SSP.
+        """
+        if step.touched or step.extending or not self._nominal(step):
+            return step.t_ssp
+        if abs(step.t_ssp - self.p.t_ssp_s) > 1e-9:
+            return step.t_ssp
+        return self._t_ssp_est
+
+    def _gain_for(self, step: _Step, hl: Hlip) -> np.ndarray:
+        """The feedback gain K of u = u^H-LIP + K (x - x^H-LIP) for a step.
+
+        `deadbeat_gain_model` 'expected': K_db of `hl` (the H-LIP of the expected durations).
+        'nominal': the nominal H-LIP's K_db acting on the state carried on to the nominal SSP
+        end, K = K_db,nominal e^{A_SSP (T_SSP - T_expected)}; the feedback is then the one of
+        the planner without the estimate (its stability margins on the robot), while the orbit
+        (x^H-LIP, u^H-LIP) and the prediction are those of the expected durations, so the fixed
+        point (the speed) is unbiased. Equal to hl.K_db when T_expected = T_SSP.
+        """
+        if self.p.deadbeat_gain_model == 'expected' or not self._nominal(step):
+            return hl.K_db
+        dt = self.p.t_ssp_s - hl.t_ssp_s
+        if abs(dt) < 1e-9:
+            return self.hlip.K_db
+        return self.hlip.K_db @ ssp_transition(self.hlip.lam, dt)
+
+    def _measure_step(self, cur: _Step, obs: PlannerObservation) -> None:
+        """At a touchdown: update the SSP estimate and the bounded outer speed integral.
+
+        SSP estimate: T_est += g (T_measured - T_est) over nominal steps (index >= 1), T_measured
+        clipped to [early_touchdown_min_phase T_SSP, T_SSP + max_extension_s].
+        Speed loop: v_2step = CoM displacement along the heading between the touchdowns of
+        steps k-2 and k over their time (one full gait cycle, insensitive to a period-2
+        oscillation); after the command ramp, dv += k_i (v_cmd - v_2step), |dv| <= bound.
+        Model differences that the H-LIP does not capture (the w of x_{k+1} = A x_k + B u_k +
+        w: non-constant height, CoM velocity not constant in the DSP, foot placement errors)
+        shift the speed of the closed loop; the integral removes that bias.
+        """
+        p = self.p
+        if not self._nominal(cur) or cur.index < 1 or self.episode is not None:
+            self._td_hist.clear()
+            return
+        t_meas = float(
+            np.clip(
+                obs.t_s - cur.t_start,
+                p.early_touchdown_min_phase * p.t_ssp_s,
+                p.t_ssp_s + p.max_extension_s,
+            )
+        )
+        self._t_ssp_est += p.t_ssp_estimate_gain * (t_meas - self._t_ssp_est)
+        self._td_hist = (
+            self._td_hist + [(obs.t_s, np.asarray(obs.p_com_in_world[:2], dtype=float).copy())]
+        )[-3:]
+        if len(self._td_hist) < 3 or p.speed_integral_gain <= 0.0:
+            return
+        (t0, c0), _, (t2, c2) = self._td_hist
+        vx_cmd = self._v_cmd(t0)[0]
+        if vx_cmd != p.vx_mps or t2 - t0 <= 0.0:
+            return  # still ramping
+        v_meas = float((self._R.T @ (c2 - c0))[0]) / (t2 - t0)
+        b = p.speed_correction_max_mps
+        self._dvx_mps = float(
+            np.clip(self._dvx_mps + p.speed_integral_gain * (vx_cmd - v_meas), -b, b)
+        )
 
     def _v_cmd(self, t: float) -> tuple[float, float]:
         """Commanded (vx, vy) in the heading frame, ramped up from 0 at the walking start."""
@@ -553,9 +679,9 @@ class Planner:
         t = obs.t_s
         if t < step.t_start:  # the DSP before this step: constant velocity
             rel = rel + vel * (step.t_start - t)
-            t_rem = step.t_ssp
+            t_rem = self._expected_t_ssp(step)
         else:
-            t_rem = max(0.0, step.t_ssp_end - t)
+            t_rem = max(0.0, step.t_start + self._expected_t_ssp(step) - t)
         hl = self._hlip_for(step)
         return np.array([hl.predict_pre_impact([rel[i], vel[i]], t_rem) for i in (0, 1)])
 
@@ -566,20 +692,24 @@ class Planner:
         x_pre = self.predicted_pre_impact(step, obs)
         hl = self._hlip_for(step)
         vx, vy = self._v_cmd(step.t_ssp_end)
-        o1 = hl.orbit_p1(vx)
-        ux = hl.step_size(x_pre[0], o1.x_pre, o1.u_m)
+        o1 = hl.orbit_p1(vx + self._dvx_mps if self._nominal(step) else vx)
+        K = self._gain_for(step, hl)
+        ux = hl.step_size(x_pre[0], o1.x_pre, o1.u_m, K)
         ux = float(np.clip(ux, -p.max_step_x_m, p.max_step_x_m))
         o2 = hl.orbit_p2(vy, p.step_width_m)
         if step.stance == Leg.RIGHT:  # the left foot lands: u = y_left - y_right > 0
-            uy = hl.step_size(x_pre[1], o2.x_pre_stance_right, o2.u_left_m)
+            uy = hl.step_size(x_pre[1], o2.x_pre_stance_right, o2.u_left_m, K)
             uy = float(np.clip(uy, p.min_width_m, p.max_width_m))
         else:
-            uy = hl.step_size(x_pre[1], o2.x_pre_stance_left, o2.u_right_m)
+            uy = hl.step_size(x_pre[1], o2.x_pre_stance_left, o2.u_right_m, K)
             uy = float(np.clip(uy, -p.max_width_m, -p.min_width_m))
         xy = step.p_stance[:2] + self._R @ np.array([ux, uy])
         step.p_target = np.array([xy[0], xy[1], step.p_target[2]])
-        if step.index == 0 or step.t_start > self._t_now or (
-                self._t_now < step.t_start + 0.5 * step.t_ssp):
+        if (
+            step.index == 0
+            or step.t_start > self._t_now
+            or (self._t_now < step.t_start + 0.5 * step.t_ssp)
+        ):
             self._maybe_planned_downstep(step)  # decided before the VLO at the latest
         sec = step.section
         if step.n_ds == 0 and step.downstep_status == DOWNSTEP_PLANNED and sec is not None:
@@ -587,9 +717,26 @@ class Planner:
             hi = sec.x_end_m - p.section_margin_m
             if lo < hi:
                 step.p_target[0] = float(np.clip(step.p_target[0], lo, hi))
+            else:
+                step.p_target[0] = 0.5 * (sec.x_start_m + sec.x_end_m)
+        elif step.n_ds >= 1 or step.downstep_status == DOWNSTEP_NONE:
+            self._clear_far_edges(step)
         if step.extending:
             return  # the foot keeps descending; the expected ground is known or being measured
         self._set_vertical_target(step)
+
+    def _clear_far_edges(self, step: _Step) -> None:
+        """A foot must not land on the far edge of a known lowered section (half on each
+        level): a target within section_margin_m of x_end moves to x_end + section_margin_m
+        (the step back up lands on the level ground beyond it, as in the human trials). Without
+        this the target of the step after a one-step section crossed the edge back and forth
+        with every H-LIP re-plan, and its expected ground (and swing profile) with it."""
+        m = self.p.section_margin_m
+        x = float(step.p_target[0])
+        for sec in self.sections:
+            if math.isfinite(sec.x_end_m) and sec.x_end_m - m <= x < sec.x_end_m + m:
+                step.p_target[0] = sec.x_end_m + m
+                return
 
     def _set_vertical_target(self, step: _Step) -> None:
         """Expected ground at the target, slope theta, swing profile."""
@@ -612,8 +759,11 @@ class Planner:
         if abs(rise) > 0.01:
             if step.n_ds == 0 and step.downstep_status == DOWNSTEP_PLANNED:
                 # planned: theta from the PREVIOUS step size and the known depth (Sec. III-B)
-                u = self._prev_step_size if self._prev_step_size > 0 else self.p.vx_mps * (
-                    self.p.t_ssp_s + self.p.t_dsp_s)
+                u = (
+                    self._prev_step_size
+                    if self._prev_step_size > 0
+                    else self.p.vx_mps * (self.p.t_ssp_s + self.p.t_dsp_s)
+                )
             else:
                 u = float(np.hypot(*(step.p_target[:2] - step.p_stance[:2])))
             step.slope_rad = slope_from_depth(-rise, u)
@@ -751,10 +901,22 @@ class Planner:
             gw = np.array([W / 2] * (n - 1) + [0.0])
             ctrl, t_ssp = np.array([mid, mid, mid, shifted, shifted, shifted]), D
         ref = StepReference(
-            stamp=t0, step_index=0, stance_leg=stance, mode=MODE_STAND, t_step_start=t0,
-            t_ssp=t_ssp, t_dsp=p.t_dsp_s, knot_tau=knots, z_com=z, dz_com=np.zeros(len(knots)),
-            grf_stance=gs, dgrf_stance=np.zeros(len(knots)), grf_swing=gw,
-            dgrf_swing=np.zeros(len(knots)), heading=p.heading_rad, ground_height=self._z_ground0,
+            stamp=t0,
+            step_index=0,
+            stance_leg=stance,
+            mode=MODE_STAND,
+            t_step_start=t0,
+            t_ssp=t_ssp,
+            t_dsp=p.t_dsp_s,
+            knot_tau=knots,
+            z_com=z,
+            dz_com=np.zeros(len(knots)),
+            grf_stance=gs,
+            dgrf_stance=np.zeros(len(knots)),
+            grf_swing=gw,
+            dgrf_swing=np.zeros(len(knots)),
+            heading=p.heading_rad,
+            ground_height=self._z_ground0,
             p_com_xy_stand=np.asarray(ctrl, dtype=float),
         )
         ref.validate()
@@ -765,12 +927,18 @@ class Planner:
         p = self.p
         if step.extending:  # re-based at the extension start: a descent window
             t0 = step.ext_start
-            t_ssp_ref = (max(1e-3, step.t_touch - t0) if step.touched else p.max_extension_s)
-            cz = descent_ctrl(step.ext_z0, step.ext_vz0, p.descent_speed_mps,
-                              p.max_extension_s, p.descent_blend_s)
+            t_ssp_ref = max(1e-3, step.t_touch - t0) if step.touched else p.max_extension_s
+            cz = descent_ctrl(
+                step.ext_z0,
+                step.ext_vz0,
+                p.descent_speed_mps,
+                p.max_extension_s,
+                p.descent_blend_s,
+            )
             if step.touched:  # keep the curve's shape over the (shorter) SSP that happened
-                cz = descent_ctrl(step.ext_z0, step.ext_vz0, p.descent_speed_mps, t_ssp_ref,
-                                  p.descent_blend_s)
+                cz = descent_ctrl(
+                    step.ext_z0, step.ext_vz0, p.descent_speed_mps, t_ssp_ref, p.descent_blend_s
+                )
             cx = np.array([step.p_target[0]])
             cy = np.array([step.p_target[1]])
         else:
@@ -779,19 +947,42 @@ class Planner:
             cx = swing_horizontal_ctrl(step.p_liftoff[0], step.p_target[0])
             cy = swing_horizontal_ctrl(step.p_liftoff[1], step.p_target[1])
             cz = swing_vertical_ctrl(
-                step.p_liftoff[2], step.p_target[2], step.t_ssp, p.swing_clearance_m,
-                p.v_touchdown_mps, step.profile, p.step_up_margin_m)
+                step.p_liftoff[2],
+                step.p_target[2],
+                step.t_ssp,
+                p.swing_clearance_m,
+                p.v_touchdown_mps,
+                step.profile,
+                p.step_up_margin_m,
+            )
         knots, V = self._vertical_knots(step, t0, t_ssp_ref)
         z, dz, gs, dgs, gw, dgw = (V[:, i].copy() for i in range(6))
         vx, vy = self._v_cmd(step.t_ssp_end)
         ref = StepReference(
-            stamp=t, step_index=step.index, stance_leg=step.stance, mode=MODE_WALK,
-            t_step_start=t0, t_ssp=t_ssp_ref, t_dsp=step.t_dsp,
-            swing_bezier_x=cx, swing_bezier_y=cy, swing_bezier_z=cz,
-            knot_tau=knots, z_com=z, dz_com=dz, grf_stance=gs, dgrf_stance=dgs,
-            grf_swing=gw, dgrf_swing=dgw, heading=p.heading_rad, velocity_x=vx, velocity_y=vy,
-            ground_height=step.z_ground_target, slope=step.slope_rad,
-            downstep_status=step.downstep_status, downstep_depth=step.depth_m,
+            stamp=t,
+            step_index=step.index,
+            stance_leg=step.stance,
+            mode=MODE_WALK,
+            t_step_start=t0,
+            t_ssp=t_ssp_ref,
+            t_dsp=step.t_dsp,
+            swing_bezier_x=cx,
+            swing_bezier_y=cy,
+            swing_bezier_z=cz,
+            knot_tau=knots,
+            z_com=z,
+            dz_com=dz,
+            grf_stance=gs,
+            dgrf_stance=dgs,
+            grf_swing=gw,
+            dgrf_swing=dgw,
+            heading=p.heading_rad,
+            velocity_x=vx,
+            velocity_y=vy,
+            ground_height=step.z_ground_target,
+            slope=step.slope_rad,
+            downstep_status=step.downstep_status,
+            downstep_depth=step.depth_m,
             steps_since_downstep=step.n_ds,
         )
         ref.validate()
@@ -799,5 +990,6 @@ class Planner:
         step.last_pub_t = t
         step.last_pub_target = step.p_target.copy()
         return ref
+
 
 __all__ = ['Planner', 'PlannerObservation', 'Section', 'hermite']

@@ -26,9 +26,13 @@ NODE_NAME = 'planner_node'
 
 
 def qos(depth: int, transient_local: bool = False) -> QoSProfile:
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
-                                  else DurabilityPolicy.VOLATILE))
+    return QoSProfile(
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=(
+            DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE
+        ),
+    )
 
 
 def declare_params(node: Node, defaults: PlannerParams) -> PlannerParams:
@@ -39,8 +43,9 @@ def declare_params(node: Node, defaults: PlannerParams) -> PlannerParams:
     """
     names = [f.name for f in fields(PlannerParams)]
     for name in names:
-        node.declare_parameter(name, getattr(defaults, name),
-                               ParameterDescriptor(dynamic_typing=True))
+        node.declare_parameter(
+            name, getattr(defaults, name), ParameterDescriptor(dynamic_typing=True)
+        )
     overrides = set(getattr(node, '_parameter_overrides', {}))
     unknown = sorted(overrides - set(names) - {'use_sim_time'})
     if unknown:
@@ -56,8 +61,7 @@ def declare_params(node: Node, defaults: PlannerParams) -> PlannerParams:
 class PlannerNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        if not self.has_parameter('use_sim_time') or not self.get_parameter(
-                'use_sim_time').value:
+        if not self.has_parameter('use_sim_time') or not self.get_parameter('use_sim_time').value:
             if 'use_sim_time' not in getattr(self, '_parameter_overrides', {}):
                 self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
         self.p = declare_params(self, PlannerParams())
@@ -65,22 +69,26 @@ class PlannerNode(Node):
         self.log = self.get_logger()
         self.pub = self.create_publisher(PlannerReference, '/planner/reference', qos(10))
         self.create_subscription(CassieState, '/cassie/state/low_rate', self.on_state, qos(10))
-        self.create_subscription(DownstepEvent, '/downstep/announce', self.on_announce,
-                                 qos(10, transient_local=True))
+        self.create_subscription(
+            DownstepEvent, '/downstep/announce', self.on_announce, qos(10, transient_local=True)
+        )
         self.n_states = 0
         self.n_published = 0
         self._log_seen = 0
         self._t_last = -math.inf
-        self.log.info(f'planner up: z_com {self.p.z_com_m} m, T_ssp {self.p.t_ssp_s} s, T_dsp '
-                      f'{self.p.t_dsp_s} s, vx {self.p.vx_mps} m/s, walking from '
-                      f'{self.p.t_walk_start_s} s, surfaces '
-                      f'{"on" if self.planner.surfaces is not None else "off"}')
+        self.log.info(
+            f'planner up: z_com {self.p.z_com_m} m, T_ssp {self.p.t_ssp_s} s, T_dsp '
+            f'{self.p.t_dsp_s} s, vx {self.p.vx_mps} m/s, walking from '
+            f'{self.p.t_walk_start_s} s, surfaces '
+            f'{"on" if self.planner.surfaces is not None else "off"}'
+        )
 
     def on_state(self, msg: CassieState) -> None:
         obs = conv.obs_from_state(msg)
         if obs.t_s < self._t_last:
-            self.log.warn(f'sim time went back ({self._t_last:.4f} -> {obs.t_s:.4f} s): '
-                          'state ignored')
+            self.log.warn(
+                f'sim time went back ({self._t_last:.4f} -> {obs.t_s:.4f} s): state ignored'
+            )
             return
         self._t_last = obs.t_s
         self.n_states += 1
@@ -92,15 +100,17 @@ class PlannerNode(Node):
     def on_announce(self, msg: DownstepEvent) -> None:
         args = conv.announce_args(msg)
         if args is None:
-            self.log.warn(f'ignored /downstep/announce (kind {msg.kind}, depth {msg.depth}, '
-                          f'x_start {msg.x_start})')
+            self.log.warn(
+                f'ignored /downstep/announce (kind {msg.kind}, depth {msg.depth}, '
+                f'x_start {msg.x_start})'
+            )
             return
         self.planner.announce(*args)
         self._drain_log()
 
     def _drain_log(self) -> None:
         log = self.planner.log
-        for t, text in log[self._log_seen:]:
+        for t, text in log[self._log_seen :]:
             self.log.info(f'[{t:.3f} s] {text}')
         self._log_seen = len(log)
 

@@ -85,14 +85,16 @@ class StepReference:
         for name in ('z_com', 'dz_com', 'grf_stance', 'dgrf_stance', 'grf_swing', 'dgrf_swing'):
             if len(getattr(self, name)) != n:
                 raise ValueError(
-                    f'{name} has {len(getattr(self, name))} entries, knot_tau has {n}')
+                    f'{name} has {len(getattr(self, name))} entries, knot_tau has {n}'
+                )
         if n and np.any(np.diff(self.knot_tau) <= 0.0):
             raise ValueError('knot_tau must be strictly increasing')
         if self.mode == MODE_WALK:
             if not self.t_ssp > 0.0 or not self.t_dsp >= 0.0:
                 raise ValueError(f'need t_ssp > 0 and t_dsp >= 0, got {self.t_ssp}, {self.t_dsp}')
-            if not (len(self.swing_bezier_x) and len(self.swing_bezier_y)
-                    and len(self.swing_bezier_z)):
+            if not (
+                len(self.swing_bezier_x) and len(self.swing_bezier_y) and len(self.swing_bezier_z)
+            ):
                 raise ValueError('MODE_WALK needs swing Bezier control points in x, y and z')
 
 
@@ -148,12 +150,18 @@ def hermite(knots: list[float], y: list[float], dy: list[float], tau: float):
     y0, y1, m0, m1 = y[i], y[i + 1], dy[i] * h, dy[i + 1] * h
     u2 = u * u
     u3 = u2 * u
-    val = (2 * u3 - 3 * u2 + 1) * y0 + (u3 - 2 * u2 + u) * m0 + (-2 * u3 + 3 * u2) * y1 + (
-        u3 - u2
-    ) * m1
-    d1 = (6 * u2 - 6 * u) * y0 + (3 * u2 - 4 * u + 1) * m0 + (-6 * u2 + 6 * u) * y1 + (
-        3 * u2 - 2 * u
-    ) * m1
+    val = (
+        (2 * u3 - 3 * u2 + 1) * y0
+        + (u3 - 2 * u2 + u) * m0
+        + (-2 * u3 + 3 * u2) * y1
+        + (u3 - u2) * m1
+    )
+    d1 = (
+        (6 * u2 - 6 * u) * y0
+        + (3 * u2 - 4 * u + 1) * m0
+        + (-6 * u2 + 6 * u) * y1
+        + (3 * u2 - 2 * u) * m1
+    )
     d2 = (12 * u - 6) * y0 + (6 * u - 4) * m0 + (-12 * u + 6) * y1 + (6 * u - 2) * m1
     return val, d1 / h, d2 / (h * h)
 
@@ -238,11 +246,13 @@ def evaluate(ref: StepReference, t: float) -> ReferenceSample:
         out.phase = s
         inv = 1.0 / t_ssp
         out.p_swing = np.array([_horner(px[0], s), _horner(py[0], s), _horner(pz[0], s)])
-        out.v_swing = np.array([_horner(px[1], s) * inv, _horner(py[1], s) * inv,
-                                _horner(pz[1], s) * inv])
+        out.v_swing = np.array(
+            [_horner(px[1], s) * inv, _horner(py[1], s) * inv, _horner(pz[1], s) * inv]
+        )
         inv2 = inv * inv
-        out.a_swing = np.array([_horner(px[2], s) * inv2, _horner(py[2], s) * inv2,
-                                _horner(pz[2], s) * inv2])
+        out.a_swing = np.array(
+            [_horner(px[2], s) * inv2, _horner(py[2], s) * inv2, _horner(pz[2], s) * inv2]
+        )
     else:
         out.domain = Domain.DSP
         out.phase = min(1.0, (tau - t_ssp) / ref.t_dsp) if ref.t_dsp > 0.0 else 1.0

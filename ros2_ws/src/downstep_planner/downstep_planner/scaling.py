@@ -56,9 +56,15 @@ def human_gait(flat: Trial) -> HumanGait:
     t_ssp = float(((e[1] - e[0]) + (e[4] - e[2]) + (e[6] - e[5])) / 2)
     t_dsp = float(((e[2] - e[1]) + (e[5] - e[4])) / 2)
     dx = float(np.interp(e[6], t, x) - np.interp(e[0], t, x))
-    return HumanGait(leg_mean_m=leg_mean, leg_vlo_m=float(np.interp(e[0], t, z)),
-                     t_step_s=t_step, t_ssp_s=t_ssp, t_dsp_s=t_dsp, step_length_m=dx / 2,
-                     speed_mps=dx / (e[6] - e[0]))
+    return HumanGait(
+        leg_mean_m=leg_mean,
+        leg_vlo_m=float(np.interp(e[0], t, z)),
+        t_step_s=t_step,
+        t_ssp_s=t_ssp,
+        t_dsp_s=t_dsp,
+        step_length_m=dx / 2,
+        speed_mps=dx / (e[6] - e[0]),
+    )
 
 
 @dataclass(frozen=True)
@@ -78,8 +84,14 @@ class CassieScaling:
     speed_mps: float  # [m/s]
 
     @classmethod
-    def from_leg_length(cls, human: HumanGait, leg_mean_c_m: float, mass_c_kg: float,
-                        mass_h_kg: float, x_roll: float = 0.15) -> CassieScaling:
+    def from_leg_length(
+        cls,
+        human: HumanGait,
+        leg_mean_c_m: float,
+        mass_c_kg: float,
+        mass_h_kg: float,
+        x_roll: float = 0.15,
+    ) -> CassieScaling:
         """Eqs. step_time_scaling, leg length relation, xcom_scaling, velocity, grf_scaling."""
         if not 0.0 <= x_roll < 1.0:
             raise ValueError(f'x_roll must be in [0, 1), got {x_roll}')
@@ -91,27 +103,46 @@ class CassieScaling:
         t_dsp = kappa * max(0.0, human.t_dsp_s - t_roll)
         t_ssp = kappa * human.t_ssp_s
         step = (1.0 - x_roll) * sigma * human.step_length_m
-        return cls(leg_mean_m=leg_mean_c_m, leg_vlo_m=sigma * human.leg_vlo_m, kappa=kappa,
-                   sigma=sigma, mu=mass_c_kg / mass_h_kg, x_roll=x_roll,
-                   t_step_s=t_ssp + t_dsp, t_ssp_s=t_ssp, t_dsp_s=t_dsp, step_length_m=step,
-                   speed_mps=step / (t_ssp + t_dsp))
+        return cls(
+            leg_mean_m=leg_mean_c_m,
+            leg_vlo_m=sigma * human.leg_vlo_m,
+            kappa=kappa,
+            sigma=sigma,
+            mu=mass_c_kg / mass_h_kg,
+            x_roll=x_roll,
+            t_step_s=t_ssp + t_dsp,
+            t_ssp_s=t_ssp,
+            t_dsp_s=t_dsp,
+            step_length_m=step,
+            speed_mps=step / (t_ssp + t_dsp),
+        )
 
     @classmethod
-    def from_vlo_height(cls, human: HumanGait, z_vlo_c_m: float, mass_c_kg: float,
-                        mass_h_kg: float, x_roll: float = 0.15) -> CassieScaling:
+    def from_vlo_height(
+        cls,
+        human: HumanGait,
+        z_vlo_c_m: float,
+        mass_c_kg: float,
+        mass_h_kg: float,
+        x_roll: float = 0.15,
+    ) -> CassieScaling:
         """Choose Lbar_C so that Cassie's CoM height at VLO is z_vlo_c_m."""
-        return cls.from_leg_length(human, z_vlo_c_m * human.leg_mean_m / human.leg_vlo_m,
-                                   mass_c_kg, mass_h_kg, x_roll)
+        return cls.from_leg_length(
+            human, z_vlo_c_m * human.leg_mean_m / human.leg_vlo_m, mass_c_kg, mass_h_kg, x_roll
+        )
 
 
-def cassie_trial_report(trial: Trial, sc: CassieScaling, mass_h_kg: float,
-                        g_mps2: float = 9.81) -> dict[str, float]:
+def cassie_trial_report(
+    trial: Trial, sc: CassieScaling, mass_h_kg: float, g_mps2: float = 9.81
+) -> dict[str, float]:
     """Scaled CoM heights and peak GRF of one human trial [m, N]."""
     sp = smoothing_spline(trial.t_s, trial.z_com_m)
     F, _ = total_vertical_grf(sp, trial.t_s, mass_h_kg, g_mps2)
     z_vlo = float(trial.z_com_m[0])
     dz = sc.sigma * (trial.z_com_m - z_vlo)
     return {
-        'z_vlo_m': sc.leg_vlo_m, 'z_min_m': sc.leg_vlo_m + float(dz.min()),
-        'peak_grf_n': sc.mu * float(F.max()), 'duration_s': sc.kappa * float(trial.t_s[-1]),
+        'z_vlo_m': sc.leg_vlo_m,
+        'z_min_m': sc.leg_vlo_m + float(dz.min()),
+        'peak_grf_n': sc.mu * float(F.max()),
+        'duration_s': sc.kappa * float(trial.t_s[-1]),
     }

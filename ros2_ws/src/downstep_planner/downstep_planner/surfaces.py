@@ -62,10 +62,18 @@ def _h_weights(h: float, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     j = min(max(j, 0), n - 2)
     dh = nodes[j + 1] - nodes[j]
     u = (h - nodes[j]) / dh
-    h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, \
-        u**3 - u**2
-    d00, d10, d01, d11 = (6 * u**2 - 6 * u) / dh, 3 * u**2 - 4 * u + 1, (-6 * u**2 + 6 * u) / dh, \
-        3 * u**2 - 2 * u
+    h00, h10, h01, h11 = (
+        2 * u**3 - 3 * u**2 + 1,
+        u**3 - 2 * u**2 + u,
+        -2 * u**3 + 3 * u**2,
+        u**3 - u**2,
+    )
+    d00, d10, d01, d11 = (
+        (6 * u**2 - 6 * u) / dh,
+        3 * u**2 - 4 * u + 1,
+        (-6 * u**2 + 6 * u) / dh,
+        3 * u**2 - 2 * u,
+    )
     s0, s1 = slope_w(j), slope_w(j + 1)
     w[j] += h00
     w[j + 1] += h01
@@ -111,18 +119,40 @@ class HumanSurfaces:
 
     def save(self, path: str | Path) -> None:
         np.savez_compressed(
-            path, depths_m=self.depths_m, phi=self.phi, durations_s=self.durations_s, z=self.z,
-            dz=self.dz, fa=self.fa, dfa=self.dfa, fb=self.fb, dfb=self.dfb,
-            mass_kg=self.mass_kg, leg_mean_m=self.leg_mean_m, leg_vlo_m=self.leg_vlo_m,
-            kinds=np.array(KINDS), phases=np.array(PHASE_NAMES))
+            path,
+            depths_m=self.depths_m,
+            phi=self.phi,
+            durations_s=self.durations_s,
+            z=self.z,
+            dz=self.dz,
+            fa=self.fa,
+            dfa=self.dfa,
+            fb=self.fb,
+            dfb=self.dfb,
+            mass_kg=self.mass_kg,
+            leg_mean_m=self.leg_mean_m,
+            leg_vlo_m=self.leg_vlo_m,
+            kinds=np.array(KINDS),
+            phases=np.array(PHASE_NAMES),
+        )
 
     @classmethod
     def load(cls, path: str | Path) -> HumanSurfaces:
         d = np.load(path)
-        return cls(depths_m=d['depths_m'], phi=d['phi'], durations_s=d['durations_s'],
-                   z=d['z'], dz=d['dz'], fa=d['fa'], dfa=d['dfa'], fb=d['fb'], dfb=d['dfb'],
-                   mass_kg=float(d['mass_kg']), leg_mean_m=float(d['leg_mean_m']),
-                   leg_vlo_m=float(d['leg_vlo_m']))
+        return cls(
+            depths_m=d['depths_m'],
+            phi=d['phi'],
+            durations_s=d['durations_s'],
+            z=d['z'],
+            dz=d['dz'],
+            fa=d['fa'],
+            dfa=d['dfa'],
+            fb=d['fb'],
+            dfb=d['dfb'],
+            mass_kg=float(d['mass_kg']),
+            leg_mean_m=float(d['leg_mean_m']),
+            leg_vlo_m=float(d['leg_vlo_m']),
+        )
 
     # ---- evaluation ------------------------------------------------------------------------
 
@@ -133,10 +163,16 @@ class HumanSurfaces:
             bucket = int(h_m * 100)
             if bucket not in self._warned:
                 self._warned.add(bucket)
-                how = ('extrapolated linearly' if h_m <= self.h_extrapolate_m
-                       else f'clamped to {self.h_extrapolate_m:.3f} m')
-                warnings.warn(f'downstep depth {h_m:.3f} m is beyond the measured '
-                              f'{top:.3f} m: surfaces {how}', stacklevel=3)
+                how = (
+                    'extrapolated linearly'
+                    if h_m <= self.h_extrapolate_m
+                    else f'clamped to {self.h_extrapolate_m:.3f} m'
+                )
+                warnings.warn(
+                    f'downstep depth {h_m:.3f} m is beyond the measured '
+                    f'{top:.3f} m: surfaces {how}',
+                    stacklevel=3,
+                )
         return float(min(max(h_m, 0.0), self.h_extrapolate_m))
 
     def duration(self, kind: int, phase: int, h_m: float) -> float:
@@ -154,14 +190,22 @@ class HumanSurfaces:
         n = min(int(phi * (N - 1)), N - 2)
         dphi = self.phi[n + 1] - self.phi[n]
         u = (phi - self.phi[n]) / dphi
-        b = (2 * u**3 - 3 * u**2 + 1, (u**3 - 2 * u**2 + u) * dphi, -2 * u**3 + 3 * u**2,
-             (u**3 - u**2) * dphi)
-        d = ((6 * u**2 - 6 * u) / dphi, 3 * u**2 - 4 * u + 1, (-6 * u**2 + 6 * u) / dphi,
-             3 * u**2 - 2 * u)
+        b = (
+            2 * u**3 - 3 * u**2 + 1,
+            (u**3 - 2 * u**2 + u) * dphi,
+            -2 * u**3 + 3 * u**2,
+            (u**3 - u**2) * dphi,
+        )
+        d = (
+            (6 * u**2 - 6 * u) / dphi,
+            3 * u**2 - 4 * u + 1,
+            (-6 * u**2 + 6 * u) / dphi,
+            3 * u**2 - 2 * u,
+        )
         out = {}
         for name in CHANNELS:
-            V = getattr(self, name)[kind, phase][:, n:n + 2].T @ w  # (2,) values at the knots
-            D = getattr(self, 'd' + name)[kind, phase][:, n:n + 2].T @ w * T  # d/dphi
+            V = getattr(self, name)[kind, phase][:, n : n + 2].T @ w  # (2,) values at the knots
+            D = getattr(self, 'd' + name)[kind, phase][:, n : n + 2].T @ w * T  # d/dphi
             val = b[0] * V[0] + b[1] * D[0] + b[2] * V[1] + b[3] * D[1]
             dval = d[0] * V[0] + d[1] * D[0] + d[2] * V[1] + d[3] * D[1]
             out[name] = float(val)
@@ -212,8 +256,15 @@ def fit_surfaces(
                 arrs['fa'][ki, i, hi], arrs['dfa'][ki, i, hi] = FA, dFA
                 arrs['fb'][ki, i, hi], arrs['dfb'][ki, i, hi] = FB, dFB
     hg = human_gait(trials[('planned', 0.0)])
-    return HumanSurfaces(depths_m=depths, phi=phi, durations_s=durations, mass_kg=mass_kg,
-                         leg_mean_m=hg.leg_mean_m, leg_vlo_m=hg.leg_vlo_m, **arrs)
+    return HumanSurfaces(
+        depths_m=depths,
+        phi=phi,
+        durations_s=durations,
+        mass_kg=mass_kg,
+        leg_mean_m=hg.leg_mean_m,
+        leg_vlo_m=hg.leg_vlo_m,
+        **arrs,
+    )
 
 
 class CassieSurfaces:
@@ -225,8 +276,9 @@ class CassieSurfaces:
         self.human, self.kappa, self.sigma, self.mu = human, kappa, sigma, mu
 
     @classmethod
-    def for_cassie(cls, human: HumanSurfaces, z_vlo_c_m: float, mass_c_kg: float
-                   ) -> CassieSurfaces:
+    def for_cassie(
+        cls, human: HumanSurfaces, z_vlo_c_m: float, mass_c_kg: float
+    ) -> CassieSurfaces:
         """Scaling with Lbar_C chosen so that Cassie's VLO CoM height is z_vlo_c_m."""
         if not math.isfinite(human.leg_vlo_m):
             raise ValueError('the surfaces file lacks leg_vlo_m: re-run scripts/fit_surfaces.py')
@@ -237,8 +289,9 @@ class CassieSurfaces:
         """Cassie duration of phase i at depth h [s]."""
         return self.kappa * self.human.duration(kind, phase, h_m)
 
-    def sample_phase(self, kind: int, phase: int, phi: float, h_m: float,
-                     t_phase_c_s: float | None = None) -> dict[str, float]:
+    def sample_phase(
+        self, kind: int, phase: int, phi: float, h_m: float, t_phase_c_s: float | None = None
+    ) -> dict[str, float]:
         """Cassie values at (phase, phi, h) with rates for a Cassie phase duration t_phase_c_s
         (default kappa T_H): dz_offset (from the VLO height) [m], its rate [m/s], fa, fb [N] and
         their rates [N/s]."""
@@ -250,9 +303,12 @@ class CassieSurfaces:
         z_vlo = float(hs.z[kind, 0, :, 0] @ hs._weights(hs.effective_depth(h_m))[0])
         s, m = self.sigma, self.mu
         return {
-            'dz_offset': s * (raw['z'] - z_vlo), 'ddz_offset': s * raw['dz'] * r,
-            'fa': m * raw['fa'], 'dfa': m * raw['dfa'] * r,
-            'fb': m * raw['fb'], 'dfb': m * raw['dfb'] * r,
+            'dz_offset': s * (raw['z'] - z_vlo),
+            'ddz_offset': s * raw['dz'] * r,
+            'fa': m * raw['fa'],
+            'dfa': m * raw['dfa'] * r,
+            'fb': m * raw['fb'],
+            'dfb': m * raw['dfb'] * r,
         }
 
     def sample_time(self, kind: int, t_since_vlo_s: float, h_m: float) -> dict[str, float]:

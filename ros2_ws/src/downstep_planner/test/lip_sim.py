@@ -20,8 +20,10 @@ class LipSim:
         self.ground = ground or (lambda x, t: 0.0)
         self.dt, self.foot_h = dt, foot_h
         self.t = 0.0
-        self.feet = {Leg.LEFT: np.array([0.0, 0.135, foot_h]),
-                     Leg.RIGHT: np.array([0.0, -0.135, foot_h])}
+        self.feet = {
+            Leg.LEFT: np.array([0.0, 0.135, foot_h]),
+            Leg.RIGHT: np.array([0.0, -0.135, foot_h]),
+        }
         self.com = np.array([0.0, 0.0, z0])
         self.vcom = np.zeros(3)
         self.buf = ReferenceBuffer()
@@ -35,10 +37,14 @@ class LipSim:
 
     def obs(self):
         return PlannerObservation(
-            t_s=self.t, p_com_in_world=self.com.copy(), v_com_in_world=self.vcom.copy(),
+            t_s=self.t,
+            p_com_in_world=self.com.copy(),
+            v_com_in_world=self.vcom.copy(),
             p_left_foot_in_world=self.feet[Leg.LEFT].copy(),
             p_right_foot_in_world=self.feet[Leg.RIGHT].copy(),
-            left_contact=self.contact(Leg.LEFT), right_contact=self.contact(Leg.RIGHT))
+            left_contact=self.contact(Leg.LEFT),
+            right_contact=self.contact(Leg.RIGHT),
+        )
 
     def run(self, t_end, planner_dt=0.005, on_tick=None):
         n_sub = int(round(planner_dt / self.dt))

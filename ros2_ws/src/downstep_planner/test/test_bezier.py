@@ -40,12 +40,15 @@ def test_horizontal_swing_boundaries():
     assert np.all(np.diff(vals) >= -1e-12)  # monotone, no overshoot
 
 
-@pytest.mark.parametrize('profile,z0,zf', [
-    (SwingProfile.NOMINAL, 0.02, 0.02),
-    (SwingProfile.DOWNSTEP, 0.02, -0.08),
-    (SwingProfile.AFTER_DOWNSTEP, 0.02, 0.02),
-    (SwingProfile.STEP_UP, -0.08, 0.02),
-])
+@pytest.mark.parametrize(
+    'profile,z0,zf',
+    [
+        (SwingProfile.NOMINAL, 0.02, 0.02),
+        (SwingProfile.DOWNSTEP, 0.02, -0.08),
+        (SwingProfile.AFTER_DOWNSTEP, 0.02, 0.02),
+        (SwingProfile.STEP_UP, -0.08, 0.02),
+    ],
+)
 @pytest.mark.parametrize('v_td', [0.0, 0.1])
 def test_vertical_swing_boundaries(profile, z0, zf, v_td):
     T, clr = 0.35, 0.1

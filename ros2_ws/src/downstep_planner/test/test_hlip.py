@@ -80,8 +80,10 @@ def test_p2_orbit_periodic_and_deadbeat_by_integration(vy, w):
     assert orb.x_pre_stance_right[0] * orb.x_pre_stance_left[0] < 0 or vy != 0.0
     # deadbeat onto the P2 orbit: perturb, alternate the targets
     x = orb.x_pre_stance_right + np.array([-0.03, 0.1])
-    targets = [(orb.x_pre_stance_right, orb.u_left_m, orb.x_pre_stance_left),
-               (orb.x_pre_stance_left, orb.u_right_m, orb.x_pre_stance_right)]
+    targets = [
+        (orb.x_pre_stance_right, orb.u_left_m, orb.x_pre_stance_left),
+        (orb.x_pre_stance_left, orb.u_right_m, orb.x_pre_stance_right),
+    ]
     errs = []
     for k in range(4):
         x_star, u_star, x_next_star = targets[k % 2]

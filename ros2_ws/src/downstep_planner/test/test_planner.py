@@ -110,6 +110,7 @@ def test_late_touchdown_extends_ssp_with_descending_foot():
 
 def test_evaluate_is_fast():
     import time
+
     sim = LipSim(make())
     sim.run(2.0)
     ref = [r for _, r in sim.published if r.mode == MODE_WALK][-1]
@@ -137,6 +138,7 @@ def test_invalid_params_rejected():
 
 def test_config_yaml_is_the_defaults():
     from pathlib import Path
+
     path = Path(__file__).resolve().parents[1] / 'config' / 'planner.yaml'
     assert PlannerParams.from_yaml(path) == PlannerParams()
 
@@ -156,5 +158,6 @@ def test_held_robot_stands_and_walks_after_release():
     sim.run(3.0)
     walk = [r for _, r in sim.published if r.mode == MODE_WALK]
     assert walk and min(r.t_step_start for r in walk) == pytest.approx(
-        1.5 + pl.p.t_stand_after_release_s, abs=0.006)
+        1.5 + pl.p.t_stand_after_release_s, abs=0.006
+    )
     assert all(t >= 1.5 for t, r in sim.published if r.stamp > 0.0)

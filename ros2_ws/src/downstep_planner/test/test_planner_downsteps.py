@@ -32,8 +32,9 @@ def last_refs(sim):
 def run(planner, t_end=6.5):
     sim = LipSim(planner, ground=ground)
     traj = []
-    sim.run(t_end, on_tick=lambda s: traj.append((s.t, *s.com, *s.feet[Leg.LEFT],
-                                                   *s.feet[Leg.RIGHT])))
+    sim.run(
+        t_end, on_tick=lambda s: traj.append((s.t, *s.com, *s.feet[Leg.LEFT], *s.feet[Leg.RIGHT]))
+    )
     return sim, np.array(traj)
 
 
@@ -47,8 +48,9 @@ def scaled_min(planner, planned):
     cs = planner.surfaces
     kind = 0 if planned else 1
     T = cs.phase_durations(kind, H).sum()
-    return planner.p.z_com_m + min(cs.sample_time(kind, t, H)['dz_offset']
-                                   for t in np.linspace(0, T, 300))
+    return planner.p.z_com_m + min(
+        cs.sample_time(kind, t, H)['dz_offset'] for t in np.linspace(0, T, 300)
+    )
 
 
 def test_planned_downstep():
@@ -94,8 +96,14 @@ def boundary_jumps(refs):
             continue  # a re-based (late touchdown) reference: no common boundary
         sa, sb = evaluate(a, te - 1e-9), evaluate(b, b.t_step_start)
         leg = int(b.stance_leg)
-        out.append((k, abs(sa.z_com - sb.z_com), abs(sa.dz_com - sb.dz_com),
-                    abs(sa.grf_z[leg] - sb.grf_z[leg])))
+        out.append(
+            (
+                k,
+                abs(sa.z_com - sb.z_com),
+                abs(sa.dz_com - sb.dz_com),
+                abs(sa.grf_z[leg] - sb.grf_z[leg]),
+            )
+        )
     return out
 
 
@@ -131,8 +139,11 @@ def test_unplanned_downstep_detected_measured_and_recovered():
     first = None
     for o in obs_log:
         for leg in (Leg.LEFT, Leg.RIGHT):
-            if (o.foot(leg)[2] < 0.02 - pl.p.penetration_threshold_m and not o.contact(leg)
-                    and first is None):
+            if (
+                o.foot(leg)[2] < 0.02 - pl.p.penetration_threshold_m
+                and not o.contact(leg)
+                and first is None
+            ):
                 first = o.t_s
     assert t_det == pytest.approx(first)
     meas = [e for e in pl.log if 'measured depth' in e[1]]
@@ -156,3 +167,43 @@ def test_flat_walking_with_surfaces_never_detects():
     sim.run(6.0)
     assert not [e for e in pl.log if 'detected' in e[1] or 'episode' in e[1]], pl.log
     assert all(r.downstep_status == 0 for _, r in sim.published)
+
+
+def test_no_step_lands_on_the_far_edge_of_a_planned_section():
+    """A one-step section (0.30 m) at 0.6 m/s: the step after the downstep lands at least
+    section_margin_m beyond x_end (stepping back up), every final target is clear of the far
+    edge, and the n_ds = 1 target never flips between the two levels across re-plans."""
+    x0, length = 1.2, 0.30
+    pl = Planner(PlannerParams(t_walk_start_s=1.0, vx_mps=0.6, accel_mps2=1.0))
+    pl.announce(H, x0, length)
+    sim = LipSim(pl, ground=lambda x, t: -H if x0 <= x < x0 + length else 0.0)
+    sim.run(6.0)
+    m = pl.p.section_margin_m
+    refs = last_refs(sim)
+    for r in refs.values():
+        assert not (x0 + length - m < r.swing_bezier_x[-1] < x0 + length + m - 1e-9), r
+    r1 = next(r for r in refs.values() if r.steps_since_downstep == 1)
+    assert r1.swing_bezier_x[-1] >= x0 + length + m - 1e-9
+    ground_n1 = {
+        round(r.ground_height, 6)
+        for _, r in sim.published
+        if r.mode == MODE_WALK and r.step_index == r1.step_index
+    }
+    assert ground_n1 == {0.0}, ground_n1
+
+
+def test_unplanned_depth_estimate_is_republished_while_the_foot_descends():
+    """The depth estimate grows by ~4 mm per planner tick; it must be re-published every
+    > 5 mm (not compared with the previous tick's estimate), so several estimates between the
+    detection (~1.5 cm) and the measured depth reach the controller."""
+    pl = make()
+    sim, _ = run(pl, t_end=4.5)
+    depths = [
+        r.downstep_depth
+        for _, r in sim.published
+        if r.downstep_status == DOWNSTEP_DETECTED and r.steps_since_downstep == 0
+    ]
+    assert depths, pl.log
+    distinct = sorted({round(d, 4) for d in depths})
+    assert distinct[0] < 0.03 and distinct[-1] == pytest.approx(H, abs=2e-3)
+    assert len([d for d in distinct if 0.03 <= d < H - 0.005]) >= 3, distinct

@@ -16,15 +16,23 @@ import pytest
 def walk_ref(index=3, t0=10.0, t_ssp=0.35, t_dsp=0.1):
     knots = np.array([0.0, 0.1, t_ssp, t_ssp + t_dsp])
     return StepReference(
-        stamp=t0, step_index=index, stance_leg=Leg.RIGHT, mode=MODE_WALK, t_step_start=t0,
-        t_ssp=t_ssp, t_dsp=t_dsp,
+        stamp=t0,
+        step_index=index,
+        stance_leg=Leg.RIGHT,
+        mode=MODE_WALK,
+        t_step_start=t0,
+        t_ssp=t_ssp,
+        t_dsp=t_dsp,
         swing_bezier_x=swing_horizontal_ctrl(0.1, 0.4),
         swing_bezier_y=swing_horizontal_ctrl(0.13, 0.14),
         swing_bezier_z=swing_vertical_ctrl(0.02, 0.02, t_ssp, 0.1, 0.05),
-        knot_tau=knots, z_com=np.array([0.85, 0.83, 0.84, 0.85]),
+        knot_tau=knots,
+        z_com=np.array([0.85, 0.83, 0.84, 0.85]),
         dz_com=np.array([0.0, -0.1, 0.2, 0.0]),
-        grf_stance=np.array([300.0, 350.0, 320.0, 0.0]), dgrf_stance=np.array([0, 100, -50, 0.0]),
-        grf_swing=np.array([0.0, 0.0, 0.0, 320.0]), dgrf_swing=np.zeros(4),
+        grf_stance=np.array([300.0, 350.0, 320.0, 0.0]),
+        dgrf_stance=np.array([0, 100, -50, 0.0]),
+        grf_swing=np.array([0.0, 0.0, 0.0, 320.0]),
+        dgrf_swing=np.zeros(4),
     )
 
 
@@ -81,10 +89,19 @@ def test_swing_velocity_is_time_derivative():
 
 
 def test_stand_reference_xy_bezier():
-    r = StepReference(mode=MODE_STAND, t_step_start=1.0, t_ssp=0.8, knot_tau=np.array([0.0]),
-                      z_com=np.array([0.85]), dz_com=np.zeros(1), grf_stance=np.array([160.0]),
-                      dgrf_stance=np.zeros(1), grf_swing=np.array([160.0]), dgrf_swing=np.zeros(1),
-                      p_com_xy_stand=np.array([[0.0, 0.0]] * 3 + [[0.0, 0.09]] * 3))
+    r = StepReference(
+        mode=MODE_STAND,
+        t_step_start=1.0,
+        t_ssp=0.8,
+        knot_tau=np.array([0.0]),
+        z_com=np.array([0.85]),
+        dz_com=np.zeros(1),
+        grf_stance=np.array([160.0]),
+        dgrf_stance=np.zeros(1),
+        grf_swing=np.array([160.0]),
+        dgrf_swing=np.zeros(1),
+        p_com_xy_stand=np.array([[0.0, 0.0]] * 3 + [[0.0, 0.09]] * 3),
+    )
     assert evaluate(r, 1.0).xy_com == pytest.approx([0.0, 0.0])
     assert evaluate(r, 2.0).xy_com == pytest.approx([0.0, 0.09])
     assert evaluate(r, 1.4).domain == Domain.STAND

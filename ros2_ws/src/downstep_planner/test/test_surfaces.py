@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 DATA = human_data.default_data_dir()
-pytestmark = pytest.mark.skipif(not (DATA / 'humanDataCoM.mat').is_file(),
-                                reason=f'human data not found at {DATA}')
+pytestmark = pytest.mark.skipif(
+    not (DATA / 'humanDataCoM.mat').is_file(), reason=f'human data not found at {DATA}'
+)
 
 
 @pytest.fixture(scope='module')
@@ -54,8 +55,7 @@ def test_grf_from_known_trajectory_and_split():
     sp = grf.smoothing_spline(t, z, lam=1e-9)
     F, dF = grf.total_vertical_grf(sp, t, 60.0)
     inner = (t > 0.1) & (t < 0.9)
-    np.testing.assert_allclose(F[inner], 60 * (9.81 - A * w**2 * np.cos(w * t[inner])),
-                               rtol=0.01)
+    np.testing.assert_allclose(F[inner], 60 * (9.81 - A * w**2 * np.cos(w * t[inner])), rtol=0.01)
     ev = np.array([0, 0.2, 0.3, 0.5, 0.7, 0.8, 1.0])
     FA, dFA, FB, dFB = grf.leg_split(t, F, dF, ev)
     np.testing.assert_allclose(FA + FB, F)
@@ -113,8 +113,9 @@ def test_c1_in_depth(hs, kind):
     eps = 1e-6
     for node in (0.025, 0.05, 0.075, 0.1):
         for i, phi in ((0, 0.7), (2, 0.4), (3, 0.5)):
-            lo2, lo, hi, hi2 = (hs.sample(kind, i, phi, node + d) for d in
-                                (-2 * eps, -eps, eps, 2 * eps))
+            lo2, lo, hi, hi2 = (
+                hs.sample(kind, i, phi, node + d) for d in (-2 * eps, -eps, eps, 2 * eps)
+            )
             for name in ('z', 'fb'):
                 scale = 1.0 if name == 'z' else 1e4
                 assert lo[name] == pytest.approx(hi[name], abs=1e-4 * scale)
@@ -142,6 +143,7 @@ def test_save_load_round_trip(tmp_path, hs):
 
 def test_package_npz_matches_a_fresh_fit(hs):
     from pathlib import Path
+
     p = Path(surfaces.__file__).resolve().parents[1] / 'data' / 'surfaces.npz'
     assert p.is_file(), 'run scripts/fit_surfaces.py'
     pkg = surfaces.HumanSurfaces.load(p)
@@ -161,8 +163,9 @@ def test_scaling(trials):
     # accelerations preserved: the scaled force equals m_C (g + z_C'')
     tr = trials[('planned', 0.1)]
     sp = grf.smoothing_spline(tr.t_s, tr.z_com_m)
-    cs = surfaces.CassieSurfaces(surfaces.fit_surfaces(trials, HUMAN_MASS_KG), sc.kappa,
-                                 sc.sigma, sc.mu)
+    cs = surfaces.CassieSurfaces(
+        surfaces.fit_surfaces(trials, HUMAN_MASS_KG), sc.kappa, sc.sigma, sc.mu
+    )
     t_c = 0.5
     s = cs.sample_time(0, t_c, 0.1)
     zdd_c = sc.sigma / sc.kappa**2 * sp.derivative(2)(t_c / sc.kappa)

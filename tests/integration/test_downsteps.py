@@ -1,0 +1,171 @@
+"""Planned and unplanned 10 cm downsteps at 0.6 m/s through the run script, judged from the bag.
+
+Claims (the bridge's ground truth in the bag, never the controller's belief):
+- planned: the event goes through /downstep/inject, the bridge lowers the section and announces
+  it on /downstep/announce (x_start resolved, = the terrain's); the planner marks the downstep
+  step PLANNED before the foot meets it; the foot meets the lowered ground (foot point ~ -h +
+  2 cm), the pelvis goes down with it, no fall, >= 2 m walked past the section's end;
+- unplanned: nothing on /downstep/announce (the planner never heard of it); the section drops
+  while the swing foot approaches; the planner reports DOWNSTEP_DETECTED after the drop and
+  before the touchdown, with the foot below the expected ground by more than the detection
+  threshold, and a final depth estimate within 2 cm of h; the pelvis goes down; no fall;
+  >= 2 m past the section.
+One run per scenario (~10.5 s of sim each, --pipelined; shared by the scenario's two tests),
+about 1 min of wall time each on this 2-core machine. The "traversed" claims (no fall, >= 2 m
+past) do not hold yet and are xfails (see KNOWN_FALL); the others are plain tests.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / 'scripts'))
+
+import bag_series  # noqa: E402
+
+DEPTH_M = 0.10
+SPEED_MPS = 0.6
+AT_S = 5.0  # event time: 3 s after walking starts (2.0 s); earlier, the gait's step lengths
+#   still vary 0.12-0.37 m (speed ramp until 3.2 s) and the foot can meet a section's edge [s]
+DURATION_S = 8.5  # walking time: to 10.5 s of sim [s]
+FOOT_HEIGHT_M = 0.02  # foot point above the ground at contact (planner.yaml) [m]
+THRESHOLD_M = 0.015  # planner.yaml penetration_threshold_m [m]
+PAST_M = 2.0  # walk on at least this far past the section's end [m]
+KIND_PLANNED, KIND_UNPLANNED = 0, 1
+# the 2 kHz topics are left out of the bag (the checks read the 200 Hz ones): less recorder CPU
+SMALL_BAG = '^/(clock|cassie/state|cassie/torque_command|cassie/joint_states)$'
+DOWNSTEP_PLANNED, DOWNSTEP_DETECTED = 1, 2
+
+
+def _run(scenario: str, ros_env: dict, domain: int, bag: Path):
+    cmd = [
+        'bash',
+        str(ROOT / 'scripts' / 'run_downstep.sh'),
+        '--scenario',
+        scenario,
+        '--height',
+        str(DEPTH_M),
+        '--speed',
+        str(SPEED_MPS),
+        '--at',
+        str(AT_S),
+        '--duration',
+        str(DURATION_S),
+        '--pipelined',
+        '--domain-id',
+        str(domain),
+        '--record-exclude',
+        SMALL_BAG,
+        '--bag',
+        str(bag),
+    ]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=ros_env, cwd=ROOT)
+    logs = bag.parent / f'{bag.stem}-logs'
+    tails = (
+        ''.join(
+            f'\n--- {p.name}\n' + '\n'.join(p.read_text(errors='replace').splitlines()[-12:])
+            for p in sorted(logs.glob('*.log'))
+        )
+        if logs.is_dir()
+        else ''
+    )
+    report = f'$ {" ".join(cmd)}\nrc {res.returncode}\n{res.stdout}\n{res.stderr}{tails}'
+    assert bag.exists(), report
+    summary = json.loads(bag.with_suffix('.json').read_text())
+    series = bag_series.load(bag)
+    facts = bag_series.downstep_facts(series, SPEED_MPS)
+    return res, report, summary, series, facts
+
+
+def _common(run, kind: str):
+    res, report, summary, s, f = run
+    brief = report + '\n' + json.dumps(f, indent=1, default=str)
+    assert f.get('present'), brief
+    assert f['kind'] == kind and abs(f['depth_m'] - DEPTH_M) < 1e-9, brief
+    assert len(s.inject) == 1 and s.inject[0][1].kind == (
+        KIND_PLANNED if kind == 'planned' else KIND_UNPLANNED
+    ), brief
+    met = f['met']
+    assert met is not None, 'no foot landed in the section\n' + brief
+    # the terrain is real: the foot stands on the lowered ground, the pelvis went down
+    assert abs(met['foot_z_m'] - (FOOT_HEIGHT_M - DEPTH_M)) < 0.015, brief
+    assert f['pelvis_drop_m'] > 0.5 * DEPTH_M, brief
+    assert summary['downstep']['met']['t_s'] == pytest.approx(met['t_s']), brief
+    return f, s, brief
+
+
+def _traversed(run, brief):
+    """No fall, exit 0, and walking on past the section (checked last, so that a fall does not
+    hide what the event, terrain and planner checks found)."""
+    res, _report, summary, _s, f = run
+    assert not summary['fell'], 'FELL\n' + brief
+    assert res.returncode == 0, brief
+    assert f['distance_past_section_m'] >= PAST_M, brief
+
+
+_RUNS: dict = {}  # one run per scenario, shared by its two tests
+
+
+def _scenario(kind: str, ros_env, ros_domain, tmp_path):
+    if kind not in _RUNS:
+        _RUNS[kind] = _run(kind, ros_env, ros_domain, tmp_path / f'{kind}.mcap')
+    return _RUNS[kind]
+
+
+KNOWN_FALL = pytest.mark.xfail(
+    strict=False,
+    reason='known open problem (downsteps report, 2026-12-13): after the 10 cm downstep the '
+    'forward speed grows to 0.9-1.8 m/s and Cassie falls 1.5-2.7 s later (planned: 3 of 4 '
+    'runs, unplanned: every run); not strict: the runs are not bit-reproducible and a planned '
+    'run sometimes walks on (XPASS)',
+)
+
+
+def test_planned_downstep_announced_and_met(ros_env, ros_domain, tmp_path):
+    run = _scenario('planned', ros_env, ros_domain, tmp_path)
+    f, s, brief = _common(run, 'planned')
+    # announced with the terrain's placement, before the foot met it
+    assert f['announced'] and len(s.announce) >= 1, brief
+    a = f['announce']
+    assert a['kind'] == KIND_PLANNED and abs(a['depth_m'] - DEPTH_M) < 1e-9, brief
+    assert a['x_start_m'] == pytest.approx(f['x_start_m']), brief
+    assert f['announce_times_s'][0] < f['met']['t_s'], brief
+    t_planned = [t for t, m in s.refs if m.downstep_status == DOWNSTEP_PLANNED]
+    assert t_planned and t_planned[0] < f['met']['t_s'], brief
+    assert f['detection'] is None, brief  # a planned downstep is not "detected"
+
+
+@KNOWN_FALL
+def test_planned_downstep_traversed(ros_env, ros_domain, tmp_path):
+    run = _scenario('planned', ros_env, ros_domain, tmp_path)
+    _traversed(run, json.dumps(run[4], indent=1, default=str) + '\n' + run[1])
+
+
+def test_unplanned_downstep_detected_from_penetration(ros_env, ros_domain, tmp_path):
+    run = _scenario('unplanned', ros_env, ros_domain, tmp_path)
+    f, s, brief = _common(run, 'unplanned')
+    # the planner never heard of it
+    assert not s.announce and not f['announced'], brief
+    assert not any(m.downstep_status == DOWNSTEP_PLANNED for _, m in s.refs), brief
+    # the section dropped as the foot approached, the planner found it from penetration
+    assert math.isfinite(f.get('drop_time_s', math.nan)), brief
+    det = f['detection']
+    assert det is not None, 'never detected\n' + brief
+    assert f['drop_time_s'] < det['t_s'] < f['met']['t_s'] + 0.006, brief
+    assert det['foot_below_expected_m'] > THRESHOLD_M - 0.003, brief
+    assert abs(det['depth_estimate_final_m'] - DEPTH_M) < 0.02, brief
+
+
+@KNOWN_FALL
+def test_unplanned_downstep_traversed(ros_env, ros_domain, tmp_path):
+    run = _scenario('unplanned', ros_env, ros_domain, tmp_path)
+    _traversed(run, json.dumps(run[4], indent=1, default=str) + '\n' + run[1])

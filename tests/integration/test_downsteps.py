@@ -23,6 +23,7 @@ from pathlib import Path
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -97,7 +98,12 @@ def _common(run, kind: str):
     met = f['met']
     assert met is not None, 'no foot landed in the section\n' + brief
     # the terrain is real: the foot stands on the lowered ground, the pelvis went down
-    assert abs(met['foot_z_m'] - (FOOT_HEIGHT_M - DEPTH_M)) < 0.015, brief
+    # The first contact can be the toe on the far riser's corner (the section is one step,
+    # 0.3 m, for a 0.2 m foot), so judge where the foot rests in the 0.3 s after meeting.
+    leg = 0 if met['leg'] == 'left' else 1
+    after = (s.t >= met['t_s']) & (s.t <= met['t_s'] + 0.3)
+    z_rest = float(np.min(s.foot[after, leg, 2]))
+    assert abs(z_rest - (FOOT_HEIGHT_M - DEPTH_M)) < 0.015, f'foot rests at {z_rest}\n' + brief
     assert f['pelvis_drop_m'] > 0.5 * DEPTH_M, brief
     assert summary['downstep']['met']['t_s'] == pytest.approx(met['t_s']), brief
     return f, s, brief

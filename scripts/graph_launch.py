@@ -1,8 +1,8 @@
 """Start and stop the graph's node processes (there is no `ros2 launch` in the PyPI wheels).
 
 Each node runs in its own process group with its output in a log file; `stop()` ends them in
-reverse start order with SIGINT, then SIGTERM, then SIGKILL after timeouts, so Fast DDS can
-release its shared-memory segments.
+reverse start order (the ones named in `first` before all others) with SIGINT, then SIGTERM, then
+SIGKILL after timeouts, so Fast DDS can release its shared-memory segments.
 """
 
 from __future__ import annotations
@@ -112,9 +112,17 @@ class ProcessGroup:
                 time.sleep(0.02)
         return proc.popen.wait()
 
-    def stop(self, timeout_s: float = 5.0) -> dict:
-        """Stop everything, newest first; returns {name: exit code}."""
+    def stop(self, timeout_s: float = 5.0, first: tuple[str, ...] = ()) -> dict:
+        """Stop everything: the processes named in `first` (in that order), then the rest newest
+        first; returns {name: exit code}.
+
+        A run stops the simulator first: stopping the controller while the bridge still steps
+        would let the robot collapse under the watchdog's damping, and the recorder would keep
+        that end in the bag."""
+        named = {p.name: p for p in self.processes}
+        order = [named[n] for n in first if n in named]
+        order += [p for p in reversed(self.processes) if p not in order]
         codes = {}
-        for proc in reversed(self.processes):
+        for proc in order:
             codes[proc.name] = self.stop_one(proc, timeout_s)
         return codes

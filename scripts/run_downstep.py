@@ -309,7 +309,7 @@ def main(argv=None) -> int:
     finally:
         if monitor is not None:
             monitor.close()
-        codes = group.stop()
+        codes = group.stop(first=('bridge', 'composed'))
     wall_s = time.monotonic() - t_wall0
 
     for proc in group.processes:
@@ -330,6 +330,7 @@ def main(argv=None) -> int:
         walk_start_s=args.walk_start,
         wall_s=wall_s,
         stand=args.stand,
+        t_end_s=sim_end_time(args),
     )
     summary['outcome'] = outcome
     summary_path = bag.with_suffix('.json')

@@ -55,8 +55,16 @@ def touchdowns(times: np.ndarray, fz: np.ndarray) -> np.ndarray:
 
 
 def summarise(
-    bag: Path, scenario: str, speed: float, walk_start_s: float, wall_s: float, stand: bool = False
+    bag: Path,
+    scenario: str,
+    speed: float,
+    walk_start_s: float,
+    wall_s: float,
+    stand: bool = False,
+    t_end_s: float = math.inf,
 ) -> dict:
+    """The run's figures from its bag, over sim time [start, t_end_s]: what the bag holds after
+    the run's end (the graph shutting down) is not part of the run."""
     data = read_topics(
         bag,
         {
@@ -76,6 +84,7 @@ def summarise(
     if not odom:
         summary.update(fell=True, error='no /cassie/odom in the bag', sim_time_s=0.0)
         return summary
+    odom = [(c, m) for c, m in odom if _stamp(m) <= t_end_s + 1e-6] or odom[:1]
     t = np.array([_stamp(m) for _, m in odom])
     p = np.array(
         [[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for _, m in odom]
@@ -110,7 +119,7 @@ def summarise(
             fz = np.array([m.wrench.force.z for _, m in w])
             n_td += int(touchdowns(tt, fz).size)
     summary['touchdowns'] = n_td
-    status = data.get('/controller/status', [])
+    status = [(c, m) for c, m in data.get('/controller/status', []) if _stamp(m) <= t_end_s + 1e-6]
     if status:
         solve = np.array([m.qp_solve_time for _, m in status])
         tick = np.array([m.tick_time for _, m in status])

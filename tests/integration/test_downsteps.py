@@ -129,10 +129,12 @@ def _scenario(kind: str, ros_env, ros_domain, tmp_path):
 
 KNOWN_FALL = pytest.mark.xfail(
     strict=False,
-    reason='known open problem (downsteps report, 2026-12-13): after the 10 cm downstep the '
-    'forward speed grows to 0.9-1.8 m/s and Cassie falls 1.5-2.7 s later (planned: 3 of 4 '
-    'runs, unplanned: every run); not strict: the runs are not bit-reproducible and a planned '
-    'run sometimes walks on (XPASS)',
+    reason='known open problem (downsteps2 report, 2026-12-13): the forward speed grows from '
+    '0.6 to about 1.0 m/s in the DSP of the downstep step (the fall is arrested on the rear leg '
+    'with the CoM 0.2-0.26 m ahead of it) and the 0.6 m step cap cannot catch 1.2 m/s; graph: '
+    'planned 10 cm walked on in 1 of 1 run (5.1 m past), unplanned 10 cm fell 1.6 s after; '
+    'scripts/sim_downstep.py (deterministic): every depth and kind falls at --at 5; not strict: '
+    'the graph runs are not bit-reproducible and some pass (XPASS)',
 )
 
 

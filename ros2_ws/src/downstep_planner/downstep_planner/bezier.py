@@ -73,8 +73,18 @@ class SwingProfile(IntEnum):
     STEP_UP = 3  # n_ds = 2 (or any rise): from the lowered ground back up, late apex, extra margin
 
 
-def swing_horizontal_ctrl(p0: float, pf: float) -> np.ndarray:
-    """Quintic [p0, p0, p0, pf, pf, pf]: zero velocity and acceleration at both ends."""
+def swing_horizontal_ctrl(
+    p0: float, pf: float, profile: SwingProfile = SwingProfile.NOMINAL
+) -> np.ndarray:
+    """Quintic [p0, p0, p0, pf, pf, pf]: zero velocity and acceleration at both ends.
+
+    STEP_UP: sextic [p0, p0, p0, p0, pf, pf, pf] (zero velocity, acceleration and jerk at
+    lift-off): the foot first rises and moves forward late (7 % of the way at s = 0.3 against
+    16 % for the quintic), so that a foot standing next to the riser of a
+    one-step section does not catch its toe on the corner when it steps back up.
+    """
+    if profile == SwingProfile.STEP_UP:
+        return np.array([p0, p0, p0, p0, pf, pf, pf], dtype=float)
     return np.array([p0, p0, p0, pf, pf, pf], dtype=float)
 
 
@@ -94,7 +104,8 @@ def swing_vertical_ctrl(
     (a long descent to the lower ground that stays above the lift-off level until s ~ 0.75, when
     the foot is ~90 % of the way, past the edge); AFTER_DOWNSTEP s_a = 0.5, z_a = max +
     clearance + step_up_margin / 2 (the other foot passes over the edge with the CoM lowered);
-    STEP_UP s_a = 0.6, z_a = max + clearance + step_up_margin.
+    STEP_UP s_a = 0.6, z_a = max + clearance + step_up_margin (with the late horizontal
+    profile of `swing_horizontal_ctrl`: up first, then forward).
     """
     if not t_ssp_s > 0.0:
         raise ValueError(f't_ssp_s must be > 0, got {t_ssp_s}')

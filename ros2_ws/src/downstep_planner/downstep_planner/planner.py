@@ -741,7 +741,10 @@ class Planner:
     def _set_vertical_target(self, step: _Step) -> None:
         """Expected ground at the target, slope theta, swing profile."""
         p = self.p
-        z_lift = step.p_liftoff[2] - p.foot_height_m
+        # the ground under the lift-off point from the terrain model (the measured foot may
+        # already be rising when the step starts: on flat ground 1-3 cm, which made the step
+        # a DOWNSTEP profile); the lower of the two when the foot stands on an edge
+        z_lift = min(step.p_liftoff[2] - p.foot_height_m, self.ground_at(step.p_liftoff[0]))
         z_ground = self.ground_at(step.p_target[0])
         if step.downstep_status == DOWNSTEP_DETECTED and step.n_ds == 0:
             z_ground = min(z_ground, step.z_ground_target)  # keep the measured depth
@@ -944,8 +947,8 @@ class Planner:
         else:
             t0 = step.t_start
             t_ssp_ref = step.t_ssp
-            cx = swing_horizontal_ctrl(step.p_liftoff[0], step.p_target[0])
-            cy = swing_horizontal_ctrl(step.p_liftoff[1], step.p_target[1])
+            cx = swing_horizontal_ctrl(step.p_liftoff[0], step.p_target[0], step.profile)
+            cy = swing_horizontal_ctrl(step.p_liftoff[1], step.p_target[1], step.profile)
             cz = swing_vertical_ctrl(
                 step.p_liftoff[2],
                 step.p_target[2],

@@ -93,3 +93,30 @@ def test_descent_profile():
 def test_fit_needs_right_number_of_constraints():
     with pytest.raises(ValueError, match='needs 4'):
         bezier.bezier_fit(3, [(0.0, 0, 1.0)])
+
+
+def test_step_up_horizontal_swing_starts_late():
+    """STEP_UP: sextic with zero velocity, acceleration and jerk at lift-off, the same end
+    conditions as the quintic, monotone; it has covered less of the way early in the swing (the
+    foot rises before it moves towards the riser) and all of it at the end."""
+    p0, pf = 1.93, 2.53
+    P = bezier.swing_horizontal_ctrl(p0, pf, SwingProfile.STEP_UP)
+    Q = bezier.swing_horizontal_ctrl(p0, pf)
+    assert len(P) == 7 and len(Q) == 6
+    b0, db0, ddb0 = bezier.bezier_eval(P, 0.0)
+    assert b0 == pytest.approx(p0) and db0 == pytest.approx(0.0) and ddb0 == pytest.approx(0.0)
+    h = 1e-6  # jerk at 0 by finite differences of the second derivative (quintic: 60 (pf - p0))
+    assert (bezier.bezier_eval(P, h)[2] - ddb0) / h == pytest.approx(0.0, abs=1e-3)
+    assert (bezier.bezier_eval(Q, h)[2] - ddb0) / h == pytest.approx(60 * (pf - p0), rel=1e-3)
+    b1, db1, ddb1 = bezier.bezier_eval(P, 1.0)
+    assert b1 == pytest.approx(pf) and db1 == pytest.approx(0.0) and ddb1 == pytest.approx(0.0)
+    s = np.linspace(0.0, 1.0, 101)
+    x = np.array([bezier.bezier_eval(P, si)[0] for si in s])
+    assert np.all(np.diff(x) >= -1e-12)
+    xq = np.array([bezier.bezier_eval(Q, si)[0] for si in s])
+    early = (s > 0.0) & (s <= 0.4)
+    assert np.all(x[early] < xq[early])
+    assert (x[s == 0.3][0] - p0) / (pf - p0) < 0.1
+    # every other profile keeps the quintic
+    for prof in (SwingProfile.NOMINAL, SwingProfile.DOWNSTEP, SwingProfile.AFTER_DOWNSTEP):
+        np.testing.assert_array_equal(bezier.swing_horizontal_ctrl(p0, pf, prof), Q)

@@ -42,6 +42,11 @@ class PlannerParams:
     speed_correction_max_mps: float = 0.15  # |outer speed correction| bound [m/s]
     deadbeat_gain_model: str = 'nominal'  # K of the step size: 'nominal' (K_db of the nominal
     #   H-LIP at the nominal SSP end) or 'expected' (K_db of the expected-duration H-LIP) [-]
+    velocity_gain_scale_fast: float = 0.6  # K = K_db diag(1, s): s of the velocity gain at and
+    #   above gain_schedule_fast_mps, 1 at and below gain_schedule_slow_mps, linear between (1:
+    #   the paper's deadbeat gain at every speed) [-]
+    gain_schedule_slow_mps: float = 0.3  # |commanded speed| up to which s = 1 [m/s]
+    gain_schedule_fast_mps: float = 0.9  # |commanded speed| from which s is the fast value [m/s]
 
     # --- start-up
     t_walk_start_s: float = 2.0  # sim time walking starts (stand before) [s]; inf: stand
@@ -141,6 +146,16 @@ class PlannerParams:
             v = getattr(self, name)
             if not 0.0 < v <= 1.0:
                 raise ValueError(f'{name} must be in (0, 1], got {v!r}')
+        if not (0.0 < self.velocity_gain_scale_fast <= 1.0):
+            raise ValueError(
+                'velocity_gain_scale_fast must be in (0, 1] (1: deadbeat at every speed), got '
+                f'{self.velocity_gain_scale_fast!r}'
+            )
+        if not (0.0 <= self.gain_schedule_slow_mps < self.gain_schedule_fast_mps):
+            raise ValueError(
+                'need 0 <= gain_schedule_slow_mps < gain_schedule_fast_mps, got '
+                f'{self.gain_schedule_slow_mps!r} and {self.gain_schedule_fast_mps!r}'
+            )
         if self.deadbeat_gain_model not in ('nominal', 'expected'):
             raise ValueError(
                 f"deadbeat_gain_model must be 'nominal' or 'expected', got "

@@ -616,13 +616,29 @@ class Planner:
         the planner without the estimate (its stability margins on the robot), while the orbit
         (x^H-LIP, u^H-LIP) and the prediction are those of the expected durations, so the fixed
         point (the speed) is unbiased. Equal to hl.K_db when T_expected = T_SSP.
+
+        Either is then scaled by the speed schedule `velocity_gain_scale` (README: the H-LIP's
+        deadbeat velocity gain over-corrects the full robot at speed).
         """
+        scale = np.array([1.0, self.velocity_gain_scale(self._v_cmd(step.t_ssp_end)[0])])
         if self.p.deadbeat_gain_model == 'expected' or not self._nominal(step):
-            return hl.K_db
+            return hl.K_db * scale
         dt = self.p.t_ssp_s - hl.t_ssp_s
         if abs(dt) < 1e-9:
-            return self.hlip.K_db
-        return self.hlip.K_db @ ssp_transition(self.hlip.lam, dt)
+            return self.hlip.K_db * scale
+        return (self.hlip.K_db @ ssp_transition(self.hlip.lam, dt)) * scale
+
+    def velocity_gain_scale(self, v_cmd_mps: float) -> float:
+        """s of K = K_db diag(1, s): 1 up to gain_schedule_slow_mps of |commanded speed|, then
+        linear down to velocity_gain_scale_fast at gain_schedule_fast_mps, constant beyond."""
+        p = self.p
+        return float(
+            np.interp(
+                abs(v_cmd_mps),
+                [p.gain_schedule_slow_mps, p.gain_schedule_fast_mps],
+                [1.0, p.velocity_gain_scale_fast],
+            )
+        )
 
     def _measure_step(self, cur: _Step, obs: PlannerObservation) -> None:
         """At a touchdown: update the SSP estimate and the bounded outer speed integral.

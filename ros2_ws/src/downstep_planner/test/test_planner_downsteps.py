@@ -174,7 +174,9 @@ def test_no_step_lands_on_the_far_edge_of_a_planned_section():
     section_margin_m beyond x_end (stepping back up), every final target is clear of the far
     edge, and the n_ds = 1 target never flips between the two levels across re-plans."""
     x0, length = 1.2, 0.30
-    pl = Planner(PlannerParams(t_walk_start_s=1.0, vx_mps=0.6, accel_mps2=1.0))
+    # the toy plant is the H-LIP: its deadbeat gain (the damped one is for the robot)
+    pp = PlannerParams(t_walk_start_s=1.0, vx_mps=0.6, accel_mps2=1.0, velocity_gain_scale_fast=1)
+    pl = Planner(pp)
     pl.announce(H, x0, length)
     sim = LipSim(pl, ground=lambda x, t: -H if x0 <= x < x0 + length else 0.0)
     sim.run(6.0)

@@ -36,8 +36,15 @@ class EarlySim(LipSim):
 
 
 def mean_speed(v_mps, t_end=12.0, t_from=7.0, **kw):
+    # the toy plant is the H-LIP itself: the paper's deadbeat gain is the right one for it (the
+    # damped gain at speed is for the full robot, test_planner_gain.py)
     base = dict(
-        t_walk_start_s=1.0, vx_mps=v_mps, accel_mps2=1.0, use_surfaces=False, t_ssp_s=T_SSP
+        t_walk_start_s=1.0,
+        vx_mps=v_mps,
+        accel_mps2=1.0,
+        use_surfaces=False,
+        t_ssp_s=T_SSP,
+        velocity_gain_scale_fast=1.0,
     )
     base.update(kw)
     planner = Planner(PlannerParams(**base))

@@ -1,0 +1,84 @@
+"""The step-size feedback gain K = K_db diag(1, s(v)): deadbeat at low speed, damped at speed."""
+
+from types import SimpleNamespace
+
+from downstep_planner.hlip import Hlip
+from downstep_planner.params import PlannerParams
+from downstep_planner.planner import Planner
+from downstep_planner.reference import DOWNSTEP_NONE
+import numpy as np
+import pytest
+
+
+def planner(**kw) -> Planner:
+    return Planner(PlannerParams(use_surfaces=False, **kw))
+
+
+def test_schedule_is_one_when_slow_the_fast_value_when_fast_and_monotone():
+    p = planner(
+        velocity_gain_scale_fast=0.6, gain_schedule_slow_mps=0.3, gain_schedule_fast_mps=0.9
+    )
+    assert p.velocity_gain_scale(0.0) == 1.0
+    assert p.velocity_gain_scale(0.3) == 1.0
+    assert p.velocity_gain_scale(-0.9) == pytest.approx(0.6)  # |v|: walking backwards too
+    assert p.velocity_gain_scale(1.5) == pytest.approx(0.6)
+    assert p.velocity_gain_scale(0.6) == pytest.approx(0.8)
+    s = [p.velocity_gain_scale(v) for v in np.linspace(0.0, 1.5, 61)]
+    assert np.all(np.diff(s) <= 1e-12)
+
+
+def nominal_step(t_ssp_end_s: float) -> SimpleNamespace:
+    """What _gain_for reads of a flat-ground step (no downstep role)."""
+    return SimpleNamespace(t_ssp_end=t_ssp_end_s, n_ds=-1, downstep_status=DOWNSTEP_NONE)
+
+
+@pytest.mark.parametrize('v_mps', [0.3, 0.9])
+def test_scale_one_is_the_papers_deadbeat_gain(v_mps):
+    """velocity_gain_scale_fast = 1: the planner's K is K_db, (A + B K)^2 = 0."""
+    p = planner(velocity_gain_scale_fast=1.0, vx_mps=v_mps, t_walk_start_s=0.0)
+    K = p._gain_for(nominal_step(10.0), p.hlip)
+    M = p.hlip.A + np.outer(p.hlip.B, K)
+    assert np.allclose(M @ M, 0.0, atol=1e-9)
+
+
+def test_planner_gain_follows_the_schedule_of_the_commanded_speed():
+    """At 0.9 m/s only the velocity component of K is scaled; during the speed ramp (t just
+    after the walking start, small command) K is still the deadbeat one."""
+    p = planner(vx_mps=0.9, t_walk_start_s=0.0, accel_mps2=0.5)
+    K_fast = p._gain_for(nominal_step(10.0), p.hlip)
+    K_ramp = p._gain_for(nominal_step(0.2), p.hlip)  # commanded 0.1 m/s then
+    assert K_fast[0] == pytest.approx(p.hlip.K_db[0])
+    assert K_fast[1] == pytest.approx(p.p.velocity_gain_scale_fast * p.hlip.K_db[1])
+    assert np.allclose(K_ramp, p.hlip.K_db)
+
+
+@pytest.mark.parametrize('v_mps', [0.0, 0.3, 0.6, 0.9, 1.2])
+def test_scaled_gain_keeps_the_hlip_step_to_step_loop_stable(v_mps):
+    """The damped gain must not destabilise the model it is designed on: spectral radius < 1
+    (0.92 at s = 0.6: slow on the H-LIP itself, whose deadbeat gain is exact; on the robot the
+    deadbeat gain is the one that rings), and 0 (deadbeat) where the schedule does not damp."""
+    pp = PlannerParams(use_surfaces=False, vx_mps=v_mps)
+    p = Planner(pp)
+    hl = Hlip(pp.z_com_m, pp.t_ssp_s, pp.t_dsp_s, pp.g_mps2)
+    s = p.velocity_gain_scale(v_mps)
+    M = hl.A + np.outer(hl.B, hl.K_db * np.array([1.0, s]))
+    rho = max(abs(np.linalg.eigvals(M)))
+    assert rho < 0.95
+    if v_mps <= pp.gain_schedule_slow_mps:
+        assert rho < 1e-4
+    else:
+        assert rho > 1e-3
+
+
+@pytest.mark.parametrize(
+    'kw',
+    [
+        dict(velocity_gain_scale_fast=0.0),
+        dict(velocity_gain_scale_fast=1.2),
+        dict(gain_schedule_slow_mps=0.9, gain_schedule_fast_mps=0.9),
+        dict(gain_schedule_slow_mps=-0.1),
+    ],
+)
+def test_bad_schedule_is_refused(kw):
+    with pytest.raises(ValueError, match='gain'):
+        PlannerParams(**kw)

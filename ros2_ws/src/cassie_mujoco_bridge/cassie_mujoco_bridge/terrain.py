@@ -23,6 +23,7 @@ from .params import TerrainParams
 
 LEVEL_Z_M = 0.0  # height of the level ground surface in the world frame [m]
 SIDES = ('left', 'right')
+PLACEMENT_CLEARANCE_M = 0.02  # automatic placement: section start beyond the landing foot [m]
 
 
 class Kind(IntEnum):
@@ -345,7 +346,9 @@ class Terrain:
         At the first touchdown after acceptance, with the landing foot at x_td, the foot that
         lands n = auto_place_steps_ahead footholds later is expected at
         x_c = x_td + n * expected_step_length_m (the other foot when n is odd); the section is
-        centred there: x_start = x_c - length / 2 (for a curb, x_c - default_length_m / 2).
+        centred there: x_start = x_c - length / 2 (for a curb, x_c - default_length_m / 2), but
+        not closer to the landing foot than PLACEMENT_CLEARANCE_M beyond its front edge (a long
+        section then extends further ahead instead of under the foot).
         """
         p = self.params
         kind, depth, length = self._pending
@@ -353,7 +356,7 @@ class Terrain:
         n = p.auto_place_steps_ahead
         x_c = feet[i].x_m + n * p.expected_step_length_m
         half = (p.default_length_m if math.isinf(length) else length) / 2.0
-        x0 = x_c - half
+        x0 = max(x_c - half, feet[i].x_m + self.foot_half_extent_m + PLACEMENT_CLEARANCE_M)
         side = SIDES[i] if n % 2 == 0 else SIDES[1 - i]
         s = Section(kind, depth, x0, x0 + length, t_s, side)
         why = self._placement_problem(s, feet)

@@ -269,3 +269,20 @@ def test_params_are_validated():
         TerrainParams(auto_place_steps_ahead=0)
     with pytest.raises(ValueError, match='max_depth_m'):
         TerrainParams(max_depth_m=math.nan)
+
+
+def test_a_long_section_is_placed_ahead_of_the_landing_foot_not_under_it():
+    """Centred on the expected foothold a 0.45 m section would reach under the landing foot (0.3
+    m steps); it starts PLACEMENT_CLEARANCE_M beyond that foot's front edge instead, and the
+    expected foothold is inside it."""
+    from cassie_mujoco_bridge.terrain import PLACEMENT_CLEARANCE_M
+
+    L = 0.3
+    t = make(expected_step_length_m=L, default_length_m=0.45, auto_place_steps_ahead=1)
+    assert t.request(req(kind=Kind.PLANNED, depth=0.1, x_start=math.nan), standing(), 0.0).accepted
+    first, _, _ = swing(t, 0.0, L, apex=0.1, n=800, stance_x=0.0)
+    assert first is not None and first[1] == 'placed'
+    s = t.section
+    assert s.x_end_m - s.x_start_m == pytest.approx(0.45)
+    assert s.x_start_m == pytest.approx(L + E + PLACEMENT_CLEARANCE_M)
+    assert s.x_start_m + E <= 2 * L <= s.x_end_m - E

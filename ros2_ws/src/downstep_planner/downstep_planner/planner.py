@@ -607,7 +607,7 @@ class Planner:
             return step.t_ssp
         return self._t_ssp_est
 
-    def _gain_for(self, step: _Step, hl: Hlip) -> np.ndarray:
+    def _gain_for(self, step: _Step, hl: Hlip, sagittal: bool = True) -> np.ndarray:
         """The feedback gain K of u = u^H-LIP + K (x - x^H-LIP) for a step.
 
         `deadbeat_gain_model` 'expected': K_db of `hl` (the H-LIP of the expected durations).
@@ -617,10 +617,12 @@ class Planner:
         (x^H-LIP, u^H-LIP) and the prediction are those of the expected durations, so the fixed
         point (the speed) is unbiased. Equal to hl.K_db when T_expected = T_SSP.
 
-        Either is then scaled by the speed schedule `velocity_gain_scale` (README: the H-LIP's
-        deadbeat velocity gain over-corrects the full robot at speed).
+        The sagittal K is then scaled by the speed schedule `velocity_gain_scale` (README: the
+        H-LIP's deadbeat velocity gain over-corrects the full robot at speed); the coronal K
+        (P2) stays the deadbeat one.
         """
-        scale = np.array([1.0, self.velocity_gain_scale(self._v_cmd(step.t_ssp_end)[0])])
+        s = self.velocity_gain_scale(self._v_cmd(step.t_ssp_end)[0]) if sagittal else 1.0
+        scale = np.array([1.0, s])
         if self.p.deadbeat_gain_model == 'expected' or not self._nominal(step):
             return hl.K_db * scale
         dt = self.p.t_ssp_s - hl.t_ssp_s
@@ -710,14 +712,15 @@ class Planner:
         vx, vy = self._v_cmd(step.t_ssp_end)
         o1 = hl.orbit_p1(vx + self._dvx_mps if self._nominal(step) else vx)
         K = self._gain_for(step, hl)
+        K_y = self._gain_for(step, hl, sagittal=False)
         ux = hl.step_size(x_pre[0], o1.x_pre, o1.u_m, K)
         ux = float(np.clip(ux, -p.max_step_x_m, p.max_step_x_m))
         o2 = hl.orbit_p2(vy, p.step_width_m)
         if step.stance == Leg.RIGHT:  # the left foot lands: u = y_left - y_right > 0
-            uy = hl.step_size(x_pre[1], o2.x_pre_stance_right, o2.u_left_m, K)
+            uy = hl.step_size(x_pre[1], o2.x_pre_stance_right, o2.u_left_m, K_y)
             uy = float(np.clip(uy, p.min_width_m, p.max_width_m))
         else:
-            uy = hl.step_size(x_pre[1], o2.x_pre_stance_left, o2.u_right_m, K)
+            uy = hl.step_size(x_pre[1], o2.x_pre_stance_left, o2.u_right_m, K_y)
             uy = float(np.clip(uy, -p.max_width_m, -p.min_width_m))
         xy = step.p_stance[:2] + self._R @ np.array([ux, uy])
         step.p_target = np.array([xy[0], xy[1], step.p_target[2]])

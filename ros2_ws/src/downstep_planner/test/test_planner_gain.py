@@ -82,3 +82,10 @@ def test_scaled_gain_keeps_the_hlip_step_to_step_loop_stable(v_mps):
 def test_bad_schedule_is_refused(kw):
     with pytest.raises(ValueError, match='gain'):
         PlannerParams(**kw)
+
+
+def test_coronal_gain_stays_deadbeat():
+    """The schedule damps the sagittal velocity gain only; P2 (coronal) keeps K_db."""
+    p = planner(vx_mps=0.9, t_walk_start_s=0.0)
+    K_y = p._gain_for(nominal_step(10.0), p.hlip, sagittal=False)
+    assert np.allclose(K_y, p.hlip.K_db)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 import sys
 import time
@@ -56,6 +57,7 @@ def main(argv=None) -> int:
     rec = {k: np.zeros(n) for k in keys}
     t_ref, t_sim, iters, status = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
     fell_at = None
+    load0 = os.getloadavg()[0]
     wall0 = time.perf_counter()
     for i in range(n):
         obs = sim.observation()
@@ -98,8 +100,12 @@ def main(argv=None) -> int:
             'p99': float(np.percentile(iters[:n], 99)),
         },
         'qp_solved_fraction': float(np.mean(status[:n] == 1)),
+        'load_average': [load0, os.getloadavg()[0]],
     }
-    print(f'TSC time split over {n} ticks ({args.scenario}, {sim_time:.2f} s sim):')
+    print(
+        f'TSC time split over {n} ticks ({args.scenario}, {sim_time:.2f} s sim; load average '
+        f'{out["load_average"][0]:.2f} -> {out["load_average"][1]:.2f} on {os.cpu_count()} cores):'
+    )
     for k in (
         'dynamics',
         'assembly',

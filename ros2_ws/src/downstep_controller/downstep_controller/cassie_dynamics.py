@@ -21,6 +21,7 @@ from one mj_rnePostConstraint call with qacc = 0 (classical point accelerations,
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 from cassie_mujoco_bridge.constants import CLOSED_CHAINS, SIDES, CassieIndices
 import mujoco
@@ -78,6 +79,7 @@ class CassieDynamics:
         # Actuation matrix B (nv x 10): tau is the joint torque [N m], ctrl = tau / gear.
         self.B = np.zeros((self.nv, len(self.idx.actuated_dof)))
         self.B[self.idx.actuated_dof, np.arange(len(self.idx.actuated_dof))] = 1.0
+        self.B_neg = -self.B
 
         # Foot capsules: the ground points under the two ends, in the foot body frame.
         self.foot_body = dict(self.idx.foot_body)
@@ -153,41 +155,169 @@ class CassieDynamics:
             ]
             for side in SIDES
         ]
-        pairs = [pr for leg in self._chain_pairs for pr in leg]
-        self._chain_index = (
-            np.array([a for a, _, _ in pairs]),
-            np.array([b for _, b, _ in pairs]),
-            np.array([pl for _, _, pl in pairs]),
-        )
         # one tarsus per planar loop, in leg order
         self._tarsus_ids = np.array(
             [
-                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f'{side}-tarsus')
+                self._tarsus_body[side]
                 for side, leg in zip(SIDES, self._chain_pairs, strict=True)
                 for _, _, pl in leg
                 if pl
             ]
         )
         self._pt_body = np.array(bodies)
-        self._pt_local = np.array(local)
+        self._pt_local = np.array(local)[:, :, None]
         self._pt_offset = np.array(offset)
         npt = len(bodies)
-        self.pt_p = np.zeros((npt, 3))
-        self.pt_J = np.zeros((npt, 3, m.nv))
-        self.pt_a = np.zeros((npt, 3))
-
         nv = self.nv
-        self.D = np.zeros((nv, nv))
+        self.pt_p = np.zeros((npt, 3))
+        self.pt_J = np.zeros((npt, 3, nv))
+        self.pt_a = np.zeros((npt, 3))
+        # Jacobian of a point p on body b from MuJoCo's cdof (as mj_jac does it):
+        # J[:, i] = mask_b[i] (cdof_lin_i + cdof_ang_i x r) = mask_b[i] (lin_i - [r]x ang_i)
+        # with r = p - o, o = subtree_com of the root; mask_b = the dofs on the path from b to
+        # the world (the dof_parentid chain mj_jac walks).
+        self._pt_mask = np.array([self._dof_mask(b) for b in bodies])[:, None, :]
+        # T(p) = [-[r]x | I] (3 x 6, row-major 18) = [r, 1] @ _G18, so that J = T(p) cdof^T
+        self._G18 = np.zeros((4, 18))
+        for c, i, j, v in (
+            (2, 0, 1, 1.0),
+            (1, 0, 2, -1.0),
+            (2, 1, 0, -1.0),
+            (0, 1, 2, 1.0),
+            (1, 2, 0, 1.0),
+            (0, 2, 1, -1.0),
+        ):
+            self._G18[c, 6 * i + j] = v
+        for i in range(3):
+            self._G18[3, 6 * i + 3 + i] = 1.0
+        self._r1 = np.ones((npt, 4))  # [p - o, 1] per point
+        # w x v = (w v^T).ravel() @ E9 (E9[3 i + j, k] = eps_kij)
+        self._E9 = np.einsum('kij->ijk', _LEVI_CIVITA).reshape(9, 3)
+        # R p_local (R row-major, 9) = (R * [l, l, l]) @ _sum3
+        self._pt_local9 = np.tile(self._pt_local[:, :, 0], (1, 3))
+        self._sum3 = np.kron(np.eye(3), np.ones((3, 1)))
+        self._pt_J2 = self.pt_J.reshape(npt * 3, nv)
+
+        # Angular Jacobians of the bodies the outputs use (pelvis, feet): mask_b * cdof_ang.
+        self._rot_bodies = [self.idx.pelvis_body] + [self.foot_body[s] for s in SIDES]
+        self._rot_index = {b: k for k, b in enumerate(self._rot_bodies)}
+        self._rot_mask = np.array([self._dof_mask(b) for b in self._rot_bodies])[:, None, :]
+        self.rot_J = np.zeros((len(self._rot_bodies), 3, nv))
+
         self.C = np.zeros(nv)
         self._bias = np.zeros(nv)
+        self._D = np.zeros((nv, nv))
+        self._D_valid = False
+        self.J_com = np.zeros((3, nv))
         # Spring rows: unit rows on the spring dofs (rigid springs).
         self.J_spring = np.zeros((len(self.idx.spring_dof), nv))
         self.J_spring[np.arange(len(self.idx.spring_dof)), self.idx.spring_dof] = 1.0
-        self._zero_spring = np.zeros(len(self.idx.spring_dof))
+        self._build_holonomic_map()
+
+    def _dof_mask(self, body: int) -> np.ndarray:
+        """1 on the dofs that move `body` (the dof_parentid chain mj_jac walks), else 0."""
+        m = self.model
+        mask = np.zeros(m.nv)
+        b = body
+        while b > 0 and m.body_dofnum[b] == 0:
+            b = m.body_parentid[b]
+        if b > 0:
+            da = m.body_dofadr[b] + m.body_dofnum[b] - 1
+            while da >= 0:
+                mask[da] = 1.0
+                da = m.dof_parentid[da]
+        return mask
+
+    def _build_holonomic_map(self) -> None:
+        """J_h of both feet as one linear map of the stacked point Jacobians: J_h = P_h J_pts.
+
+        Row layout (`holonomic` order): per leg the chain rows (planar loop: 2 rows along the
+        tarsus x, y axes; other connect: 3 world rows), then one row per spring, then 5 rows per
+        foot (left, right). The state-dependent entries of P_h (tarsus axes, foot ground axes)
+        are written each update through one index list.
+        """
+        npt = len(self._pt_body)
+        rows_var, cols_var = [], []  # state-dependent entries, in _holonomic_all order
+        P = []  # constant entries (row, col, value)
+        r = 0
+        self._leg_rows = {}
+        for side, leg in zip(SIDES, self._chain_pairs, strict=True):
+            r0 = r
+            for ia, ib, planar in leg:
+                if planar:
+                    for i in range(2):  # tarsus axis i, world component j
+                        for pt in (ia, ib):  # + on point a, - on point b
+                            for j in range(3):
+                                rows_var.append(r + i)
+                                cols_var.append(3 * pt + j)
+                    r += 2
+                else:
+                    for j in range(3):
+                        P.append((r + j, 3 * ia + j, 1.0))
+                        P.append((r + j, 3 * ib + j, -1.0))
+                    r += 3
+            self._leg_rows[side] = slice(r0, r)
+        self.n_chain_rows = r
+        self.n_internal = r + len(self.idx.spring_dof)
+        self._foot_rows = {}
+        r = self.n_internal
+        for side in SIDES:
+            i1, i2 = self._pt[(side, 'toe')], self._pt[(side, 'heel')]
+            # toe: line (t_x, t_y), lateral (n_x, n_y), vertical; heel: lateral, vertical
+            rows_var += [r, r, r + 1, r + 1, r + 3, r + 3]
+            cols_var += [3 * i1, 3 * i1 + 1, 3 * i1, 3 * i1 + 1, 3 * i2, 3 * i2 + 1]
+            P.append((r + 2, 3 * i1 + 2, 1.0))
+            P.append((r + 4, 3 * i2 + 2, 1.0))
+            self._foot_rows[side] = slice(r, r + CONTACT_ROWS_PER_FOOT)
+            r += CONTACT_ROWS_PER_FOOT
+        self.n_holonomic = r
+        self._row_sel = {}
+        self._Ph = np.zeros((r, 3 * npt))
+        for row, col, val in P:
+            self._Ph[row, col] = val
+        self._Ph_flat = np.array(rows_var) * self._Ph.shape[1] + np.array(cols_var)
+        # tarsus axes: per planar loop, axis i (x, y), +- (points a, b), world component j =
+        # xmat[tarsus, 3 j + i], as flat indices into data.xmat
+        self._tarsus_flat = np.array(
+            [
+                9 * t + 3 * j + i
+                for t in self._tarsus_ids
+                for i in range(2)
+                for _ in (0, 1)
+                for j in range(3)
+            ]
+        )
+        self._tarsus_sign = np.array(
+            [s for _ in self._tarsus_ids for _ in range(2) for s in (1.0, -1.0) for _ in range(3)]
+        )
+        self._Ph_vals = np.zeros(len(rows_var))
+        # point indices (toe, heel) per foot, and flat indices into pt_p of (toe x, toe y,
+        # heel x, heel y) per foot
+        self.toe_heel_points = np.array(
+            [[self._pt[(s, 'toe')], self._pt[(s, 'heel')]] for s in SIDES]
+        )
+        self._toe_heel_xy = np.array(
+            [
+                [3 * self._pt[(s, 'toe')], 3 * self._pt[(s, 'toe')] + 1]
+                + [3 * self._pt[(s, 'heel')], 3 * self._pt[(s, 'heel')] + 1]
+                for s in SIDES
+            ]
+        )
+        # Y = [J_h (both feet); B^T; C], X = Y D^-1 (rows), in one mj_solveM per state
+        nh, nu = r, len(self.idx.actuated_dof)
+        self._Y = np.zeros((nh + nu + 1, self.nv))
+        self._Y[nh : nh + nu] = self.B.T
+        self._X = np.zeros_like(self._Y)
+        self.J_h_all = self._Y[:nh]
+        self.jd_h_all = np.zeros(nh)
 
     # ------------------------------------------------------------------ per tick
     def update(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        """Kinematics, D (mj_fullM, armature included), C = qfrc_bias - qfrc_passive, points."""
+        """Kinematics, C = qfrc_bias - qfrc_passive, the point table, J_h of both feet.
+
+        D (mj_fullM, armature included) is formed on demand (`D`); the controller only needs
+        MuJoCo's sparse factorisation of it (`solve_mass`).
+        """
         m, d = self.model, self.data
         d.qpos[:] = qpos
         d.qvel[:] = qvel
@@ -198,26 +328,82 @@ class CassieDynamics:
         mujoco.mj_comVel(m, d)
         mujoco.mj_rne(m, d, 0, self._bias)
         mujoco.mj_passive(m, d)
-        mujoco.mj_fullM(m, d, self.D)
         np.subtract(self._bias, d.qfrc_passive, out=self.C)
+        self._D_valid = False
         # Classical bias accelerations: body accelerations with qacc = 0 (cacc, gravity offset).
         d.qacc[:] = 0.0
         mujoco.mj_rnePostConstraint(m, d)
         self._origin = d.subtree_com[self.idx.pelvis_body].copy()
-        self._memo = {}  # per-state results (com, rotations, constraint rows), see _cached
-        # batch of body points: positions, Jacobians, bias accelerations
+        self._memo = {}  # per-state results (com, rotations, elimination), see cached
+        # batch of body points: positions, Jacobians, bias accelerations (2-D products only:
+        # numpy's stacked 3 x 3 matmuls cost more than the arithmetic)
         b = self._pt_body
-        R = d.xmat[b].reshape(-1, 3, 3)
-        self.pt_p[:] = d.xpos[b] + np.einsum('kij,kj->ki', R, self._pt_local) + self._pt_offset
-        for i in range(len(b)):
-            mujoco.mj_jac(m, d, self.pt_J[i], None, self.pt_p[i], int(b[i]))
-        self.pt_a[:] = self.point_bias_acc(b, self.pt_p)
+        p = self.pt_p
+        np.matmul(d.xmat.take(b, 0) * self._pt_local9, self._sum3, out=p)  # R_b p_local
+        p += d.xpos.take(b, 0)
+        p += self._pt_offset
+        r1 = self._r1
+        r = r1[:, :3]
+        np.subtract(p, self._origin, out=r)
+        J2 = self._pt_J2
+        np.matmul((r1 @ self._G18).reshape(-1, 6), d.cdof.T, out=J2)  # T(p) cdof^T
+        self.pt_J *= self._pt_mask
+        # a_p = a_O + alpha x r + w x v_p + g with v_p = J_p qd (classical, qacc = 0)
+        cvel, cacc = d.cvel.take(b, 0), d.cacc.take(b, 0)
+        v = (J2 @ d.qvel).reshape(-1, 3)
+        wv = cacc[:, :3, None] * r[:, None, :]
+        wv += cvel[:, :3, None] * v[:, None, :]
+        a = self.pt_a
+        np.matmul(wv.reshape(-1, 9), self._E9, out=a)
+        a += cacc[:, 3:]
+        a += self.gravity_in_world
+        np.multiply(self._rot_mask, d.cdof.T[:3], out=self.rot_J)
+        self._holonomic_all()
+
+    def _holonomic_all(self) -> None:
+        """J_h, Jdot_h*qdot of the chains, springs and both feet (layout: _build_holonomic_map)."""
+        vals = self._Ph_vals
+        n_t = len(self._tarsus_flat)
+        np.multiply(
+            self.data.xmat.reshape(-1).take(self._tarsus_flat), self._tarsus_sign, out=vals[:n_t]
+        )
+        # foot line in the ground plane: t = (toe - heel)_xy / |.|, lateral n = (-t_y, t_x)
+        foot = []
+        for x1, y1, x2, y2 in self.pt_p.reshape(-1).take(self._toe_heel_xy).tolist():
+            h = math.hypot(x1 - x2, y1 - y2)
+            tx, ty = (x1 - x2) / h, (y1 - y2) / h
+            foot += (tx, ty, -ty, tx, -ty, tx)
+        vals[n_t:] = foot
+        Ph = self._Ph
+        Ph.reshape(-1)[self._Ph_flat] = vals
+        J = self.J_h_all
+        np.matmul(Ph, self.pt_J.reshape(-1, self.nv), out=J)
+        J[self.n_chain_rows : self.n_internal] = self.J_spring
+        np.matmul(Ph, self.pt_a.reshape(-1), out=self.jd_h_all)
+        self._Y[-1] = self.C
+
+    @property
+    def D(self) -> np.ndarray:
+        """Joint-space inertia (nv x nv, armature included) of the state of the last update."""
+        if not self._D_valid:
+            mujoco.mj_fullM(self.model, self.data, self._D)
+            self._D_valid = True
+        return self._D
 
     def solve_mass(self, x: np.ndarray, y: np.ndarray) -> None:
         """x_i = D^-1 y_i for every row of y (MuJoCo's sparse LDL^T of D from update())."""
         mujoco.mj_solveM(self.model, self.data, x, y)
 
-    def _cached(self, key, fn):
+    def mass_solves(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(J_h D^-1 (both feet), D^-1 B as rows (10 x nv), D^-1 C): one mj_solveM per state."""
+        return self.cached('mass_solves', self._mass_solves)
+
+    def _mass_solves(self):
+        mujoco.mj_solveM(self.model, self.data, self._X, self._Y)
+        nh, X = self.n_holonomic, self._X
+        return X[:nh], X[nh:-1], X[-1]
+
+    def cached(self, key, fn):
         """fn() once per update(): the QP of a backup plan reuses the same state's terms."""
         memo = self._memo
         if key not in memo:
@@ -254,13 +440,22 @@ class CassieDynamics:
 
     def body_rotation(self, body: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(R_body_to_world, J_rot 3 x nv, angular bias acceleration Jdot_rot*qdot) in world."""
-        return self._cached(('rot', body), lambda: self._body_rotation(body))
+        return self.cached(('rot', body), lambda: self._body_rotation(body))
 
     def _body_rotation(self, body: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(R_body_to_world, J_rot 3 x nv, angular bias acceleration Jdot_rot*qdot) in world."""
-        jacr = np.zeros((3, self.nv))
-        mujoco.mj_jacBody(self.model, self.data, None, jacr, body)
+        k = self._rot_index.get(body)
+        if k is not None:
+            jacr = self.rot_J[k]
+        else:
+            jacr = np.zeros((3, self.nv))
+            mujoco.mj_jacBody(self.model, self.data, None, jacr, body)
         return self.data.xmat[body].reshape(3, 3).copy(), jacr, self.data.cacc[body, :3].copy()
+
+    def rotation_jacobian(self, body: int) -> np.ndarray:
+        """J_rot (3 x nv, world) of a body; a view into the update's table for the pelvis and
+        the feet (do not modify)."""
+        k = self._rot_index.get(body)
+        return self.rot_J[k] if k is not None else self.body_rotation(body)[1]
 
     def body_angular_velocity(self, body: int) -> np.ndarray:
         """Angular velocity of a body in the world frame [rad/s]."""
@@ -269,13 +464,13 @@ class CassieDynamics:
     # ------------------------------------------------------------------ CoM
     def com(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(p_com_in_world, v_com_in_world, J_com 3 x nv, Jdot_com*qdot) of the whole robot."""
-        return self._cached('com', self._com)
+        return self.cached('com', self._com)
 
     def _com(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Jdot_com*qdot from the root's cfrc_int of the qacc = 0 pass: the net force on the
         whole robot there is sum_b m_b (a_b - g) = M (Jdot_com qd - g)."""
         m, d = self.model, self.data
-        J = np.zeros((3, self.nv))
+        J = self.J_com
         mujoco.mj_jacSubtreeCom(m, d, J, self.idx.pelvis_body)
         jdqd = d.cfrc_int[self.idx.pelvis_body, 3:] / self.total_mass + self.gravity_in_world
         return d.subtree_com[self.idx.pelvis_body].copy(), J @ d.qvel, J, jdqd
@@ -287,6 +482,12 @@ class CassieDynamics:
         p2 = self.pt_p[self._pt[(side, 'heel')]]
         line = p1 - p2
         return p1, p2, line / np.sqrt(line @ line)
+
+    def foot_line(self, side: str) -> list:
+        """Toe minus heel ground point of a foot in world [m], as three Python floats."""
+        p = self.pt_p
+        t, h = p[self._pt[(side, 'toe')]].tolist(), p[self._pt[(side, 'heel')]].tolist()
+        return [t[0] - h[0], t[1] - h[1], t[2] - h[2]]
 
     def foot_center(self, side: str) -> np.ndarray:
         """Centre of the foot capsule in world [m] (CassieState's foot position)."""
@@ -305,51 +506,21 @@ class CassieDynamics:
         return t, np.array([-t[1], t[0], 0.0])
 
     def contact_rows(self, side: str) -> tuple[np.ndarray, np.ndarray]:
-        """The stance-foot rows of J_h (5 x nv) and their Jdot*qdot (5); see _contact_rows."""
-        return self._cached(('contact', side), lambda: self._contact_rows(side))
-
-    def _contact_rows(self, side: str) -> tuple[np.ndarray, np.ndarray]:
         """The stance-foot rows of J_h (5 x nv) and their Jdot*qdot (5).
 
         Row order (force components of F_h in the same order): at the toe point along the foot
         line, lateral, vertical; at the heel point lateral, vertical.
         """
-        i1, i2 = self._pt[(side, 'toe')], self._pt[(side, 'heel')]
-        _, _, line = self.foot_frame(side)
-        t, n = self.ground_axes(line)
-        J1, J2 = self.pt_J[i1], self.pt_J[i2]
-        a1, a2 = self.pt_a[i1], self.pt_a[i2]
-        J = np.empty((CONTACT_ROWS_PER_FOOT, self.nv))
-        J[0] = t[0] * J1[0] + t[1] * J1[1]
-        J[1] = n[0] * J1[0] + n[1] * J1[1]
-        J[2] = J1[2]
-        J[3] = n[0] * J2[0] + n[1] * J2[1]
-        J[4] = J2[2]
-        jd = np.array([t @ a1, n @ a1, a1[2], n @ a2, a2[2]])
-        return J, jd
+        rows = self._foot_rows[side]
+        return self.J_h_all[rows].copy(), self.jd_h_all[rows].copy()
 
     def chain_rows(self, side: str) -> tuple[np.ndarray, np.ndarray]:
-        """Closed-chain rows of one leg (5 x nv) and Jdot*qdot; see _chain_rows."""
-        return self._cached(('chain', side), lambda: self._chain_rows(side))
-
-    def _chain_rows(self, side: str) -> tuple[np.ndarray, np.ndarray]:
-        pairs = self._chain_pairs[SIDES.index(side)]
-        ia = [a for a, _, _ in pairs]
-        ib = [b for _, b, _ in pairs]
-        Jk = self.pt_J[ia] - self.pt_J[ib]  # (n_connect, 3, nv)
-        ak = self.pt_a[ia] - self.pt_a[ib]
-        Js, jds = [], []
-        for k, (_, _, planar) in enumerate(pairs):
-            if planar:
-                # The foot loop is planar (all its hinges parallel to the tarsus z axis): keep the
-                # two in-plane rows, drop the structurally redundant one along the normal.
-                S = self.data.xmat[self._tarsus_body[side]].reshape(3, 3)[:, :2].T
-                Js.append(S @ Jk[k])
-                jds.append(S @ ak[k])
-            else:
-                Js.append(Jk[k])
-                jds.append(ak[k])
-        return np.concatenate(Js), np.concatenate(jds)
+        """Closed-chain rows of one leg (5 x nv) and Jdot*qdot: per connect in CLOSED_CHAINS
+        order, the planar foot loop along the tarsus x, y axes (all its hinges are parallel to
+        the tarsus z axis, so the row along the normal is structurally redundant), the other
+        connect in world x, y, z."""
+        rows = self._leg_rows[side]
+        return self.J_h_all[rows].copy(), self.jd_h_all[rows].copy()
 
     def chain_residual(self, side: str) -> np.ndarray:
         """Position residual of the leg's connect equalities (3 + 3) [m]; for diagnostics."""
@@ -361,31 +532,19 @@ class CassieDynamics:
             out.append(p1 - p2)
         return np.concatenate(out)
 
-    def _internal_rows(self) -> tuple[np.ndarray, np.ndarray]:
-        """Chain rows of both legs (chain_rows order, vectorised) and the spring rows."""
-        ia, ib, planar = self._chain_index
-        Jk = self.pt_J[ia] - self.pt_J[ib]  # (2 legs x 2 connects, 3, nv)
-        ak = self.pt_a[ia] - self.pt_a[ib]
-        # planar foot loops: rows along the tarsus x and y axes only
-        S = self.data.xmat[self._tarsus_ids].reshape(-1, 3, 3)[:, :, :2].transpose(0, 2, 1)
-        Jp = S @ Jk[planar]
-        ap = np.einsum('lij,lj->li', S, ak[planar])
-        nonplanar = ~planar
-        Jn, an = Jk[nonplanar], ak[nonplanar]
-        parts_J, parts_a = [], []
-        ip = iq = 0
-        for is_planar in planar:
-            if is_planar:
-                parts_J.append(Jp[ip])
-                parts_a.append(ap[ip])
-                ip += 1
-            else:
-                parts_J.append(Jn[iq])
-                parts_a.append(an[iq])
-                iq += 1
-        parts_J.append(self.J_spring)
-        parts_a.append(self._zero_spring)
-        return np.concatenate(parts_J), np.concatenate(parts_a)
+    def holonomic_rows(self, stance_sides: tuple[str, ...]) -> slice | np.ndarray:
+        """Rows of J_h_all for the chains, springs and the stance feet (in the order given):
+        a slice when they are contiguous (left, or left and right), else an index array."""
+        key = tuple(stance_sides)
+        sel = self._row_sel.get(key)
+        if sel is None:
+            rows = np.arange(self.n_holonomic)
+            idx = np.concatenate(
+                [rows[: self.n_internal]] + [rows[self._foot_rows[s]] for s in key]
+            )
+            sel = slice(0, len(idx)) if np.array_equal(idx, rows[: len(idx)]) else idx
+            self._row_sel[key] = sel
+        return sel
 
     def holonomic(self, stance_sides: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, int]:
         """Stacked J_h, Jdot_h*qdot for the closed chains, rigid springs and the stance feet.
@@ -393,11 +552,5 @@ class CassieDynamics:
         Returns (J_h, Jdot_qdot, n_internal): the first n_internal rows are the chains and the
         springs; then CONTACT_ROWS_PER_FOOT rows per stance side, in the order given.
         """
-        J_int, jd_int = self._cached('internal', self._internal_rows)
-        n_int = J_int.shape[0]
-        if not stance_sides:
-            return J_int.copy(), jd_int.copy(), n_int
-        rows = [self.contact_rows(side) for side in stance_sides]
-        J = np.concatenate([J_int] + [r[0] for r in rows])
-        jd = np.concatenate([jd_int] + [r[1] for r in rows])
-        return J, jd, n_int
+        sel = self.holonomic_rows(stance_sides)
+        return self.J_h_all[sel].copy(), self.jd_h_all[sel].copy(), self.n_internal

@@ -95,6 +95,9 @@ class StateDecoder:
             contact=base + o_contact,
             torque=base + o_torque,
             mode=base + o_mode,
+            # float64 indices from qpos (all these offsets are 8-byte aligned)
+            qvel_index=(o_qvel - o_qpos) // 8,
+            flat_index=(o_flat - o_qpos) // 8,
         )
         return key, layout
 
@@ -111,19 +114,24 @@ class StateDecoder:
         return self._layout
 
     def decode(self, raw: bytes) -> tuple[Observation, int]:
-        """(observation, CassieState.mode) of one serialized CassieState."""
+        """(observation, CassieState.mode) of one serialized CassieState.
+
+        qpos, qvel and the flat block are 8-byte aligned float64 runs with one 8-byte slot (nv
+        and its padding) between qpos and qvel: one copy of the whole run, then views into it.
+        """
         lay = self.layout(raw)
         sec, nsec = _STAMP.unpack_from(raw, 4)
-        flat = np.frombuffer(raw, np.float64, 37, lay['flat'])
+        i_v, i_f = lay['qvel_index'], lay['flat_index']
+        buf = np.frombuffer(raw, np.float64, i_f + 25, lay['qpos']).copy()
         c = raw[lay['contact'] : lay['contact'] + 2]
         obs = Observation(
             t_s=sec + 1e-9 * nsec,
-            qpos=np.frombuffer(raw, np.float64, lay['nq'], lay['qpos']).copy(),
-            qvel=np.frombuffer(raw, np.float64, lay['nv'], lay['qvel']).copy(),
-            p_com_in_world=flat[13:16].copy(),
-            v_com_in_world=flat[16:19].copy(),
-            p_left_foot_in_world=flat[19:22].copy(),
-            p_right_foot_in_world=flat[22:25].copy(),
+            qpos=buf[: lay['nq']],
+            qvel=buf[i_v : i_v + lay['nv']],
+            p_com_in_world=buf[i_f + 13 : i_f + 16],
+            v_com_in_world=buf[i_f + 16 : i_f + 19],
+            p_left_foot_in_world=buf[i_f + 19 : i_f + 22],
+            p_right_foot_in_world=buf[i_f + 22 : i_f + 25],
             contact=np.array([c[0] != 0, c[1] != 0]),
             tick=struct.unpack_from('<Q', raw, lay['tick'])[0],
         )

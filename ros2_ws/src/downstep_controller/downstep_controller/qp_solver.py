@@ -76,25 +76,41 @@ class DenseQPSolver:
         )
         self._x = np.zeros(n)
         self._y = np.zeros(m)
+        # The compiled solver behind osqp.OSQP: update/solve through it directly (the Python
+        # wrapper's update and solve add ~50 us of checks, copies and a SimpleNamespace per call).
+        self._ext = self._solver._solver
+        self._infty = float(self._solver.constant('OSQP_INFTY'))
+        self._p_flat = self._p_rows * n + self._p_cols  # P.ravel() indices of the CSC values
+        self._l = np.empty(m)
+        self._u = np.empty(m)
 
     def solve(self, P, q, A, lb, ub, x_warm: np.ndarray | None = None) -> QPResult:
-        """Update the values of min 1/2 x'Px + q'x s.t. lb <= Ax <= ub; warm-start; solve."""
+        """Update the values of min 1/2 x'Px + q'x s.t. lb <= Ax <= ub; warm-start; solve.
+
+        Bounds beyond +-OSQP_INFTY are clipped to it (as osqp.OSQP.update does).
+        """
         t0 = time.perf_counter()
-        Px = P[self._p_rows, self._p_cols]
+        Px = np.take(P, self._p_flat)  # upper triangle, CSC order (take flattens in C order)
         Ax = np.asarray(A, dtype=float).ravel(order='F')
-        s = self._solver
-        s.update(q=q, l=lb, u=ub, Px=Px, Ax=Ax)
-        s.warm_start(x=self._x if x_warm is None else x_warm, y=self._y)
-        res = s.solve(raise_error=False)
+        np.maximum(lb, -self._infty, out=self._l)
+        np.minimum(ub, self._infty, out=self._u)
+        s = self._ext
+        s.update_data_vec(q, self._l, self._u)
+        s.update_data_mat(Px, None, Ax, None)
+        s.warm_start(self._x if x_warm is None else x_warm, self._y)
+        s.solve()
+        info = s.info
         dt = time.perf_counter() - t0
-        status = int(res.info.status_val)
+        status = int(info.status_val)
         usable = status == STATUS_SOLVED or (
             status in (STATUS_SOLVED_INACCURATE, STATUS_MAX_ITER)
-            and res.info.prim_res < self._accept_prim_res
+            and info.prim_res < self._accept_prim_res
         )
-        if usable and np.all(np.isfinite(res.x)):
-            self._x, self._y = res.x.copy(), res.y.copy()
-            x = res.x.copy()
+        sol = s.solution
+        x = sol.x
+        if usable and np.isfinite(x).all():
+            self._x, self._y = x.copy(), sol.y.copy()
+            x = self._x.copy()  # the solver's own array is overwritten by the next solve
         else:
             x = None
-        return QPResult(x, status, int(res.info.iter), dt, float(res.info.solve_time))
+        return QPResult(x, status, int(info.iter), dt, float(info.solve_time))

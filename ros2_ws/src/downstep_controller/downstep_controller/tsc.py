@@ -65,30 +65,42 @@ class Outputs:
 
 
 class OutputBuilder:
-    """Accumulates output rows (name, J, Jdot*qdot, error, rate error, ydd_d, gains, weight)."""
+    """Accumulates output rows (name, J, Jdot*qdot, error, rate error, ydd_d, gains, weight).
+
+    Each group is stored as its J rows and one 7 x n block (jdot_qdot, err, derr, ydd_d, kp, kd,
+    w; scalars broadcast), so `build` stacks with two numpy calls.
+    """
 
     def __init__(self):
-        self.rows = []
+        self.labels = []
+        self.Js = []
+        self.blocks = []
 
     def add(self, name, J, jdot_qdot, err, derr, ydd_d, kp, kd, w):
-        J = np.atleast_2d(J)
+        if J.ndim == 1:
+            J = J[None]
         n = J.shape[0]
-
-        def vec(x):
-            if isinstance(x, float | int):
-                return [float(x)] * n
-            return x
-
-        self.rows.append(
-            (name, J, vec(jdot_qdot), vec(err), vec(derr), vec(ydd_d), vec(kp), vec(kd), vec(w))
-        )
+        self.labels.append((name, n))
+        self.Js.append(J)
+        if n == 1:
+            blk = np.array([jdot_qdot, err, derr, ydd_d, kp, kd, w], dtype=float)[:, None]
+        else:
+            blk = np.empty((7, n))
+            blk[0], blk[1], blk[2], blk[3], blk[4], blk[5], blk[6] = (
+                jdot_qdot,
+                err,
+                derr,
+                ydd_d,
+                kp,
+                kd,
+                w,
+            )
+        self.blocks.append(blk)
 
     def build(self) -> Outputs:
-        labels = tuple((r[0], r[1].shape[0]) for r in self.rows)
-        cols = list(zip(*[r[1:] for r in self.rows], strict=True))
-        J = np.vstack(cols[0])
-        rest = [np.concatenate(c, dtype=float) for c in cols[1:]]
-        return Outputs(labels, J, *rest)
+        J = np.concatenate(self.Js)
+        t = np.concatenate(self.blocks, axis=1)
+        return Outputs(tuple(self.labels), J, t[0], t[1], t[2], t[3], t[4], t[5], t[6])
 
 
 def rot_z(yaw: float) -> np.ndarray:
@@ -98,16 +110,35 @@ def rot_z(yaw: float) -> np.ndarray:
 
 def rpy_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    return rot_z(yaw) @ Ry @ Rx
+    return np.array(_rpy_rows(roll, pitch, yaw))
+
+
+def _rpy_rows(roll: float, pitch: float, yaw: float) -> list:
+    """Rows of Rz(yaw) Ry(pitch) Rx(roll) as Python floats."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return [
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ]
 
 
 def rotation_error(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
     """World-frame rotation error e with R = exp([e]x) R_d (small-angle: vee of skew part)."""
     E = R @ R_d.T
     return 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+
+
+def _rotation_error_rows(R: list, Rd: list) -> tuple:
+    """rotation_error on nested lists (3 x 3 Python floats): vee of the skew part of R R_d^T."""
+
+    def e(i, j):
+        a, b = R[i], Rd[j]
+        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+    return (0.5 * (e(2, 1) - e(1, 2)), 0.5 * (e(0, 2) - e(2, 0)), 0.5 * (e(1, 0) - e(0, 1)))
 
 
 def wrap_angle(a: float) -> float:
@@ -120,17 +151,24 @@ def pelvis_outputs(out: OutputBuilder, dyn: CassieDynamics, ref, p: ControllerPa
     The paper's stance hip yaw gamma_st is realised as the pelvis yaw towards the heading (the
     stance hip yaw is the joint that turns the pelvis over the stance foot); this keeps the
     heading in the world instead of only relative to the stance foot.
+    Error: H e with e = vee(R R_d^T) (rotation_error), H = Rz(heading)^T; rate H omega.
     """
-    R, J_rot, alpha_bias = dyn.body_rotation(dyn.idx.pelvis_body)
-    w = dyn.body_angular_velocity(dyn.idx.pelvis_body)
-    R_d = rpy_to_matrix(ref.pelvis_roll, ref.pelvis_pitch, ref.heading)
-    H = rot_z(ref.heading).T
+    body, d = dyn.idx.pelvis_body, dyn.data
+    J_rot = dyn.rotation_jacobian(body)
+    R = d.xmat[body].tolist()
+    ex, ey, ez = _rotation_error_rows(
+        [R[0:3], R[3:6], R[6:9]], _rpy_rows(ref.pelvis_roll, ref.pelvis_pitch, ref.heading)
+    )
+    c, s = math.cos(ref.heading), math.sin(ref.heading)
+    ax, ay, az = d.cacc[body, :3].tolist()  # Jdot_rot qd (qacc = 0 pass)
+    wx, wy, wz = d.cvel[body, :3].tolist()
+    H = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
     out.add(
         'pelvis_rot',
         H @ J_rot,
-        H @ alpha_bias,
-        H @ rotation_error(R, R_d),
-        H @ w,
+        (c * ax + s * ay, c * ay - s * ax, az),
+        (c * ex + s * ey, c * ey - s * ex, ez),
+        (c * wx + s * wy, c * wy - s * wx, wz),
         0.0,
         p.kp_pelvis_rot,
         p.kd_pelvis_rot,
@@ -180,46 +218,52 @@ def com_outputs(
 def swing_outputs(
     out: OutputBuilder, dyn: CassieDynamics, ref, swing_side: str, p: ControllerParams
 ) -> None:
-    """Swing foot x, y, z (capsule centre), pitch alpha_sw and yaw gamma_sw (towards heading)."""
+    """Swing foot x, y, z (capsule centre), pitch alpha_sw and yaw gamma_sw (towards heading).
+
+    Pitch of the foot line above the horizontal, rate (t x e_z) . omega with t the foot line's
+    horizontal direction; yaw = atan2 of the foot line, rate omega_z.
+    """
     b = dyn.foot_body[swing_side]
     k = dyn.foot_center_kinematics(swing_side)
-    v = k.J @ dyn.data.qvel
     out.add(
         'swing_pos',
         k.J,
         k.Jdot_qdot,
         k.p_in_world - ref.p_swing,
-        v - ref.v_swing,
+        k.J @ dyn.data.qvel - ref.v_swing,
         ref.a_swing,
         p.kp_swing_pos,
         p.kd_swing_pos,
         p.w_swing_pos,
     )
-    _, J_rot, alpha_bias = dyn.body_rotation(b)
-    w = dyn.body_angular_velocity(b)
-    _, _, line = dyn.foot_frame(swing_side)
-    t, _ = dyn.ground_axes(line)
-    # pitch of the foot line above the horizontal: theta_dot = (t x e_z) . omega
-    a_pitch = np.array([t[1], -t[0], 0.0])  # t x e_z
-    pitch = np.arctan2(line[2], np.hypot(line[0], line[1]))
+    J_rot = dyn.rotation_jacobian(b)
+    wx, wy, wz = dyn.data.cvel[b, :3].tolist()
+    ax, ay, az = dyn.data.cacc[b, :3].tolist()  # Jdot_rot qd (qacc = 0 pass)
+    lx, ly, lz = dyn.foot_line(swing_side)
+    h = math.hypot(lx, ly)
+    tx, ty = lx / h, ly / h
+    # pitch of the foot line above the horizontal: rate (t x e_z) . omega, t x e_z = (ty, -tx, 0)
+    pitch = math.atan2(lz, h)
+    J_pitch = ty * J_rot[0]
+    J_pitch -= tx * J_rot[1]
     out.add(
         'swing_pitch',
-        a_pitch @ J_rot,
-        a_pitch @ alpha_bias,
+        J_pitch,
+        ty * ax - tx * ay,
         pitch - ref.swing_foot_pitch,
-        a_pitch @ w,
+        ty * wx - tx * wy,
         0.0,
         p.kp_swing_rot,
         p.kd_swing_rot,
         p.w_swing_rot,
     )
-    yaw = np.arctan2(line[1], line[0])
+    yaw = math.atan2(ly, lx)
     out.add(
         'swing_yaw',
         J_rot[2],
-        alpha_bias[2],
+        az,
         wrap_angle(yaw - ref.heading),
-        w[2],
+        wz,
         0.0,
         p.kp_swing_rot,
         p.kd_swing_rot,
@@ -347,6 +391,39 @@ def contact_stabilisation(
     return b
 
 
+def _elimination(dyn: CassieDynamics, kd_c: float, kp_c: float):
+    """State terms of the elimination for the rows of both feet (dyn.J_h_all), once per state.
+
+    Returns (J D^-1, Linv = J D^-1 J^T, rhs = [-J D^-1 B | J D^-1 C - Jdot qd + b],
+    Xa = D^-1 [B | -C]); a plan takes the rows (and columns of Linv) of its stance feet.
+    b is the contact stabilisation (contact_stabilisation) of each foot's rows.
+    """
+    return dyn.cached(('elimination', kd_c, kp_c), lambda: _elimination_terms(dyn, kd_c, kp_c))
+
+
+def _elimination_terms(dyn: CassieDynamics, kd_c: float, kp_c: float):
+    JX, XB, XC = dyn.mass_solves()  # J D^-1 (D symmetric), (D^-1 B)^T, D^-1 C
+    J, nu = dyn.J_h_all, XB.shape[0]
+    L = JX @ J.T
+    rhs = np.empty((J.shape[0], nu + 1))
+    np.matmul(JX, dyn.B_neg, out=rhs[:, :nu])  # -J D^-1 B (exact: B has unit columns)
+    np.matmul(J, XC, out=rhs[:, nu])
+    rhs[:, nu] -= dyn.jd_h_all
+    if kd_c != 0.0 or kp_c != 0.0:
+        n_int = dyn.n_internal
+        rhs[n_int:, nu] -= kd_c * (J[n_int:] @ dyn.data.qvel)
+        zs = dyn.pt_p[:, 2].take(dyn.toe_heel_points).tolist()
+        for k, (z1, z2) in enumerate(zs):
+            dz = kp_c * (0.5 * (z1 - z2))
+            r = n_int + CONTACT_ROWS_PER_FOOT * k
+            rhs[r + F1_Z, nu] -= dz
+            rhs[r + F2_Z, nu] += dz
+    Xa = np.empty((dyn.nv, nu + 1))
+    Xa[:, :nu] = XB.T
+    np.negative(XC, out=Xa[:, nu])
+    return JX, L, rhs, Xa
+
+
 def formulate(
     dyn: CassieDynamics,
     outputs: Outputs,
@@ -362,70 +439,68 @@ def formulate(
     w_tau_extra: {actuator index: weight} added to the torque regularisation.
     w_cop: weight of the CoP centring (default p.w_cop).
     """
-    C, act = dyn.C, dyn.idx.actuated_dof
-    J, jd, n_int = dyn.holonomic(stance_sides)
-    nh, nu = J.shape[0], len(act)
-    # Rows of D^-1 [J^T | B | C] from MuJoCo's sparse factorisation of D (mj_solveM).
-    Y = np.empty((nh + nu + 1, dyn.nv))
-    Y[:nh] = J
-    Y[nh : nh + nu] = dyn.B.T
-    Y[-1] = C
-    X = np.empty_like(Y)
-    dyn.solve_mass(X, Y)
-    JDinv = X[:nh]  # J D^-1 (D symmetric)
-    DC = X[-1]
-    Linv = JDinv @ J.T  # J D^-1 J^T
-    # F_h = [F_tau | f0] [tau; 1]: columns of -J D^-1 B, then J D^-1 C - Jdot qd + b
-    rhs = np.empty((nh, nu + 1))
-    rhs[:, :nu] = -JDinv[:, act]
-    rhs[:, nu] = J @ DC - jd + contact_stabilisation(dyn, J, n_int, stance_sides, p)
-    _, x, info = lapack.dposv(Linv, rhs)
+    JX_all, L_all, rhs_all, Xa = _elimination(dyn, float(p.kd_contact), float(p.kp_contact))
+    sel = dyn.holonomic_rows(stance_sides)
+    n_int = dyn.n_internal
+    nu = Xa.shape[1] - 1
+    # F_h = [F_tau | f0] [tau; 1] solves Linv F_h = rhs (Lambda = Linv^-1, the Schur complement)
+    if isinstance(sel, slice):
+        L, rhs, JX = L_all[sel, sel], rhs_all[sel], JX_all[sel]
+    else:
+        L = L_all.take(sel, 0).take(sel, 1)
+        rhs, JX = rhs_all.take(sel, 0), JX_all.take(sel, 0)
+    _, x, info = lapack.dposv(L, rhs)
     if info != 0:
         raise np.linalg.LinAlgError(f'holonomic constraints rank deficient (dposv info {info})')
     # qdd = [A_tau | a0] [tau; 1] = D^-1 [B | -C] + D^-1 J^T F_h
-    Xa = X[nh:].T.copy()
-    Xa[:, nu] *= -1.0
-    Aa = Xa + JDinv.T @ x
+    Aa = JX.T @ x
+    Aa += Xa
     F_tau, f0 = x[:, :nu], x[:, nu]
     A_tau, a0 = Aa[:, :nu], Aa[:, nu]
 
     # cost: ||W^1/2 (G tau + h - ydd_cmd)||^2 + w_tau ||tau||^2 + w_f ||F_contact||^2
     #       + w_cop sum_feet (f1_z - f2_z)^2 (CoP centring: keeps each foot's CoP off its ends),
     # stacked as one least-squares ||Z [tau; 1]||^2: P = 2 Z_tau^T Z_tau, q = 2 Z_tau^T z_1
-    GH = outputs.J @ Aa  # [G | h - Jdot_y qd]
-    GH[:, nu] += outputs.jdot_qdot
-    G, h = GH[:, :nu], GH[:, nu].copy()
+    GH = outputs.J @ Aa  # [G | J_y a0]; h = J_y a0 + Jdot_y qd
+    G, h = GH[:, :nu], GH[:, nu] + outputs.jdot_qdot
     xc = x[n_int:]
     n_feet = len(stance_sides)
     w_cop = p.w_cop if w_cop is None else w_cop
+    ny, nc = GH.shape[0], xc.shape[0]
     sw = np.sqrt(outputs.w)
-    Zo = GH * sw[:, None]
-    Zo[:, nu] -= outputs.ydd_cmd * sw
-    Z = np.concatenate(
-        [Zo, math.sqrt(p.w_force) * xc, math.sqrt(w_cop) * (_cop_selection(n_feet) @ xc)]
-    )
+    Z = np.empty((ny + nc + n_feet, nu + 1))
+    np.multiply(GH, sw[:, None], out=Z[:ny])
+    Z[:ny, nu] += (outputs.jdot_qdot - outputs.ydd_cmd) * sw
+    np.multiply(xc, math.sqrt(p.w_force), out=Z[ny : ny + nc])
+    np.subtract(xc[F1_Z::CONTACT_ROWS_PER_FOOT], xc[F2_Z::CONTACT_ROWS_PER_FOOT], out=Z[ny + nc :])
+    Z[ny + nc :] *= math.sqrt(w_cop)
     M = Z[:, :nu].T @ Z
     M *= 2.0
-    P, q = np.ascontiguousarray(M[:, :nu]), M[:, nu].copy()
-    P.flat[:: nu + 1] += 2.0 * p.w_torque
+    P, q = M[:, :nu].copy(), M[:, nu].copy()
+    P.ravel()[:: nu + 1] += 2.0 * p.w_torque  # P is a fresh C-contiguous copy
     for i, w in (w_tau_extra or {}).items():
         P[i, i] += 2.0 * w
 
-    # constraints: torque box, then 9 contact rows per stance foot
+    # constraints: torque box, then 9 contact rows per stance foot (A column-major for OSQP)
     Sc, lo0, hi0 = _constraint_template(n_feet, float(p.mu), float(p.fz_min))
     Sx = Sc @ xc
-    A = np.empty((nu + Sc.shape[0], nu))
+    m = nu + Sc.shape[0]
+    A = np.empty((m, nu), order='F')
     A[:nu] = _EYE[nu] if nu in _EYE else np.eye(nu)
     A[nu:] = Sx[:, :nu]
     s0 = Sx[:, nu]
-    lo, hi = lo0.copy(), hi0.copy()
-    bounds = np.zeros((n_feet, 2))
-    for k in range(n_feet):
-        bounds[k] = grf_band(grf_desired[k], p)
-        lo[ROWS_PER_FOOT * k + 8], hi[ROWS_PER_FOOT * k + 8] = bounds[k]
     tau_max = dyn.idx.torque_limit
-    lb = np.concatenate([-tau_max, lo - s0])
-    ub = np.concatenate([tau_max, hi - s0])
+    lb, ub = np.empty(m), np.empty(m)
+    np.negative(tau_max, out=lb[:nu])
+    ub[:nu] = tau_max
+    np.subtract(lo0, s0, out=lb[nu:])
+    np.subtract(hi0, s0, out=ub[nu:])
+    # the band rows (row 8 of each foot): (1-c) F^d - dF <= S F_h <= (1+c) F^d + dF
+    band = [grf_band(grf_desired[k], p) for k in range(n_feet)]
+    s_band = s0[8::ROWS_PER_FOOT].tolist()
+    lb[nu + 8 :: ROWS_PER_FOOT] = [lo - s for (lo, _), s in zip(band, s_band, strict=True)]
+    ub[nu + 8 :: ROWS_PER_FOOT] = [hi - s for (_, hi), s in zip(band, s_band, strict=True)]
+    bounds = np.array(band, dtype=float).reshape(n_feet, 2)
     return QPMatrices(
         P, q, A, lb, ub, a0, A_tau, f0, F_tau, n_int, G, h, outputs, tuple(stance_sides), bounds
     )

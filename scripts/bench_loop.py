@@ -7,8 +7,9 @@ standing by default) for --duration s of sim time; the bridge stops itself there
 (max_sim_time_s) and writes its statistics (stats_path): stepped ticks over the wall time from
 the first command (the RTF), and the wall time per tick (median, p99). The controller's own
 callback time (median, p99) comes from its log. Configurations are interleaved over --repeats,
-so that they share the machine's load; the load average is printed. Needs
-`source scripts/env.sh`.
+so that they share the machine's load; the load average is printed. Before the graph runs, the
+TSC's per-tick time split (dynamics, assembly, OSQP; scripts/bench_tsc.py, one process) is
+measured in the same run (--no-tsc-split to skip it). Needs `source scripts/env.sh`.
 """
 
 from __future__ import annotations
@@ -60,6 +61,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument('--release-after', type=float, default=0.5, help='pelvis hold [s]')
     p.add_argument('--timeout', type=float, default=600.0, help='wall limit per run [s]')
     p.add_argument('--json', type=Path, default=None, help='also write the results here')
+    p.add_argument(
+        '--no-tsc-split', action='store_true', help='skip the TSC time split before the runs'
+    )
     args = p.parse_args(argv)
     if not args.duration > 0 or args.repeats < 1:
         p.error('--duration must be > 0 and --repeats >= 1')
@@ -188,6 +192,12 @@ def main(argv=None) -> int:
     if 'DOWNSTEP_ROOT' not in os.environ:
         print('bench_loop: run `source scripts/env.sh` first', file=sys.stderr)
         return 2
+    if not args.no_tsc_split:
+        import bench_tsc
+
+        scenario = ['--scenario', 'walk', '--speed', str(args.walk)] if args.walk else []
+        bench_tsc.main([*scenario, '--duration', str(min(args.duration, 3.0))])
+        print(flush=True)
     load0 = os.getloadavg()
     results = []
     with tempfile.TemporaryDirectory(prefix='bench_loop-') as tmp:

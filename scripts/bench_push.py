@@ -1,0 +1,175 @@
+#!/usr/bin/env python3
+"""Push recovery on flat ground (no ROS): MuJoCo + planner + TSC in one process, a forward push.
+
+The downsteps turn into forward speed surges (0.6 -> 1.0-1.4 m/s at the downstep's touchdown);
+this benchmark isolates that: Cassie walks at --speed, a horizontal force --force N acts on the
+pelvis for --push-time s from --at, and the run shows whether the H-LIP stepping brings the speed
+back. Prints the steps after the push (swing time, step length, CoM behind the new foot, speed at
+touchdown) and the mean speed per 0.5 s. Exit 0: recovered (no fall, mean speed over the last
+second within --tolerance of the command), 3: fell, 1: walks but not recovered.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import sys
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+for _pkg in ('cassie_mujoco_bridge', 'downstep_planner', 'downstep_controller'):
+    sys.path.insert(0, str(ROOT / 'ros2_ws' / 'src' / _pkg))
+
+MODEL = ROOT / 'ros2_ws' / 'src' / 'cassie_mujoco_bridge' / 'models' / 'scene.xml'
+WALK_START_S = 2.0  # planner t_walk_start_s [s]
+CONTACT_OFF_S = 0.05  # a touchdown needs the foot off the ground this long before [s]
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog='scripts/bench_push.py',
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument('--speed', type=float, default=0.6, help='commanded speed [m/s]')
+    p.add_argument('--force', type=float, default=150.0, help='push along +x (world) [N]')
+    p.add_argument('--push-time', type=float, default=0.1, help='push duration [s]')
+    p.add_argument('--at', type=float, default=8.0, help='push start, sim time [s]')
+    p.add_argument('--duration', type=float, default=13.0, help='sim time of the run [s]')
+    p.add_argument('--tolerance', type=float, default=0.15, help='recovered: speed error [-]')
+    for what in ('planner', 'controller'):
+        p.add_argument(
+            f'--{what}-param',
+            action='append',
+            default=[],
+            metavar='NAME=VALUE',
+            help=f'{what} parameter override (repeatable)',
+        )
+    args = p.parse_args(argv)
+    if not args.at > WALK_START_S + 1.0 or not args.duration > args.at + 1.0:
+        p.error(f'need --at > {WALK_START_S + 1.0} s and --duration > --at + 1 s')
+    if not args.push_time > 0.0:
+        p.error('--push-time must be > 0')
+    return args
+
+
+def overrides(items: list[str], cls) -> dict:
+    """NAME=VALUE strings -> typed dataclass overrides (clear error on unknown names)."""
+    from dataclasses import fields
+
+    kinds = {f.name: f.type for f in fields(cls)}
+    out = {}
+    for item in items:
+        name, sep, value = item.partition('=')
+        if not sep or name not in kinds:
+            raise SystemExit(f'bench_push: unknown parameter {item!r} for {cls.__name__}')
+        kind = kinds[name]
+        if kind in (float, 'float'):
+            out[name] = float(value)
+        elif kind in (int, 'int'):
+            out[name] = int(value)
+        elif kind in (bool, 'bool'):
+            out[name] = value.lower() in ('1', 'true', 'yes')
+        else:
+            out[name] = value
+    return out
+
+
+def touchdowns(t, contact, t_from):
+    """(time, leg, index) of contact onsets after the foot was off CONTACT_OFF_S."""
+    out = []
+    for leg in (0, 1):
+        t_off = None
+        for i in range(1, len(t)):
+            if not contact[i, leg]:
+                t_off = t[i] if t_off is None else t_off
+            else:
+                if t_off is not None and t[i] - t_off > CONTACT_OFF_S and t[i] >= t_from:
+                    out.append((t[i], leg, i, t[i] - t_off))
+                t_off = None
+    return sorted(out)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    from downstep_controller.closed_loop import CassieSim, HoldParams, PlannerReference, run
+    from downstep_controller.controller import TaskSpaceController
+    from downstep_controller.params import ControllerParams
+    from downstep_planner.params import PlannerParams
+    import mujoco
+
+    t0, t1, force = args.at, args.at + args.push_time, args.force
+
+    class PushSim(CassieSim):
+        def step(self, tau):
+            d = self.data
+            d.ctrl[self.idx.actuator_ids] = np.asarray(tau) / self.idx.gear
+            d.xfrc_applied[self.idx.pelvis_body] = self._hold_wrench() if self.held else 0.0
+            if t0 <= d.time < t1:
+                d.xfrc_applied[self.idx.pelvis_body, 0] += force
+            mujoco.mj_step(self.model, d)
+            self.tick += 1
+
+    pp = PlannerParams(
+        vx_mps=args.speed,
+        t_walk_start_s=WALK_START_S,
+        **overrides(args.planner_param, PlannerParams),
+    )
+    cp = ControllerParams(**overrides(args.controller_param, ControllerParams))
+    sim = PushSim(str(MODEL), HoldParams(release_s=0.7))
+    rows = []
+
+    def on_tick(obs, ref, tau, status):
+        rows.append(
+            (
+                obs.t_s,
+                obs.p_left_foot_in_world[0],
+                obs.p_right_foot_in_world[0],
+                *obs.contact,
+                obs.p_com_in_world[0],
+                obs.v_com_in_world[0],
+            )
+        )
+
+    print(
+        f'bench_push: {args.speed} m/s, {force:g} N for {args.push_time:g} s at {t0:g} s '
+        f'(impulse {force * args.push_time:.1f} N s, about '
+        f'{force * args.push_time / pp.mass_kg:+.2f} m/s); {args.duration:g} s of sim ...',
+        flush=True,
+    )
+    log = run(
+        sim,
+        TaskSpaceController(cp, str(MODEL)),
+        PlannerReference(pp),
+        args.duration,
+        keep_status=False,
+        on_tick=on_tick,
+    )
+    a = np.array(rows)
+    t, feet, contact, x, vx = a[:, 0], a[:, 1:3], a[:, 3:5] > 0.5, a[:, 5], a[:, 6]
+    print(' touchdown   leg  swing s  step m  CoM behind new foot m  vx at touchdown m/s')
+    for td, leg, i, swing_s in touchdowns(t, contact, t0 - 1.0):
+        print(
+            f' {td:9.3f}   {"LR"[leg]}    {swing_s:6.3f}  {feet[i, leg] - feet[i, 1 - leg]:+6.3f}'
+            f'  {x[i] - feet[i, leg]:+21.3f}  {vx[i]:19.2f}'
+        )
+    speeds = []
+    for ta in np.arange(t0 - 1.0, t[-1] - 0.5 + 1e-9, 0.5):
+        i, j = np.searchsorted(t, [ta, ta + 0.5])
+        j = min(j, len(t) - 1)
+        if j > i:
+            speeds.append(f'{ta:.1f}:{(x[j] - x[i]) / (t[j] - t[i]):.2f}')
+    print(' mean speed per 0.5 s (start:m/s):', ' '.join(speeds))
+    if log.fell:
+        print(f'[FELL] at {log.t_fall_s:.2f} s')
+        return 3
+    last = t >= t[-1] - 1.0
+    v_end = float((x[last][-1] - x[last][0]) / (t[last][-1] - t[last][0]))
+    ok = abs(v_end - args.speed) <= args.tolerance * abs(args.speed)
+    print(f'[{"recovered" if ok else "NOT recovered"}] speed over the last second {v_end:.2f} m/s')
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -23,6 +23,7 @@ planner_node:
     velocity_gain_scale_fast: 0.6  # K = K_db diag(1, s), s at and above the fast speed (1: deadbeat) [-]
     gain_schedule_slow_mps: 0.3  # |speed command| up to which s = 1 [m/s]
     gain_schedule_fast_mps: 0.9  # |speed command| from which s = velocity_gain_scale_fast [m/s]
+    t_dsp_saturated_s: 0.05  # DSP of a nominal step whose H-LIP step exceeds max_step_x_m (push / speed surge); >= t_dsp_s: off [s]
     t_walk_start_s: 2.0  # sim time walking starts (stand before) [s]; inf: stand
     t_stand_after_release_s: 0.8  # ... but at least this long after the release [s]
     first_stance_leg: 'left'  # stance leg of the first step: 'left' or 'right'

@@ -47,6 +47,8 @@ class PlannerParams:
     #   the paper's deadbeat gain at every speed) [-]
     gain_schedule_slow_mps: float = 0.3  # |commanded speed| up to which s = 1 [m/s]
     gain_schedule_fast_mps: float = 0.9  # |commanded speed| from which s is the fast value [m/s]
+    t_dsp_saturated_s: float = 0.05  # DSP of a nominal step whose H-LIP step exceeds
+    #   max_step_x_m (push / speed surge recovery: less CoM travel in the DSP); >= t_dsp_s: off [s]
 
     # --- start-up
     t_walk_start_s: float = 2.0  # sim time walking starts (stand before) [s]; inf: stand
@@ -129,6 +131,7 @@ class PlannerParams:
             'stand_shift_m',
             'section_margin_m',
             'speed_correction_max_mps',
+            't_dsp_saturated_s',
         )
         for name in non_negative:
             v = getattr(self, name)

@@ -108,6 +108,7 @@ class _Step:
     last_pub_target: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     ref: StepReference | None = None
     section: Section | None = None  # the planned section this step lands in (n_ds = 0)
+    saturated: bool = False  # its H-LIP step exceeded max_step_x_m (DSP t_dsp_saturated_s)
 
     @property
     def swing(self) -> Leg:
@@ -655,7 +656,12 @@ class Planner:
         shift the speed of the closed loop; the integral removes that bias.
         """
         p = self.p
-        if not self._nominal(cur) or cur.index < 1 or self.episode is not None:
+        if (
+            not self._nominal(cur)
+            or cur.index < 1
+            or self.episode is not None
+            or cur.saturated
+        ):
             self._td_hist.clear()
             return
         t_meas = float(
@@ -714,6 +720,21 @@ class Planner:
         K = self._gain_for(step, hl)
         K_y = self._gain_for(step, hl, sagittal=False)
         ux = hl.step_size(x_pre[0], o1.x_pre, o1.u_m, K)
+        t_dsp_sat = min(p.t_dsp_saturated_s, p.t_dsp_s)
+        if (
+            self._nominal(step)
+            and not step.touched
+            and not step.saturated
+            and t_dsp_sat < step.t_dsp
+            and abs(ux) > p.max_step_x_m
+        ):
+            # saturated step (push / speed surge): the CoM travels v T_DSP in the DSP (0.15 m
+            # at 1.5 m/s), which a capped step cannot make up; shorten this step's DSP
+            # (latched until its touchdown) and place it with the H-LIP of that timing
+            step.t_dsp = t_dsp_sat
+            step.saturated = True
+            self.log.append((self._t_now, f'step {step.index}: saturated, DSP {t_dsp_sat:g} s'))
+            return self._replan_target(step, obs)
         ux = float(np.clip(ux, -p.max_step_x_m, p.max_step_x_m))
         o2 = hl.orbit_p2(vy, p.step_width_m)
         if step.stance == Leg.RIGHT:  # the left foot lands: u = y_left - y_right > 0

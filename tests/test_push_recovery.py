@@ -1,0 +1,24 @@
+"""Push recovery on flat ground (scripts/bench_push.py, one process, no ROS).
+
+150 N for 0.1 s at 0.6 m/s (the speed peaks at about 1.25 m/s, the size of a downstep's surge)
+fell before the planner shortened the DSP of saturated steps (t_dsp_saturated_s; planner
+README, speed tracking item 5); with the rule off (t_dsp_saturated_s = t_dsp_s) it still falls.
+About 40 s of wall time.
+"""
+
+from pathlib import Path
+import sys
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'scripts'))
+
+import bench_push  # noqa: E402
+
+
+@pytest.mark.slow
+def test_recovers_from_a_150_newton_push_at_0_6_mps(capsys):
+    code = bench_push.main(['--speed', '0.6', '--force', '150', '--duration', '12'])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert '[recovered]' in out

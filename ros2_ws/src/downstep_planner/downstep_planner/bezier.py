@@ -164,3 +164,20 @@ def descent_ctrl(
             (1.0, 2, 0.0),
         ],
     )
+
+
+def extension_horizontal_ctrl(
+    p0: float, v0_mps: float, pf: float, t_window_s: float, n_reach: int = 3
+) -> np.ndarray:
+    """Quintic horizontal swing of a late-touchdown extension (the "reflex" reach).
+
+    From the swing state at the extension start (p0, v0) to the re-planned target pf: control
+    points [p0, p0 + v0 T / 5, pf, pf, pf, pf] (n_reach = 3 points at pf after the velocity
+    point and the end), so that b(0) = p0, b'(0) = v0 T, and the foot is within 20 % of the
+    way from pf by s = 0.5 (the window T is the longest extension; the foot usually lands
+    before its end). b'(1) = b''(1) = 0.
+    """
+    if not t_window_s > 0.0:
+        raise ValueError(f't_window_s must be > 0, got {t_window_s}')
+    p1 = p0 + v0_mps * t_window_s / 5.0
+    return np.array([p0, p1] + [pf] * (n_reach + 1), dtype=float)

@@ -27,6 +27,7 @@ import numpy as np
 from downstep_planner.bezier import (
     SwingProfile,
     descent_ctrl,
+    extension_horizontal_ctrl,
     swing_horizontal_ctrl,
     swing_vertical_ctrl,
 )
@@ -104,6 +105,8 @@ class _Step:
     ext_start: float = math.nan  # sim time the late-touchdown extension started [s]
     ext_z0: float = 0.0
     ext_vz0: float = 0.0
+    ext_xy0: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # swing x, y [m]
+    ext_vxy0: np.ndarray = field(default_factory=lambda: np.zeros(2))  # and rates [m/s]
     last_pub_t: float = -math.inf
     last_pub_target: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     ref: StepReference | None = None
@@ -656,12 +659,7 @@ class Planner:
         shift the speed of the closed loop; the integral removes that bias.
         """
         p = self.p
-        if (
-            not self._nominal(cur)
-            or cur.index < 1
-            or self.episode is not None
-            or cur.saturated
-        ):
+        if not self._nominal(cur) or cur.index < 1 or self.episode is not None or cur.saturated:
             self._td_hist.clear()
             return
         t_meas = float(
@@ -826,12 +824,15 @@ class Planner:
         ref = cur.ref
         z_end = cur.p_target[2]
         vz_end = -self.p.v_touchdown_mps
+        xy0, vxy0 = cur.p_target[:2].copy(), np.zeros(2)
         if ref is not None:
             s = evaluate(replace(ref), obs.t_s)
             if s.domain == 1:
                 z_end, vz_end = float(s.p_swing[2]), float(s.v_swing[2])
+                xy0, vxy0 = s.p_swing[:2].copy(), s.v_swing[:2].copy()
         cur.ext_start = obs.t_s
         cur.ext_z0, cur.ext_vz0 = z_end, min(vz_end, 0.0)
+        cur.ext_xy0, cur.ext_vxy0 = xy0, vxy0
 
     # ---- vertical references (z_com^d, F^d) -----------------------------------------------
 
@@ -982,8 +983,16 @@ class Planner:
                 cz = descent_ctrl(
                     step.ext_z0, step.ext_vz0, p.descent_speed_mps, t_ssp_ref, p.descent_blend_s
                 )
-            cx = np.array([step.p_target[0]])
-            cy = np.array([step.p_target[1]])
+            if step.touched or not np.all(np.isfinite(step.ext_xy0)):
+                cx = np.array([step.p_target[0]])
+                cy = np.array([step.p_target[1]])
+            else:  # reach the re-planned target early in the window, from where the swing is
+                cx, cy = (
+                    extension_horizontal_ctrl(
+                        step.ext_xy0[i], step.ext_vxy0[i], step.p_target[i], t_ssp_ref
+                    )
+                    for i in (0, 1)
+                )
         else:
             t0 = step.t_start
             t_ssp_ref = step.t_ssp

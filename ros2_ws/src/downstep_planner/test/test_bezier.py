@@ -120,3 +120,19 @@ def test_step_up_horizontal_swing_starts_late():
     # every other profile keeps the quintic
     for prof in (SwingProfile.NOMINAL, SwingProfile.DOWNSTEP, SwingProfile.AFTER_DOWNSTEP):
         np.testing.assert_array_equal(bezier.swing_horizontal_ctrl(p0, pf, prof), Q)
+
+
+@pytest.mark.parametrize('v0', [0.0, 0.8, -0.3])
+def test_extension_reach_starts_from_the_swing_state_and_ends_at_rest_on_the_target(v0):
+    from downstep_planner.bezier import bezier_eval, extension_horizontal_ctrl
+
+    p0, pf, T = 1.90, 2.05, 0.25
+    c = extension_horizontal_ctrl(p0, v0, pf, T)
+    b0, db0, _ = bezier_eval(c, 0.0)
+    b1, db1, ddb1 = bezier_eval(c, 1.0)
+    assert b0 == pytest.approx(p0) and db0 / T == pytest.approx(v0)
+    assert b1 == pytest.approx(pf) and db1 == pytest.approx(0.0) and ddb1 == pytest.approx(0.0)
+    if v0 == 0.0:  # most of the way by the middle of the window (the foot lands early)
+        assert abs(bezier_eval(c, 0.5)[0] - pf) <= 0.2 * abs(pf - p0)
+    with pytest.raises(ValueError):
+        extension_horizontal_ctrl(p0, v0, pf, 0.0)

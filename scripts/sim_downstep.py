@@ -35,6 +35,7 @@ for _pkg in ('cassie_mujoco_bridge', 'downstep_planner', 'downstep_controller'):
 
 FALL_HEIGHT_M = 0.55  # run_summary.FALL_HEIGHT_M: pelvis below this: fallen [m]
 STEP_PERIOD_S = 0.45  # planner.yaml t_ssp_s + t_dsp_s (run_downstep.STEP_PERIOD_S) [s]
+FOOT_RADIUS_M = 0.02  # foot capsule radius: contact point below the capsule centre [m]
 LOW_RATE_DIVIDER = 10  # planner rate: every 10th 2 kHz tick (bridge low_rate_hz 200) [-]
 
 
@@ -100,6 +101,15 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument('--log', action='store_true', help='print the planner log')
     p.add_argument('--trace', action='store_true', help='print every step the planner ends')
     p.add_argument('--quiet', action='store_true', help='only the one-line result')
+    p.add_argument(
+        '--forces',
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=('T0', 'T1'),
+        help='print the ground forces every 10 ms in [T0, T1] s: CoM velocity, per loaded foot '
+        'Fx, Fz, CoM x - foot x and the centre of pressure x relative to the foot [N, m]',
+    )
     args = p.parse_args(argv)
     for name in ('planner_param', 'controller_param', 'terrain_param'):
         out = {}
@@ -312,6 +322,8 @@ class SimDownstep:
                         )
                     )
             o = sim.observation()
+            if a.forces is not None and a.forces[0] <= o.t_s <= a.forces[1] and o.tick % 20 == 0:
+                print(force_line(o))
             if o.p_pelvis_in_world[2] < FALL_HEIGHT_M:
                 fell_t = o.t_s
                 break
@@ -331,6 +343,21 @@ class SimDownstep:
         s.st_count = len(st_rows) * LOW_RATE_DIVIDER
         s.refs, s.terrain, s.announce, s.inject = refs, terrain, announce, inject
         return s, fell_t
+
+
+def force_line(o) -> str:
+    """One line of --forces: the CoM velocity and, per foot carrying more than 20 N, its Fx, Fz,
+    CoM x - foot x and the CoP x relative to the capsule centre (from the contact wrench about
+    the centre: x_cop = (r_z F_x - tau_y) / F_z with r_z = -FOOT_RADIUS_M, flat ground)."""
+    v, c = o.v_com_in_world, o.p_com_in_world
+    out = f'  forces {o.t_s:7.3f} vx {v[0]:+.2f} vz {v[2]:+.2f} z_com {c[2]:.3f}'
+    for k, name in enumerate(('L', 'R')):
+        w = o.wrench_feet_in_world[k]
+        if w[2] > 20.0:
+            cop = (-FOOT_RADIUS_M * w[0] - w[4]) / w[2]
+            dx = c[0] - o.p_feet_in_world[k, 0]
+            out += f' | {name} Fx {w[0]:+5.0f} Fz {w[2]:4.0f} com-foot {dx:+.3f} cop {cop:+.3f}'
+    return out
 
 
 def summarise(s, fell_t: float, args) -> dict:

@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+from downstep_controller.cassie_dynamics import CassieDynamics
 import pytest
 
 REFERENCE_MODEL = Path('/work/shared/models/agility_cassie/scene.xml')
@@ -17,3 +18,9 @@ def model_path() -> str:
         if p.is_file():
             return str(p)
     pytest.skip('no Cassie MJCF found')
+
+
+@pytest.fixture(scope='module')
+def dyn(model_path) -> CassieDynamics:
+    """A CassieDynamics of the model, one per test module (its state is set per test)."""
+    return CassieDynamics(model_path)

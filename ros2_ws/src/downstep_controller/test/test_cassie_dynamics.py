@@ -1,10 +1,8 @@
 """CassieDynamics against MuJoCo and finite differences (Jacobians, Jdot*qdot, D and C)."""
 
 from cassie_mujoco_bridge.constants import SIDES
-from downstep_controller.cassie_dynamics import CassieDynamics
 import mujoco
 import numpy as np
-import pytest
 
 EPS = 1e-6
 
@@ -15,11 +13,6 @@ def random_state(dyn, rng, scale=0.05, vscale=0.5):
     dq = rng.normal(size=m.nv) * scale
     mujoco.mj_integratePos(m, q, dq, 1.0)
     return q, rng.normal(size=m.nv) * vscale
-
-
-@pytest.fixture(scope='module')
-def dyn(model_path):
-    return CassieDynamics(model_path)
 
 
 def points(dyn):

@@ -1,7 +1,6 @@
 """The fast path (CassieDynamics' point table, tsc.formulate) gives the plain reference's QP."""
 
 from downstep_controller import tsc
-from downstep_controller.cassie_dynamics import CassieDynamics
 from downstep_controller.params import ControllerParams
 from downstep_controller.qp_solver import STATUS_SOLVED, DenseQPSolver
 from downstep_planner.reference_sample import Domain, Leg, ReferenceSample
@@ -20,11 +19,6 @@ PLANS = [
     (Domain.SSP, ('left',), 'right', Leg.LEFT, [327.0, np.nan]),
     (Domain.SSP, ('right',), 'left', Leg.RIGHT, [np.nan, 327.0]),
 ]
-
-
-@pytest.fixture(scope='module')
-def dyn(model_path):
-    return CassieDynamics(model_path)
 
 
 def random_state(dyn, rng):

@@ -2,7 +2,6 @@
 
 from cassie_mujoco_bridge.constants import SIDES
 from downstep_controller import tsc
-from downstep_controller.cassie_dynamics import CassieDynamics
 from downstep_controller.params import ControllerParams
 from downstep_controller.qp_solver import STATUS_SOLVED, DenseQPSolver
 from downstep_planner.reference_sample import Domain, Leg, ReferenceSample
@@ -14,11 +13,6 @@ import pytest
 TOL_EOM = 1e-6  # [N m]: exact by construction of the elimination
 TOL_HOL = 1e-6  # [m/s^2]
 TOL_INEQ = 0.5  # [N or N m]: inequality rows met by OSQP to this
-
-
-@pytest.fixture(scope='module')
-def dyn(model_path):
-    return CassieDynamics(model_path)
 
 
 def random_state(dyn, rng):

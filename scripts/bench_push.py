@@ -18,6 +18,7 @@ import sys
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / 'scripts'))
 for _pkg in ('cassie_mujoco_bridge', 'downstep_planner', 'downstep_controller'):
     sys.path.insert(0, str(ROOT / 'ros2_ws' / 'src' / _pkg))
 
@@ -54,28 +55,6 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
-def overrides(items: list[str], cls) -> dict:
-    """NAME=VALUE strings -> typed dataclass overrides (clear error on unknown names)."""
-    from dataclasses import fields
-
-    kinds = {f.name: f.type for f in fields(cls)}
-    out = {}
-    for item in items:
-        name, sep, value = item.partition('=')
-        if not sep or name not in kinds:
-            raise SystemExit(f'bench_push: unknown parameter {item!r} for {cls.__name__}')
-        kind = kinds[name]
-        if kind in (float, 'float'):
-            out[name] = float(value)
-        elif kind in (int, 'int'):
-            out[name] = int(value)
-        elif kind in (bool, 'bool'):
-            out[name] = value.lower() in ('1', 'true', 'yes')
-        else:
-            out[name] = value
-    return out
-
-
 def touchdowns(t, contact, t_from):
     """(time, leg, index) of contact onsets after the foot was off CONTACT_OFF_S."""
     out = []
@@ -98,6 +77,7 @@ def main(argv=None) -> int:
     from downstep_controller.params import ControllerParams
     from downstep_planner.params import PlannerParams
     import mujoco
+    from sim_downstep import dataclass_overrides
 
     t0, t1, force = args.at, args.at + args.push_time, args.force
 
@@ -114,9 +94,11 @@ def main(argv=None) -> int:
     pp = PlannerParams(
         vx_mps=args.speed,
         t_walk_start_s=WALK_START_S,
-        **overrides(args.planner_param, PlannerParams),
+        **dataclass_overrides(args.planner_param, PlannerParams, 'bench_push'),
     )
-    cp = ControllerParams(**overrides(args.controller_param, ControllerParams))
+    cp = ControllerParams(
+        **dataclass_overrides(args.controller_param, ControllerParams, 'bench_push')
+    )
     sim = PushSim(str(MODEL), HoldParams(release_s=0.7))
     rows = []
 

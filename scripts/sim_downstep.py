@@ -44,13 +44,28 @@ def expected_step_length(speed_mps: float) -> float:
     return float(min(0.45, max(0.2, abs(speed_mps) * STEP_PERIOD_S)))
 
 
-def _value(text: str):
-    for conv in (int, float):
-        try:
-            return conv(text)
-        except ValueError:
-            pass
-    return {'true': True, 'false': False}.get(text.lower(), text)
+def dataclass_overrides(items: list[str], cls, prog: str = 'sim_downstep') -> dict:
+    """NAME=VALUE strings -> overrides of a parameter dataclass, each value converted to its
+    field's type (float, int, bool: 1/true/yes, else the string); an unknown name or a missing
+    '=' ends the script with a clear message."""
+    from dataclasses import fields
+
+    kinds = {f.name: f.type for f in fields(cls)}
+    out = {}
+    for item in items:
+        name, sep, value = item.partition('=')
+        if not sep or name not in kinds:
+            raise SystemExit(f'{prog}: unknown parameter {item!r} for {cls.__name__}')
+        kind = kinds[name]
+        if kind in (float, 'float'):
+            out[name] = float(value)
+        elif kind in (int, 'int'):
+            out[name] = int(value)
+        elif kind in (bool, 'bool'):
+            out[name] = value.lower() in ('1', 'true', 'yes')
+        else:
+            out[name] = value
+    return out
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -112,13 +127,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     )
     args = p.parse_args(argv)
     for name in ('planner_param', 'controller_param', 'terrain_param'):
-        out = {}
         for item in getattr(args, name):
-            k, sep, v = item.partition('=')
+            k, sep, _ = item.partition('=')
             if not sep or not k:
                 p.error(f'--{name.replace("_", "-")} needs NAME=VALUE, got {item!r}')
-            out[k] = _value(v)
-        setattr(args, name, out)
     if not 0.0 <= args.height <= 0.3:
         p.error(f'--height must be in [0, 0.3] m, got {args.height}')
     return args
@@ -147,18 +159,21 @@ class SimDownstep:
                 if args.expected_step_length is None
                 else args.expected_step_length
             ),
-            **args.terrain_param,
+            **dataclass_overrides(args.terrain_param, TerrainParams),
         }
         self.sim = CassieSim(SimParams(), replace(TerrainParams(), **tp))
         pp = PlannerParams.from_yaml(ROOT / 'ros2_ws/src/downstep_planner/config/planner.yaml')
         self.planner_params = replace(
-            pp, vx_mps=args.speed, t_walk_start_s=args.walk_start, **args.planner_param
+            pp,
+            vx_mps=args.speed,
+            t_walk_start_s=args.walk_start,
+            **dataclass_overrides(args.planner_param, PlannerParams),
         )
         self.planner = Planner(self.planner_params)
         cp = ControllerParams.from_yaml(
             ROOT / 'ros2_ws/src/downstep_controller/config/controller.yaml'
         )
-        cp = replace(cp, **args.controller_param)
+        cp = replace(cp, **dataclass_overrides(args.controller_param, ControllerParams))
         if args.no_force_embedding:
             cp = replace(cp, grf_band_enabled=False)
         self.ctl = TaskSpaceController(cp, self.sim.model_path)

@@ -24,7 +24,6 @@ for _pkg in ('cassie_mujoco_bridge', 'downstep_planner', 'downstep_controller'):
 
 MODEL = ROOT / 'ros2_ws' / 'src' / 'cassie_mujoco_bridge' / 'models' / 'scene.xml'
 WALK_START_S = 2.0  # planner t_walk_start_s [s]
-CONTACT_OFF_S = 0.05  # a touchdown needs the foot off the ground this long before [s]
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -55,24 +54,15 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
-def touchdowns(t, contact, t_from):
-    """(time, leg, index) of contact onsets after the foot was off CONTACT_OFF_S."""
-    out = []
-    for leg in (0, 1):
-        t_off = None
-        for i in range(1, len(t)):
-            if not contact[i, leg]:
-                t_off = t[i] if t_off is None else t_off
-            else:
-                if t_off is not None and t[i] - t_off > CONTACT_OFF_S and t[i] >= t_from:
-                    out.append((t[i], leg, i, t[i] - t_off))
-                t_off = None
-    return sorted(out)
-
-
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from downstep_controller.closed_loop import CassieSim, HoldParams, PlannerReference, run
+    from downstep_controller.closed_loop import (
+        CassieSim,
+        HoldParams,
+        PlannerReference,
+        run,
+        touchdowns,
+    )
     from downstep_controller.controller import TaskSpaceController
     from downstep_controller.params import ControllerParams
     from downstep_planner.params import PlannerParams

@@ -227,6 +227,25 @@ class PlannerReference:
         return self._evaluate(active, obs.t_s)
 
 
+def touchdowns(
+    t_s: np.ndarray, contact: np.ndarray, t_from_s: float = -np.inf, min_air_s: float = 0.05
+) -> list[tuple[float, int, int, float]]:
+    """Contact onsets (time, leg 0/1, sample index, air time before) at or after t_from_s, in
+    time order; an onset counts when the foot was off the ground longer than min_air_s before
+    (contact: (n, 2) flags, left and right)."""
+    out = []
+    for leg in (0, 1):
+        t_off = None
+        for i in range(1, len(t_s)):
+            if not contact[i, leg]:
+                t_off = t_s[i] if t_off is None else t_off
+            else:
+                if t_off is not None and t_s[i] - t_off > min_air_s and t_s[i] >= t_from_s:
+                    out.append((float(t_s[i]), leg, i, float(t_s[i] - t_off)))
+                t_off = None
+    return sorted(out)
+
+
 def walking_summary(
     log: RunLog, t_from_s: float, v_cmd_mps: float, heading_rad: float = 0.0
 ) -> dict:

@@ -7,7 +7,13 @@ item 4) is what this guards. Judged on the simulated feet, with the graph's one-
 latency (pipelined bridge).
 """
 
-from downstep_controller.closed_loop import CassieSim, HoldParams, PlannerReference, run
+from downstep_controller.closed_loop import (
+    CassieSim,
+    HoldParams,
+    PlannerReference,
+    run,
+    touchdowns,
+)
 from downstep_controller.controller import TaskSpaceController
 from downstep_controller.params import ControllerParams
 from downstep_planner.params import PlannerParams
@@ -34,17 +40,8 @@ class OneTickLate:
 
 def touchdown_steps(t, feet_x, contact, t_from):
     """Sagittal step length (landing foot x - other foot x) at every touchdown after t_from."""
-    steps = []
-    for leg in (0, 1):
-        off = None
-        for i in range(1, len(t)):
-            if not contact[i, leg]:
-                off = t[i] if off is None else off
-                continue
-            if off is not None and t[i] - off > 0.05 and t[i] >= t_from:
-                steps.append((t[i], feet_x[i, leg] - feet_x[i, 1 - leg]))
-            off = None
-    return np.array([s for _, s in sorted(steps)])
+    onsets = touchdowns(t, contact, t_from)
+    return np.array([feet_x[i, leg] - feet_x[i, 1 - leg] for _, leg, i, _ in onsets])
 
 
 @pytest.mark.slow

@@ -338,7 +338,7 @@ class SimDownstep:
                     )
             o = sim.observation()
             if a.forces is not None and a.forces[0] <= o.t_s <= a.forces[1] and o.tick % 20 == 0:
-                print(force_line(o))
+                print(force_line(o, status, ref))
             if o.p_pelvis_in_world[2] < FALL_HEIGHT_M:
                 fell_t = o.t_s
                 break
@@ -360,10 +360,12 @@ class SimDownstep:
         return s, fell_t
 
 
-def force_line(o) -> str:
+def force_line(o, status=None, ref=None) -> str:
     """One line of --forces: the CoM velocity and, per foot carrying more than 20 N, its Fx, Fz,
     CoM x - foot x and the CoP x relative to the capsule centre (from the contact wrench about
-    the centre: x_cop = (r_z F_x - tau_y) / F_z with r_z = -FOOT_RADIUS_M, flat ground)."""
+    the centre: x_cop = (r_z F_x - tau_y) / F_z with r_z = -FOOT_RADIUS_M, flat ground), per
+    other foot its position x, z (capsule centre) and, in SSP, the swing reference x, z; then
+    the controller's domain and, per foot, the QP's vertical GRF with its band [lo, hi]."""
     v, c = o.v_com_in_world, o.p_com_in_world
     out = f'  forces {o.t_s:7.3f} vx {v[0]:+.2f} vz {v[2]:+.2f} z_com {c[2]:.3f}'
     for k, name in enumerate(('L', 'R')):
@@ -372,6 +374,18 @@ def force_line(o) -> str:
             cop = (-FOOT_RADIUS_M * w[0] - w[4]) / w[2]
             dx = c[0] - o.p_feet_in_world[k, 0]
             out += f' | {name} Fx {w[0]:+5.0f} Fz {w[2]:4.0f} com-foot {dx:+.3f} cop {cop:+.3f}'
+        else:
+            f = o.p_feet_in_world[k]
+            out += f' | {name} below 20 N at x {f[0]:.3f} z {f[2]:+.3f}'
+            if ref is not None and int(ref.domain) == 1 and int(ref.stance_leg) != k:
+                out += f' (ref {ref.p_swing[0]:.3f} {ref.p_swing[2]:+.3f})'
+    if status is not None:
+        out += f' || zd {status.z_com_desired:.3f} {("STAND", "SSP", "DSP")[int(status.domain)]}'
+        out += ' backup' if status.backup_in_use else ''
+        for k, name in enumerate(('L', 'R')):
+            g, lo, hi = status.grf_z[k], status.grf_lower[k], status.grf_upper[k]
+            if g > 0.0 or np.isfinite(lo):
+                out += f' {name} {g:4.0f} [{lo:4.0f},{hi:4.0f}]'
     return out
 
 

@@ -96,8 +96,13 @@ def swing_vertical_ctrl(
     v_touchdown_mps: float = 0.0,
     profile: SwingProfile = SwingProfile.NOMINAL,
     step_up_margin_m: float = 0.03,
+    z_base_m: float | None = None,
 ) -> np.ndarray:
     """Quintic z: z(0)=z0, z'(0)=0, apex z_a with z'=0 at s_a, z(1)=zf, zdot(1)=-v_td.
+
+    The apex heights below are measured from min(z0, z_base_m) when z_base_m is given: the
+    lift-off height over the ground the foot stood on (a foot that has already risen when the
+    step is planned, e.g. after an early lift-off in the DSP, must not raise the apex with it).
 
     v_touchdown_mps >= 0 is the downward speed at touchdown [m/s]. Profile choices:
     NOMINAL s_a = 0.5, z_a = max(z0, zf) + clearance; DOWNSTEP s_a = 0.45, z_a = z0 + clearance
@@ -109,9 +114,10 @@ def swing_vertical_ctrl(
     """
     if not t_ssp_s > 0.0:
         raise ValueError(f't_ssp_s must be > 0, got {t_ssp_s}')
-    top = max(z0_m, zf_m)
+    base = z0_m if z_base_m is None else min(z0_m, z_base_m)
+    top = max(base, zf_m)
     if profile == SwingProfile.DOWNSTEP:
-        s_a, z_a = 0.45, z0_m + clearance_m
+        s_a, z_a = 0.45, base + clearance_m
     elif profile == SwingProfile.AFTER_DOWNSTEP:
         s_a, z_a = 0.5, top + clearance_m + 0.5 * step_up_margin_m
     elif profile == SwingProfile.STEP_UP:

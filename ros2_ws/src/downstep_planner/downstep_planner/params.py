@@ -87,6 +87,16 @@ class PlannerParams:
     knot_spacing_s: float = 0.02  # Hermite knot spacing of the surface parts [s]
     use_surfaces: bool = True  # z_com / GRF from the human surfaces during downsteps [-]
     surfaces_file: str = ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
+    # How the surfaces become the episode's z_com^d and F^d (planner README, "speed-adapted
+    # embedding"): 'human' = the scaled human values as they are; 'relative' = z_com^d is the
+    # human downstep MINUS the human's own 0 cm walk at the same phase (its 1.6 m/s vertical
+    # oscillation removed) over the flat H-LIP height, F^d = W + the same difference of the
+    # total human GRF, shared between the legs like a nominal step (stance leg in SSP, moving
+    # to the new leg over the first `episode_dsp_split_fraction` of each DSP) [-]
+    episode_embedding: str = 'human'
+    episode_dsp_split_fraction: float = 1.0  # 'relative': DSP share of the load transfer [-]
+    episode_end_blend: float = 0.0  # share of the last episode phase (SSP3) over which z_com^d and
+    # F^d blend C1 into the nominal reference (0: switch at the window end) [-]
 
     def __post_init__(self) -> None:
         positive = (
@@ -163,6 +173,19 @@ class PlannerParams:
             raise ValueError(
                 f"deadbeat_gain_model must be 'nominal' or 'expected', got "
                 f'{self.deadbeat_gain_model!r}'
+            )
+        if self.episode_embedding not in ('human', 'relative'):
+            raise ValueError(
+                f"episode_embedding must be 'human' or 'relative', got {self.episode_embedding!r}"
+            )
+        if not 0.0 <= self.episode_end_blend <= 1.0:
+            raise ValueError(
+                f'episode_end_blend must be in [0, 1], got {self.episode_end_blend!r}'
+            )
+        if not 0.0 < self.episode_dsp_split_fraction <= 1.0:
+            raise ValueError(
+                'episode_dsp_split_fraction must be in (0, 1], got '
+                f'{self.episode_dsp_split_fraction!r}'
             )
         if self.first_stance_leg not in ('left', 'right'):
             raise ValueError(

@@ -855,13 +855,26 @@ class Planner:
         i = int(np.clip(np.searchsorted(b, t, side='right') - 1, 0, 4))
         T = max(1e-3, b[i + 1] - b[i])
         phi = float(np.clip((t - b[i]) / T, 0.0, 1.0))
-        v = self.surfaces.sample_phase(0 if ep.planned else 1, i, phi, ep.depth_m, T)
+        kind = 0 if ep.planned else 1
+        v = self.surfaces.sample_phase(kind, i, phi, ep.depth_m, T)
+        if self.p.episode_embedding == 'relative':
+            v0 = self.surfaces.sample_phase(kind, i, phi, 0.0, T)  # the human 0 cm walk
+            v = self._relative_sample(v, v0, i, phi, T)
         z = self._z_ground0 + self.p.z_com_m + v['dz_offset']
         if step.stance == ep.leg_a:
             fs, dfs, fw, dfw = v['fa'], v['dfa'], v['fb'], v['dfb']
         else:
             fs, dfs, fw, dfw = v['fb'], v['dfb'], v['fa'], v['dfa']
         out = np.array([z, v['ddz_offset'], fs, dfs, fw, dfw])
+        r = self.p.episode_end_blend
+        if i == 4 and r > 0.0 and phi > 1.0 - r:
+            # C1 hand-over to the nominal at the window end: the human surfaces end at the VLO
+            # with the CoM still rising (0.1-0.2 m/s), the nominal reference has rate 0
+            x = (phi - (1.0 - r)) / r
+            w, dw = 3 * x**2 - 2 * x**3, (6 * x - 6 * x**2) / (r * T)
+            nom = np.array(self._nominal_vertical(step, t))
+            out[1::2] = out[1::2] * (1 - w) + nom[1::2] * w + (nom[0::2] - out[0::2]) * dw
+            out[0::2] = out[0::2] * (1 - w) + nom[0::2] * w
         if ep.blend is not None and math.isfinite(ep.t_detect) and t >= ep.t_detect:
             Tb = self.p.detect_blend_s
             x = min(1.0, (t - ep.t_detect) / Tb)
@@ -869,6 +882,32 @@ class Planner:
             out[0::2] += ep.blend[0::2] * w
             out[1::2] += ep.blend[1::2] * w + ep.blend[0::2] * dw
         return tuple(out)
+
+    def _relative_sample(self, v: dict, v0: dict, i: int, phi: float, T: float) -> dict:
+        """`episode_embedding` 'relative': the downstep surface minus the 0 cm walk at the same
+        phase, dz_offset = dz(h) - dz(0), F_total = W + F_H,tot(h) - F_H,tot(0) (both scaled:
+        the total GRF difference is m_C times the difference of the vertical accelerations, so
+        F^d stays consistent with z_com^d); leg A carries it in SSP1 and SSP3, leg B in SSP2;
+        in DSP1 (B lands) and DSP2 (A lands) the load moves to the landing leg by a smoothstep
+        over the first `episode_dsp_split_fraction` of the phase."""
+        total = self._weight + (v['fa'] + v['fb']) - (v0['fa'] + v0['fb'])
+        dtotal = (v['dfa'] + v['dfb']) - (v0['dfa'] + v0['dfb'])
+        out = dict(v)
+        out['dz_offset'] = v['dz_offset'] - v0['dz_offset']
+        out['ddz_offset'] = v['ddz_offset'] - v0['ddz_offset']
+        if i in (0, 2, 4):
+            a_share, da_share = (1.0, 0.0) if i != 2 else (0.0, 0.0)
+        else:
+            r = self.p.episode_dsp_split_fraction
+            x = min(1.0, phi / r)
+            w = 3 * x**2 - 2 * x**3  # share of the landing leg
+            dw = (6 * x - 6 * x**2) / (r * T) if phi < r else 0.0
+            a_share, da_share = (1.0 - w, -dw) if i == 1 else (w, dw)
+        out['fa'] = total * a_share
+        out['dfa'] = dtotal * a_share + total * da_share
+        out['fb'] = total * (1.0 - a_share)
+        out['dfb'] = dtotal * (1.0 - a_share) - total * da_share
+        return out
 
     def _in_window(self, step: _Step, t: float) -> bool:
         ep = self.episode
@@ -1006,6 +1045,7 @@ class Planner:
                 p.v_touchdown_mps,
                 step.profile,
                 p.step_up_margin_m,
+                z_base_m=self.ground_at(step.p_liftoff[0]) + p.foot_height_m,
             )
         knots, V = self._vertical_knots(step, t0, t_ssp_ref)
         z, dz, gs, dgs, gw, dgw = (V[:, i].copy() for i in range(6))

@@ -136,3 +136,21 @@ def test_extension_reach_starts_from_the_swing_state_and_ends_at_rest_on_the_tar
         assert abs(bezier_eval(c, 0.5)[0] - pf) <= 0.2 * abs(pf - p0)
     with pytest.raises(ValueError):
         extension_horizontal_ctrl(p0, v0, pf, 0.0)
+
+
+@pytest.mark.parametrize('profile', list(SwingProfile))
+def test_apex_is_measured_from_the_ground_not_from_a_risen_foot(profile):
+    """A foot already 7 cm up when its step is planned (an early lift-off in the DSP) keeps
+    the apex of a foot on the ground (z_base_m), and still starts where it is."""
+    zf = 0.02 if profile != SwingProfile.DOWNSTEP else -0.08
+    ground = bezier.swing_vertical_ctrl(0.02, zf, 0.35, 0.1, 0.05, profile)
+    risen = bezier.swing_vertical_ctrl(0.09, zf, 0.35, 0.1, 0.05, profile, z_base_m=0.02)
+    unbased = bezier.swing_vertical_ctrl(0.09, zf, 0.35, 0.1, 0.05, profile)
+    s = np.linspace(0, 1, 401)
+
+    def apex(P):
+        return max(bezier.bezier_eval(P, si)[0] for si in s)
+
+    assert bezier.bezier_eval(risen, 0.0)[0] == pytest.approx(0.09)
+    assert apex(risen) == pytest.approx(apex(ground), abs=0.01)
+    assert apex(unbased) > apex(ground) + 0.05  # what the planner did before z_base_m

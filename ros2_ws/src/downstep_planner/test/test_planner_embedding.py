@@ -1,0 +1,128 @@
+"""`episode_embedding` 'relative' and the C1 hand-over at the end of a downstep episode
+(planner README, "speed-adapted embedding"), on the planner core with the human surfaces."""
+
+from downstep_planner.params import PlannerParams
+from downstep_planner.planner import Planner, _Episode, _Step
+from downstep_planner.reference_sample import Leg
+import numpy as np
+import pytest
+
+H = 0.10
+
+
+def planner(**kw):
+    pl = Planner(PlannerParams(**kw))
+    pl._z_ground0 = 0.0  # the ground before the downstep (set by the first update)
+    return pl
+
+
+def episode(pl, planned=True):
+    D = pl.surfaces.phase_durations(0 if planned else 1, H)
+    return _Episode(planned=planned, depth_m=H, k0=5, leg_a=Leg.LEFT, t_vlo=10.0, durations=D)
+
+
+def step_on(leg, n_ds, t0, pl):
+    z = np.zeros(3)
+    s = _Step(5 + n_ds, leg, t0, pl.p.t_ssp_s, pl.p.t_dsp_s, z, z, z, 0.0, 0.0)
+    s.n_ds = n_ds
+    return s
+
+
+def sample(pl, ep, t):
+    """(z, dz, F_A, dF_A, F_B, dF_B) at time t: leg A is the stance of SSP1/SSP3."""
+    b = ep.bounds()
+    i = int(np.clip(np.searchsorted(b, t, side='right') - 1, 0, 4))
+    leg = Leg.LEFT if i in (0, 1, 3, 4) else Leg.RIGHT
+    n_ds = {0: 0, 1: 0, 2: 1, 3: 1, 4: 2}[i]
+    st = step_on(leg, n_ds, b[i], pl)
+    z, dz, fs, dfs, fw, dfw = pl._surface_vertical(st, t, ep)
+    if leg == Leg.LEFT:
+        return np.array([z, dz, fs, dfs, fw, dfw]), i
+    return np.array([z, dz, fw, dfw, fs, dfs]), i
+
+
+@pytest.mark.parametrize('planned', [True, False])
+def test_relative_embedding_is_the_human_difference_to_its_own_flat_walk(planned):
+    pl = planner(episode_embedding='relative', episode_dsp_split_fraction=0.4)
+    ep = episode(pl, planned)
+    pl.episode = ep
+    cs, kind = pl.surfaces, 0 if planned else 1
+    W = pl._weight
+    b = ep.bounds()
+    for t in np.linspace(b[0], b[5] - 1e-6, 120):
+        v, i = sample(pl, ep, t)
+        phi = (t - b[i]) / (b[i + 1] - b[i])
+        T = b[i + 1] - b[i]
+        h, h0 = cs.sample_phase(kind, i, phi, H, T), cs.sample_phase(kind, i, phi, 0.0, T)
+        assert v[0] == pytest.approx(pl.p.z_com_m + h['dz_offset'] - h0['dz_offset'], abs=1e-9)
+        total = W + h['fa'] + h['fb'] - h0['fa'] - h0['fb']
+        assert v[2] + v[4] == pytest.approx(total, abs=1e-6)
+        if i in (0, 4):
+            assert v[4] == 0.0  # single support on leg A
+        elif i == 2:
+            assert v[2] == 0.0  # single support on leg B (the lowered foot)
+        elif phi >= 0.4:
+            landing = v[4] if i == 1 else v[2]
+            assert landing == pytest.approx(total, abs=1e-6)  # transfer done at 40 %
+    # the vertical oscillation of the human's 1.6 m/s walk is gone: the 0 cm depth is flat
+    pl0 = planner(episode_embedding='relative')
+    ep0 = episode(pl0, planned)
+    ep0.depth_m = 0.0
+    pl0.episode = ep0
+    z0 = [sample(pl0, ep0, t)[0][0] for t in np.linspace(b[0], ep0.bounds()[5] - 1e-6, 60)]
+    assert np.ptp(z0) < 1e-9
+
+
+def test_relative_grf_rates_match_finite_differences():
+    pl = planner(episode_embedding='relative', episode_dsp_split_fraction=0.4)
+    ep = episode(pl)
+    pl.episode = ep
+    b = ep.bounds()
+    dt = 1e-5
+    for i in range(5):
+        for phi in (0.1, 0.3, 0.6, 0.9):
+            t = b[i] + phi * (b[i + 1] - b[i])
+            (v, _), (vp, _) = sample(pl, ep, t), sample(pl, ep, t + dt)
+            for k in (0, 2, 4):
+                fd = (vp[k] - v[k]) / dt
+                assert v[k + 1] == pytest.approx(fd, rel=2e-3, abs=0.5), (i, phi, k)
+
+
+@pytest.mark.parametrize('embedding', ['human', 'relative'])
+def test_end_blend_hands_over_c1_to_the_nominal(embedding):
+    """The human surfaces end at the VLO with the CoM still rising (0.1-0.2 m/s); with
+    episode_end_blend the reference reaches the nominal height with rate 0 at the window end,
+    without it the rate jumps there."""
+    ends = {}
+    for blend in (0.0, 0.6):
+        pl = planner(episode_embedding=embedding, episode_end_blend=blend)
+        ep = episode(pl)
+        pl.episode = ep
+        b = ep.bounds()
+        v, i = sample(pl, ep, b[5] - 1e-9)
+        assert i == 4
+        ends[blend] = v
+        # the blended reference stays C1 inside the last phase (rate = finite difference)
+        for phi in (0.45, 0.7, 0.95):
+            t = b[4] + phi * (b[5] - b[4])
+            (a, _), (c, _) = sample(pl, ep, t), sample(pl, ep, t + 1e-6)
+            assert a[1] == pytest.approx((c[0] - a[0]) / 1e-6, abs=2e-3)
+    assert abs(ends[0.0][1]) > 0.05  # the jump the blend removes
+    assert ends[0.6][0] == pytest.approx(PlannerParams().z_com_m, abs=1e-6)
+    assert ends[0.6][1] == pytest.approx(0.0, abs=1e-6)
+    assert ends[0.6][2] == pytest.approx(planner()._weight, abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    'kw',
+    [
+        {'episode_embedding': 'aslip'},
+        {'episode_dsp_split_fraction': 0.0},
+        {'episode_dsp_split_fraction': 1.5},
+        {'episode_end_blend': -0.1},
+        {'episode_end_blend': 1.2},
+    ],
+)
+def test_bad_embedding_parameters_are_refused(kw):
+    with pytest.raises(ValueError, match=next(iter(kw))):
+        PlannerParams(**kw)

@@ -53,6 +53,8 @@ planner_node:
     knot_spacing_s: 0.02  # Hermite knot spacing of the surface parts [s]
     use_surfaces: true  # z_com / GRF from the human surfaces during downsteps [-]
     surfaces_file: ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
-    episode_embedding: human  # 'human' | 'relative' (README: session 3 findings) [-]
+    episode_embedding_planned: relative  # 'human' | 'relative' (README: embedding the surfaces at 0.6 m/s) [-]
+    episode_embedding_unplanned: human  # the same for unplanned episodes [-]
     episode_dsp_split_fraction: 1.0  # 'relative': share of each episode DSP for the load transfer [-]
-    episode_end_blend: 0.0  # share of SSP3 blended C1 into the nominal reference (0: switch) [-]
+    episode_ssp2_scale: 0.75  # SSP2 (the step out of the section) = this x the scaled human SSP2 [-]
+    episode_end_blend: 0.6  # share of SSP3 blended C1 into the nominal reference (0: switch) [-]

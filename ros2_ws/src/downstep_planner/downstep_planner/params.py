@@ -87,16 +87,20 @@ class PlannerParams:
     knot_spacing_s: float = 0.02  # Hermite knot spacing of the surface parts [s]
     use_surfaces: bool = True  # z_com / GRF from the human surfaces during downsteps [-]
     surfaces_file: str = ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
-    # How the surfaces become the episode's z_com^d and F^d (planner README, "speed-adapted
-    # embedding"): 'human' = the scaled human values as they are; 'relative' = z_com^d is the
-    # human downstep MINUS the human's own 0 cm walk at the same phase (its 1.6 m/s vertical
-    # oscillation removed) over the flat H-LIP height, F^d = W + the same difference of the
-    # total human GRF, shared between the legs like a nominal step (stance leg in SSP, moving
-    # to the new leg over the first `episode_dsp_split_fraction` of each DSP) [-]
-    episode_embedding: str = 'human'
+    # How the surfaces become an episode's z_com^d and F^d, per kind (planner README,
+    # "Embedding the surfaces at 0.6 m/s"): 'human' = the scaled human values as they are;
+    # 'relative' = z_com^d is the human downstep MINUS the human's own 0 cm walk at the same
+    # phase (its 1.6 m/s vertical oscillation removed) over the flat H-LIP height, F^d = W +
+    # the same difference of the total human GRF, shared between the legs like a nominal step
+    # (stance leg in SSP, moving to the landing leg over the first
+    # `episode_dsp_split_fraction` of each episode DSP) [-]
+    episode_embedding_planned: str = 'relative'
+    episode_embedding_unplanned: str = 'human'
     episode_dsp_split_fraction: float = 1.0  # 'relative': DSP share of the load transfer [-]
-    episode_end_blend: float = 0.0  # share of the last episode phase (SSP3) over which z_com^d and
-    # F^d blend C1 into the nominal reference (0: switch at the window end) [-]
+    episode_ssp2_scale: float = 0.75  # SSP2 (the step out of the lowered section) lasts this
+    # times the scaled human SSP2; the surfaces are time-scaled with it [-]
+    episode_end_blend: float = 0.6  # share of the last episode phase (SSP3) over which z_com^d
+    # and F^d blend C1 into the nominal reference (0: switch at the window end) [-]
 
     def __post_init__(self) -> None:
         positive = (
@@ -174,9 +178,14 @@ class PlannerParams:
                 f"deadbeat_gain_model must be 'nominal' or 'expected', got "
                 f'{self.deadbeat_gain_model!r}'
             )
-        if self.episode_embedding not in ('human', 'relative'):
+        for name in ('episode_embedding_planned', 'episode_embedding_unplanned'):
+            if getattr(self, name) not in ('human', 'relative'):
+                raise ValueError(
+                    f"{name} must be 'human' or 'relative', got {getattr(self, name)!r}"
+                )
+        if not 0.3 <= self.episode_ssp2_scale <= 1.5:
             raise ValueError(
-                f"episode_embedding must be 'human' or 'relative', got {self.episode_embedding!r}"
+                f'episode_ssp2_scale must be in [0.3, 1.5], got {self.episode_ssp2_scale!r}'
             )
         if not 0.0 <= self.episode_end_blend <= 1.0:
             raise ValueError(

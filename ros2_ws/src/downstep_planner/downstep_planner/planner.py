@@ -518,7 +518,9 @@ class Planner:
         p = self.p
         if self.surfaces is None:  # no surfaces: nominal timing
             return np.array([0.5 * p.t_ssp_s, p.t_dsp_s, p.t_ssp_s, p.t_dsp_s, 0.5 * p.t_ssp_s])
-        return self.surfaces.phase_durations(0 if planned else 1, depth)
+        D = self.surfaces.phase_durations(0 if planned else 1, depth)
+        D[2] *= p.episode_ssp2_scale
+        return D
 
     def _start_episode(self, step: _Step, planned: bool, t_detect: float = math.nan) -> None:
         p = self.p
@@ -857,7 +859,10 @@ class Planner:
         phi = float(np.clip((t - b[i]) / T, 0.0, 1.0))
         kind = 0 if ep.planned else 1
         v = self.surfaces.sample_phase(kind, i, phi, ep.depth_m, T)
-        if self.p.episode_embedding == 'relative':
+        embedding = (
+            self.p.episode_embedding_planned if ep.planned else self.p.episode_embedding_unplanned
+        )
+        if embedding == 'relative':
             v0 = self.surfaces.sample_phase(kind, i, phi, 0.0, T)  # the human 0 cm walk
             v = self._relative_sample(v, v0, i, phi, T)
         z = self._z_ground0 + self.p.z_com_m + v['dz_offset']
@@ -1028,7 +1033,10 @@ class Planner:
             else:  # reach the re-planned target early in the window, from where the swing is
                 cx, cy = (
                     extension_horizontal_ctrl(
-                        step.ext_xy0[i], step.ext_vxy0[i], step.p_target[i], t_ssp_ref
+                        step.ext_xy0[i],
+                        step.ext_vxy0[i],
+                        step.p_target[i],
+                        t_ssp_ref,
                     )
                     for i in (0, 1)
                 )

@@ -45,12 +45,20 @@ def recovered(traj, v=0.5):
 
 
 def scaled_min(planner, planned):
+    """Lowest z_com^d of the episode: the scaled human surface ('human') or its difference
+    to the human 0 cm walk at the same phase ('relative', the default for planned)."""
     cs = planner.surfaces
     kind = 0 if planned else 1
-    T = cs.phase_durations(kind, H).sum()
-    return planner.p.z_com_m + min(
-        cs.sample_time(kind, t, H)['dz_offset'] for t in np.linspace(0, T, 300)
-    )
+    p = planner.p
+    mode = p.episode_embedding_planned if planned else p.episode_embedding_unplanned
+    phases = np.linspace(0.0, 1.0, 60)
+    dz = [
+        cs.sample_phase(kind, i, phi, H)['dz_offset']
+        - (cs.sample_phase(kind, i, phi, 0.0)['dz_offset'] if mode == 'relative' else 0.0)
+        for i in range(5)
+        for phi in phases
+    ]
+    return p.z_com_m + min(dz)
 
 
 def test_planned_downstep():
@@ -67,8 +75,10 @@ def test_planned_downstep():
     # the foot lands inside the section, on the lowered ground
     assert X0 + pl.p.section_margin_m - 1e-9 <= r0.swing_bezier_x[-1] <= X0 + LEN
     assert r0.swing_bezier_z[-1] == pytest.approx(-H + 0.02)
-    # scaled human timing of the downstep step: T_SSP / 2 + kappa T_SSP1,H(h)
+    # scaled human timing of the downstep step: T_SSP / 2 + kappa T_SSP1,H(h); SSP2 (the
+    # step n_ds = 1) scaled by episode_ssp2_scale
     D = pl.surfaces.phase_durations(0, H)
+    D[2] *= pl.p.episode_ssp2_scale
     assert r0.t_ssp == pytest.approx(0.5 * pl.p.t_ssp_s + D[0], abs=0.006)  # touchdown tick
     assert r0.t_dsp == pytest.approx(D[1], abs=1e-6)
     assert r1.t_ssp == pytest.approx(D[2], abs=1e-6)
@@ -186,10 +196,11 @@ def test_no_step_lands_on_the_far_edge_of_a_planned_section():
         assert not (x0 + length - m < r.swing_bezier_x[-1] < x0 + length + m - 1e-9), r
     r1 = next(r for r in refs.values() if r.steps_since_downstep == 1)
     assert r1.swing_bezier_x[-1] >= x0 + length + m - 1e-9
+    # (a preliminary reference published before the step starts may still be superseded)
     ground_n1 = {
         round(r.ground_height, 6)
-        for _, r in sim.published
-        if r.mode == MODE_WALK and r.step_index == r1.step_index
+        for t, r in sim.published
+        if r.mode == MODE_WALK and r.step_index == r1.step_index and t >= r1.t_step_start
     }
     assert ground_n1 == {0.0}, ground_n1
 

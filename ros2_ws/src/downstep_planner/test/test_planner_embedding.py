@@ -1,5 +1,6 @@
-"""`episode_embedding` 'relative' and the C1 hand-over at the end of a downstep episode
-(planner README, "speed-adapted embedding"), on the planner core with the human surfaces."""
+"""`episode_embedding_*` 'relative', the SSP2 time scale and the C1 hand-over at the end of a
+downstep episode (planner README, "Embedding the surfaces at 0.6 m/s"), on the planner core
+with the human surfaces."""
 
 from downstep_planner.params import PlannerParams
 from downstep_planner.planner import Planner, _Episode, _Step
@@ -10,7 +11,9 @@ import pytest
 H = 0.10
 
 
-def planner(**kw):
+def planner(embedding=None, **kw):
+    if embedding is not None:  # the same for both kinds
+        kw.update(episode_embedding_planned=embedding, episode_embedding_unplanned=embedding)
     pl = Planner(PlannerParams(**kw))
     pl._z_ground0 = 0.0  # the ground before the downstep (set by the first update)
     return pl
@@ -43,7 +46,7 @@ def sample(pl, ep, t):
 
 @pytest.mark.parametrize('planned', [True, False])
 def test_relative_embedding_is_the_human_difference_to_its_own_flat_walk(planned):
-    pl = planner(episode_embedding='relative', episode_dsp_split_fraction=0.4)
+    pl = planner('relative', episode_dsp_split_fraction=0.4, episode_end_blend=0.0)
     ep = episode(pl, planned)
     pl.episode = ep
     cs, kind = pl.surfaces, 0 if planned else 1
@@ -65,7 +68,7 @@ def test_relative_embedding_is_the_human_difference_to_its_own_flat_walk(planned
             landing = v[4] if i == 1 else v[2]
             assert landing == pytest.approx(total, abs=1e-6)  # transfer done at 40 %
     # the vertical oscillation of the human's 1.6 m/s walk is gone: the 0 cm depth is flat
-    pl0 = planner(episode_embedding='relative')
+    pl0 = planner('relative', episode_end_blend=0.0)
     ep0 = episode(pl0, planned)
     ep0.depth_m = 0.0
     pl0.episode = ep0
@@ -74,7 +77,7 @@ def test_relative_embedding_is_the_human_difference_to_its_own_flat_walk(planned
 
 
 def test_relative_grf_rates_match_finite_differences():
-    pl = planner(episode_embedding='relative', episode_dsp_split_fraction=0.4)
+    pl = planner('relative', episode_dsp_split_fraction=0.4)
     ep = episode(pl)
     pl.episode = ep
     b = ep.bounds()
@@ -95,7 +98,7 @@ def test_end_blend_hands_over_c1_to_the_nominal(embedding):
     without it the rate jumps there."""
     ends = {}
     for blend in (0.0, 0.6):
-        pl = planner(episode_embedding=embedding, episode_end_blend=blend)
+        pl = planner(embedding, episode_end_blend=blend)
         ep = episode(pl)
         pl.episode = ep
         b = ep.bounds()
@@ -113,10 +116,37 @@ def test_end_blend_hands_over_c1_to_the_nominal(embedding):
     assert ends[0.6][2] == pytest.approx(planner()._weight, abs=1e-6)
 
 
+@pytest.mark.parametrize('planned', [True, False])
+def test_ssp2_scale_shortens_the_step_out_of_the_section(planned):
+    kind = 0 if planned else 1
+    human = planner(episode_ssp2_scale=1.0)._durations(planned, H)
+    scaled = planner(episode_ssp2_scale=0.75)._durations(planned, H)
+    assert human == pytest.approx(planner().surfaces.phase_durations(kind, H))
+    assert scaled[2] == pytest.approx(0.75 * human[2])
+    assert np.delete(scaled, 2) == pytest.approx(np.delete(human, 2))  # the other phases
+
+
+def test_embedding_is_chosen_per_kind():
+    pl = planner(episode_embedding_planned='relative', episode_embedding_unplanned='human')
+    for planned, rel in ((True, True), (False, False)):
+        ep = episode(pl, planned)
+        pl.episode = ep
+        b = ep.bounds()
+        t = b[2] + 0.5 * (b[3] - b[2])  # mid SSP2: the human total GRF dips far below W there
+        v, _ = sample(pl, ep, t)
+        cs, kind = pl.surfaces, 0 if planned else 1
+        T = b[3] - b[2]
+        h, h0 = cs.sample_phase(kind, 2, 0.5, H, T), cs.sample_phase(kind, 2, 0.5, 0.0, T)
+        want = pl._weight + h['fb'] - h0['fb'] if rel else h['fb']
+        assert v[4] == pytest.approx(want, abs=1e-6)
+
+
 @pytest.mark.parametrize(
     'kw',
     [
-        {'episode_embedding': 'aslip'},
+        {'episode_embedding_planned': 'aslip'},
+        {'episode_embedding_unplanned': 'relative '},
+        {'episode_ssp2_scale': 0.1},
         {'episode_dsp_split_fraction': 0.0},
         {'episode_dsp_split_fraction': 1.5},
         {'episode_end_blend': -0.1},

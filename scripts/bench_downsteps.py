@@ -1,0 +1,160 @@
+#!/usr/bin/env python3
+"""Downstep traversal rate of the one-process loop (scripts/sim_downstep.py) over a grid.
+
+Runs every (kind, depth, event time) of the grid, `--jobs` at a time, each as its own
+`sim_downstep.py --pipelined` process (deterministic; about 15-25 s of wall time each), and prints
+one line per run and a table: traversed (no fall, at least --past m walked beyond the lowered
+section's far edge), distance past the section, fall time. Several event times matter because
+where the feet land relative to the section changes with them, and a traversal that works for
+one placement only is not robust. Extra arguments after `--` go to every run (e.g.
+`-- --planner-param episode_embedding=relative`).
+
+    .venv/bin/python scripts/bench_downsteps.py                      # 2 kinds x 4 depths x 3 times
+    .venv/bin/python scripts/bench_downsteps.py --kinds planned --depths 0.1 -- --planner-param X=Y
+
+Exit 0 when every run traversed, 1 otherwise, 2 on bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+from concurrent.futures import ThreadPoolExecutor
+import json
+import math
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = Path(__file__).resolve().parent.parent
+SIM = ROOT / 'scripts' / 'sim_downstep.py'
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    extra = []
+    if '--' in argv:
+        i = argv.index('--')
+        argv, extra = argv[:i], argv[i + 1 :]
+    p = argparse.ArgumentParser(
+        prog='scripts/bench_downsteps.py',
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        epilog='Arguments after -- are passed to every sim_downstep.py run.',
+    )
+    p.add_argument(
+        '--kinds', nargs='+', choices=('planned', 'unplanned'), default=['planned', 'unplanned']
+    )
+    p.add_argument(
+        '--depths',
+        nargs='+',
+        type=float,
+        default=[0.025, 0.05, 0.075, 0.10],
+        help='depths, positive = down [m]',
+    )
+    p.add_argument('--at', nargs='+', type=float, default=[5.0, 5.45, 5.9], help='event times [s]')
+    p.add_argument('--speed', type=float, default=0.6, help='commanded forward speed [m/s]')
+    p.add_argument('--duration', type=float, default=10.0, help='sim seconds after walking starts')
+    p.add_argument(
+        '--past',
+        type=float,
+        default=2.0,
+        help='traversed: walked at least this far past the section [m]',
+    )
+    p.add_argument('--jobs', type=int, default=2, help='runs at a time (one per core)')
+    p.add_argument('--json', type=Path, default=None, help='write all results here')
+    a = p.parse_args(argv)
+    bad = [d for d in a.depths if not (0.0 < d <= 0.2)]
+    if bad:
+        p.error(f'depths must be in (0, 0.2] m, got {bad}')
+    if a.jobs < 1:
+        p.error('--jobs must be >= 1')
+    if a.duration <= 0.0 or a.past < 0.0:
+        p.error('--duration must be > 0 and --past >= 0')
+    a.extra = extra
+    return a
+
+
+def run_one(kind: str, depth: float, at: float, a: argparse.Namespace, tmp: Path) -> dict:
+    out = tmp / f'{kind}_{depth:g}_{at:g}.json'
+    cmd = [
+        sys.executable,
+        str(SIM),
+        '--scenario',
+        kind,
+        '--height',
+        str(depth),
+        '--at',
+        str(at),
+        '--speed',
+        str(a.speed),
+        '--duration',
+        str(a.duration),
+        '--pipelined',
+        '--quiet',
+        '--json',
+        str(out),
+        *a.extra,
+    ]
+    t0 = time.monotonic()
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    r = {'kind': kind, 'depth_m': depth, 'at_s': at, 'wall_s': time.monotonic() - t0}
+    if not out.exists():
+        r['error'] = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ['no output']
+        return r
+    facts = json.loads(out.read_text())
+    ds = facts.get('downstep') or {}
+    past = ds.get('distance_past_section_m')
+    r.update(
+        fell=bool(facts.get('fell')),
+        t_fall_s=facts.get('t_fall_s'),
+        past_m=past if past is not None and math.isfinite(past) else None,
+        line=proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else '',
+    )
+    r['traversed'] = (not r['fell']) and r['past_m'] is not None and r['past_m'] >= a.past
+    return r
+
+
+def main(argv=None) -> int:
+    a = parse_args(argv)
+    grid = [(k, d, t) for k in a.kinds for d in a.depths for t in a.at]
+    print(f'{len(grid)} runs, {a.jobs} at a time; extra: {" ".join(a.extra) or "-"}', flush=True)
+    results = []
+    with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(a.jobs) as pool:
+        futures = [pool.submit(run_one, k, d, t, a, Path(tmp)) for k, d, t in grid]
+        for i, f in enumerate(futures, 1):
+            r = f.result()
+            results.append(r)
+            if 'error' in r:
+                print(
+                    f'[{i}/{len(grid)}] {r["kind"]} {r["depth_m"]:g} m at {r["at_s"]:g} s: '
+                    f'ERROR {r["error"]}',
+                    flush=True,
+                )
+                continue
+            verdict = 'traversed' if r['traversed'] else ('FELL' if r['fell'] else 'short')
+            past = f'{r["past_m"]:.2f} m past' if r['past_m'] is not None else 'not past'
+            fall = f', fell at {r["t_fall_s"]:.2f} s' if r['fell'] else ''
+            print(
+                f'[{i}/{len(grid)}] {r["kind"]:9s} {100 * r["depth_m"]:4.1f} cm at '
+                f'{r["at_s"]:.2f} s: {verdict} ({past}{fall}; {r["wall_s"]:.0f} s wall)',
+                flush=True,
+            )
+    print('\ntraversed per kind and depth (of the event times):')
+    for k in a.kinds:
+        cells = []
+        for d in a.depths:
+            rs = [r for r in results if r['kind'] == k and r['depth_m'] == d]
+            n = sum(bool(r.get('traversed')) for r in rs)
+            cells.append(f'{100 * d:g} cm {n}/{len(rs)}')
+        print(f'  {k:9s} ' + '  '.join(cells))
+    n_ok = sum(bool(r.get('traversed')) for r in results)
+    print(f'total {n_ok}/{len(results)} traversed')
+    if a.json:
+        a.json.write_text(json.dumps({'extra': a.extra, 'results': results}, indent=1))
+    return 0 if n_ok == len(results) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

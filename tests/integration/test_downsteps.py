@@ -12,7 +12,7 @@ Claims (the bridge's ground truth in the bag, never the controller's belief):
   >= 2 m past the section.
 One run per scenario (~10.5 s of sim each, --pipelined; shared by the scenario's two tests),
 about 1 min of wall time each on this 2-core machine. The "traversed" claims (no fall, >= 2 m
-past) do not hold yet and are xfails (see KNOWN_FALL); the others are plain tests.
+past) do not hold reliably yet and are xfails (KNOWN_FALL_*); the others are plain tests.
 """
 
 from __future__ import annotations
@@ -127,14 +127,20 @@ def _scenario(kind: str, ros_env, ros_domain, tmp_path):
     return _RUNS[kind]
 
 
-KNOWN_FALL = pytest.mark.xfail(
+KNOWN_FALL_PLANNED = pytest.mark.xfail(
     strict=False,
-    reason='known open problem (downsteps2 report, 2026-12-13): the forward speed grows from '
-    '0.6 to about 1.0 m/s in the DSP of the downstep step (the fall is arrested on the rear leg '
-    'with the CoM 0.2-0.26 m ahead of it) and the 0.6 m step cap cannot catch 1.2 m/s; graph: '
-    'planned 10 cm walked on in 1 of 1 run (5.1 m past), unplanned 10 cm fell 1.6 s after; '
-    'scripts/sim_downstep.py (deterministic): every depth and kind falls at --at 5; not strict: '
-    'the graph runs are not bit-reproducible and some pass (XPASS)',
+    reason='known open problem (session 3, 2026-12-13): planned traversal works in some foot '
+    'placements only: scripts/bench_downsteps.py (deterministic sim) 14/24 over 2.5-10 cm and 6 '
+    'event times, 10 cm 4/6; graph 10 cm 1 of 3 runs; the step out of the pit can stall behind '
+    'the far edge or the SSP3 rise launch the robot (planner README, "Embedding the surfaces at '
+    '0.6 m/s"); not strict: the graph runs are not bit-reproducible and some pass (XPASS)',
+)
+KNOWN_FALL_UNPLANNED = pytest.mark.xfail(
+    strict=False,
+    reason='known open problem (session 3, 2026-12-13): unplanned traversal 0/12 in the '
+    'deterministic sim (scripts/bench_downsteps.py), graph 10 cm fell: the late touchdown turns '
+    'into a forward (0.9-1.0 m/s) and lateral (-0.35 m/s) surge, the swing hip roll is at its '
+    'limit and the robot falls sideways 1.3-2 s later (planner README); not strict (XPASS)',
 )
 
 
@@ -152,7 +158,7 @@ def test_planned_downstep_announced_and_met(ros_env, ros_domain, tmp_path):
     assert f['detection'] is None, brief  # a planned downstep is not "detected"
 
 
-@KNOWN_FALL
+@KNOWN_FALL_PLANNED
 def test_planned_downstep_traversed(ros_env, ros_domain, tmp_path):
     run = _scenario('planned', ros_env, ros_domain, tmp_path)
     _traversed(run, json.dumps(run[4], indent=1, default=str) + '\n' + run[1])
@@ -187,7 +193,7 @@ def test_unplanned_depth_estimated(ros_env, ros_domain, tmp_path):
     assert abs(det['depth_estimate_final_m'] - DEPTH_M) < 0.02, brief
 
 
-@KNOWN_FALL
+@KNOWN_FALL_UNPLANNED
 def test_unplanned_downstep_traversed(ros_env, ros_domain, tmp_path):
     run = _scenario('unplanned', ros_env, ros_domain, tmp_path)
     _traversed(run, json.dumps(run[4], indent=1, default=str) + '\n' + run[1])

@@ -56,5 +56,6 @@ planner_node:
     episode_embedding_planned: relative  # 'human' | 'relative' (README: embedding the surfaces at 0.6 m/s) [-]
     episode_embedding_unplanned: human  # the same for unplanned episodes [-]
     episode_dsp_split_fraction: 1.0  # 'relative': share of each episode DSP for the load transfer [-]
-    episode_ssp2_scale: 0.75  # SSP2 (the step out of the section) = this x the scaled human SSP2 [-]
+    episode_ssp2_scale_planned: 0.75  # SSP2 (the step out of the section) = this x the scaled human SSP2 [-]
+    episode_ssp2_scale_unplanned: 1.0  # the same for unplanned episodes [-]
     episode_end_blend: 0.6  # share of SSP3 blended C1 into the nominal reference (0: switch) [-]

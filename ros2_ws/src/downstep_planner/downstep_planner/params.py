@@ -97,8 +97,10 @@ class PlannerParams:
     episode_embedding_planned: str = 'relative'
     episode_embedding_unplanned: str = 'human'
     episode_dsp_split_fraction: float = 1.0  # 'relative': DSP share of the load transfer [-]
-    episode_ssp2_scale: float = 0.75  # SSP2 (the step out of the lowered section) lasts this
-    # times the scaled human SSP2; the surfaces are time-scaled with it [-]
+    episode_ssp2_scale_planned: float = 0.75  # SSP2 (the step out of the lowered section)
+    # lasts this times the scaled human SSP2; the surfaces are time-scaled with it [-]
+    episode_ssp2_scale_unplanned: float = 1.0  # the same for unplanned episodes (0.75 halves
+    # the pelvis drop into an unplanned section: 14 -> 3-7 cm at 10 cm) [-]
     episode_end_blend: float = 0.6  # share of the last episode phase (SSP3) over which z_com^d
     # and F^d blend C1 into the nominal reference (0: switch at the window end) [-]
 
@@ -183,10 +185,9 @@ class PlannerParams:
                 raise ValueError(
                     f"{name} must be 'human' or 'relative', got {getattr(self, name)!r}"
                 )
-        if not 0.3 <= self.episode_ssp2_scale <= 1.5:
-            raise ValueError(
-                f'episode_ssp2_scale must be in [0.3, 1.5], got {self.episode_ssp2_scale!r}'
-            )
+        for name in ('episode_ssp2_scale_planned', 'episode_ssp2_scale_unplanned'):
+            if not 0.3 <= getattr(self, name) <= 1.5:
+                raise ValueError(f'{name} must be in [0.3, 1.5], got {getattr(self, name)!r}')
         if not 0.0 <= self.episode_end_blend <= 1.0:
             raise ValueError(
                 f'episode_end_blend must be in [0, 1], got {self.episode_end_blend!r}'

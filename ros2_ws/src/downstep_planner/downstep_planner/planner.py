@@ -519,7 +519,7 @@ class Planner:
         if self.surfaces is None:  # no surfaces: nominal timing
             return np.array([0.5 * p.t_ssp_s, p.t_dsp_s, p.t_ssp_s, p.t_dsp_s, 0.5 * p.t_ssp_s])
         D = self.surfaces.phase_durations(0 if planned else 1, depth)
-        D[2] *= p.episode_ssp2_scale
+        D[2] *= p.episode_ssp2_scale_planned if planned else p.episode_ssp2_scale_unplanned
         return D
 
     def _start_episode(self, step: _Step, planned: bool, t_detect: float = math.nan) -> None:
@@ -889,7 +889,7 @@ class Planner:
         return tuple(out)
 
     def _relative_sample(self, v: dict, v0: dict, i: int, phi: float, T: float) -> dict:
-        """`episode_embedding` 'relative': the downstep surface minus the 0 cm walk at the same
+        """`episode_embedding_*` 'relative': the downstep surface minus the 0 cm walk at the same
         phase, dz_offset = dz(h) - dz(0), F_total = W + F_H,tot(h) - F_H,tot(0) (both scaled:
         the total GRF difference is m_C times the difference of the vertical accelerations, so
         F^d stays consistent with z_com^d); leg A carries it in SSP1 and SSP3, leg B in SSP2;
@@ -1033,10 +1033,7 @@ class Planner:
             else:  # reach the re-planned target early in the window, from where the swing is
                 cx, cy = (
                     extension_horizontal_ctrl(
-                        step.ext_xy0[i],
-                        step.ext_vxy0[i],
-                        step.p_target[i],
-                        t_ssp_ref,
+                        step.ext_xy0[i], step.ext_vxy0[i], step.p_target[i], t_ssp_ref
                     )
                     for i in (0, 1)
                 )

@@ -76,9 +76,9 @@ def test_planned_downstep():
     assert X0 + pl.p.section_margin_m - 1e-9 <= r0.swing_bezier_x[-1] <= X0 + LEN
     assert r0.swing_bezier_z[-1] == pytest.approx(-H + 0.02)
     # scaled human timing of the downstep step: T_SSP / 2 + kappa T_SSP1,H(h); SSP2 (the
-    # step n_ds = 1) scaled by episode_ssp2_scale
+    # step n_ds = 1) scaled by episode_ssp2_scale_planned
     D = pl.surfaces.phase_durations(0, H)
-    D[2] *= pl.p.episode_ssp2_scale
+    D[2] *= pl.p.episode_ssp2_scale_planned
     assert r0.t_ssp == pytest.approx(0.5 * pl.p.t_ssp_s + D[0], abs=0.006)  # touchdown tick
     assert r0.t_dsp == pytest.approx(D[1], abs=1e-6)
     assert r1.t_ssp == pytest.approx(D[2], abs=1e-6)

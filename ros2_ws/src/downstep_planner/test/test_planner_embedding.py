@@ -119,8 +119,10 @@ def test_end_blend_hands_over_c1_to_the_nominal(embedding):
 @pytest.mark.parametrize('planned', [True, False])
 def test_ssp2_scale_shortens_the_step_out_of_the_section(planned):
     kind = 0 if planned else 1
-    human = planner(episode_ssp2_scale=1.0)._durations(planned, H)
-    scaled = planner(episode_ssp2_scale=0.75)._durations(planned, H)
+    name = 'episode_ssp2_scale_planned' if planned else 'episode_ssp2_scale_unplanned'
+    other = 'episode_ssp2_scale_unplanned' if planned else 'episode_ssp2_scale_planned'
+    human = planner(**{name: 1.0, other: 0.5})._durations(planned, H)
+    scaled = planner(**{name: 0.75, other: 1.0})._durations(planned, H)
     assert human == pytest.approx(planner().surfaces.phase_durations(kind, H))
     assert scaled[2] == pytest.approx(0.75 * human[2])
     assert np.delete(scaled, 2) == pytest.approx(np.delete(human, 2))  # the other phases
@@ -146,7 +148,8 @@ def test_embedding_is_chosen_per_kind():
     [
         {'episode_embedding_planned': 'aslip'},
         {'episode_embedding_unplanned': 'relative '},
-        {'episode_ssp2_scale': 0.1},
+        {'episode_ssp2_scale_planned': 0.1},
+        {'episode_ssp2_scale_unplanned': 2.0},
         {'episode_dsp_split_fraction': 0.0},
         {'episode_dsp_split_fraction': 1.5},
         {'episode_end_blend': -0.1},

@@ -7,7 +7,8 @@ one line per run and a table: traversed (no fall, at least --past m walked beyon
 section's far edge), distance past the section, fall time. Several event times matter because
 where the feet land relative to the section changes with them, and a traversal that works for
 one placement only is not robust. Extra arguments after `--` go to every run (e.g.
-`-- --planner-param episode_embedding_planned=human` for the human surfaces as they are).
+`-- --planner-param episode_embedding_planned=human`; the planner README has the commands of
+its table).
 
     .venv/bin/python scripts/bench_downsteps.py                      # 2 kinds x 4 depths x 3 times
     .venv/bin/python scripts/bench_downsteps.py --kinds planned --depths 0.1 -- --planner-param X=Y

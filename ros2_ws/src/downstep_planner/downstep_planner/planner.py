@@ -32,6 +32,7 @@ from downstep_planner.bezier import (
     swing_vertical_ctrl,
 )
 from downstep_planner.detection import PenetrationDetector
+from downstep_planner.grf import smoothstep
 from downstep_planner.hlip import Hlip, slope_from_depth, ssp_transition
 from downstep_planner.params import PlannerParams
 from downstep_planner.reference import (
@@ -847,8 +848,8 @@ class Planner:
             t_td = step.ext_start + self.p.max_extension_s
         if t < t_td or step.t_dsp <= 0.0:
             return z, 0.0, W, 0.0, 0.0, 0.0
-        phi = min(1.0, (t - t_td) / step.t_dsp)
-        w, dw = 3 * phi**2 - 2 * phi**3, (6 * phi - 6 * phi**2) / step.t_dsp
+        w, dw = smoothstep((t - t_td) / step.t_dsp)
+        dw /= step.t_dsp
         return z, 0.0, W * (1 - w), -W * dw, W * w, W * dw
 
     def _surface_vertical(self, step: _Step, t: float, ep: _Episode):
@@ -875,15 +876,15 @@ class Planner:
         if i == 4 and r > 0.0 and phi > 1.0 - r:
             # C1 hand-over to the nominal at the window end: the human surfaces end at the VLO
             # with the CoM still rising (0.1-0.2 m/s), the nominal reference has rate 0
-            x = (phi - (1.0 - r)) / r
-            w, dw = 3 * x**2 - 2 * x**3, (6 * x - 6 * x**2) / (r * T)
+            w, dw = smoothstep((phi - (1.0 - r)) / r)
+            dw /= r * T
             nom = np.array(self._nominal_vertical(step, t))
             out[1::2] = out[1::2] * (1 - w) + nom[1::2] * w + (nom[0::2] - out[0::2]) * dw
             out[0::2] = out[0::2] * (1 - w) + nom[0::2] * w
         if ep.blend is not None and math.isfinite(ep.t_detect) and t >= ep.t_detect:
             Tb = self.p.detect_blend_s
-            x = min(1.0, (t - ep.t_detect) / Tb)
-            w, dw = 1 - (3 * x**2 - 2 * x**3), -(6 * x - 6 * x**2) / Tb
+            w, dw = smoothstep((t - ep.t_detect) / Tb)
+            w, dw = 1 - w, -dw / Tb
             out[0::2] += ep.blend[0::2] * w
             out[1::2] += ep.blend[1::2] * w + ep.blend[0::2] * dw
         return tuple(out)
@@ -901,12 +902,11 @@ class Planner:
         out['dz_offset'] = v['dz_offset'] - v0['dz_offset']
         out['ddz_offset'] = v['ddz_offset'] - v0['ddz_offset']
         if i in (0, 2, 4):
-            a_share, da_share = (1.0, 0.0) if i != 2 else (0.0, 0.0)
+            a_share, da_share = float(i != 2), 0.0
         else:
             r = self.p.episode_dsp_split_fraction
-            x = min(1.0, phi / r)
-            w = 3 * x**2 - 2 * x**3  # share of the landing leg
-            dw = (6 * x - 6 * x**2) / (r * T) if phi < r else 0.0
+            w, dw = smoothstep(phi / r)  # share of the landing leg
+            dw /= r * T
             a_share, da_share = (1.0 - w, -dw) if i == 1 else (w, dw)
         out['fa'] = total * a_share
         out['dfa'] = dtotal * a_share + total * da_share

@@ -137,10 +137,11 @@ KNOWN_FALL_PLANNED = pytest.mark.xfail(
 )
 KNOWN_FALL_UNPLANNED = pytest.mark.xfail(
     strict=False,
-    reason='known open problem (session 3, 2026-12-13): unplanned traversal 0/12 in the '
-    'deterministic sim (scripts/bench_downsteps.py), graph 10 cm fell: the late touchdown turns '
-    'into a forward (0.9-1.0 m/s) and lateral (-0.35 m/s) surge, the swing hip roll is at its '
-    'limit and the robot falls sideways 1.3-2 s later (planner README); not strict (XPASS)',
+    reason='known open problem (sessions 3-4, 2026-12-13): unplanned traversal 0/12 in the '
+    'deterministic sim (scripts/bench_downsteps.py), graph 10 cm fell: the CoM reaches the pit '
+    'touchdown at 1.0-1.2 m/s over the pit foot (late detection, the rear leg pushed by the '
+    "human DSP1 band) and the human SSP2 carries it to 1.8 m/s (planner README, 'Unplanned 10 "
+    "cm: where the speed comes from'); not strict (XPASS)",
 )
 
 

@@ -41,6 +41,7 @@ planner_node:
     freeze_phase: 0.85  # no horizontal re-plan after this SSP phase [-]
     early_touchdown_min_phase: 0.5  # swing contact after this SSP phase ends the SSP [-]
     max_extension_s: 0.25  # late touchdown: SSP extended at most this long [s]
+    extension_max_advance_m: .inf  # late touchdown: the H-LIP target moves at most this far from where it was at the extension start (inf: no limit) [m]
     descent_speed_mps: 0.8  # swing foot keeps descending at this speed when late [m/s]
     descent_blend_s: 0.03  # blend from the swing velocity to the descent [s]
     penetration_threshold_m: 0.015  # unplanned detection: foot below expected ground [m]

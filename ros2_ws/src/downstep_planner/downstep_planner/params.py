@@ -72,6 +72,8 @@ class PlannerParams:
     # --- touchdown handling
     early_touchdown_min_phase: float = 0.5  # swing contact after this SSP phase ends the SSP [-]
     max_extension_s: float = 0.25  # late touchdown: SSP extended at most this long [s]
+    extension_max_advance_m: float = math.inf  # late touchdown: the H-LIP target moves at
+    # most this far from its position at the extension start [m]
     descent_speed_mps: float = 0.8  # swing foot keeps descending at this speed when late [m/s]
     descent_blend_s: float = 0.03  # blend from the swing velocity to the descent [s]
 
@@ -188,6 +190,11 @@ class PlannerParams:
         for name in ('episode_ssp2_scale_planned', 'episode_ssp2_scale_unplanned'):
             if not 0.3 <= getattr(self, name) <= 1.5:
                 raise ValueError(f'{name} must be in [0.3, 1.5], got {getattr(self, name)!r}')
+        if not self.extension_max_advance_m >= 0.0:  # NaN fails too; inf = no limit
+            raise ValueError(
+                'extension_max_advance_m must be >= 0 m (inf: no limit), got '
+                f'{self.extension_max_advance_m!r}'
+            )
         if not 0.0 <= self.episode_end_blend <= 1.0:
             raise ValueError(
                 f'episode_end_blend must be in [0, 1], got {self.episode_end_blend!r}'

@@ -108,6 +108,7 @@ class _Step:
     ext_vz0: float = 0.0
     ext_xy0: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # swing x, y [m]
     ext_vxy0: np.ndarray = field(default_factory=lambda: np.zeros(2))  # and rates [m/s]
+    ext_target0: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # target then
     last_pub_t: float = -math.inf
     last_pub_target: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     ref: StepReference | None = None
@@ -336,6 +337,7 @@ class Planner:
         # horizontal target follows the H-LIP for an impact now (the "reflex" of the late step)
         if not swing_contact:
             self._replan_target(cur, obs)
+            self._limit_extension_advance(cur)
             if self._target_moved(cur, t, min_interval=0.0):  # every tick while falling
                 out.append(self._publish(cur, t))
         if swing_contact:
@@ -345,6 +347,19 @@ class Planner:
             self.log.append((t, f'step {cur.index}: no touchdown after the extension; DSP anyway'))
             cur.t_ssp = t - cur.t_start
             self._touchdown(cur, obs, out)
+
+    def _limit_extension_advance(self, cur: _Step) -> None:
+        """While extending, the horizontal target moves at most `extension_max_advance_m` from
+        where it was when the extension started (README, "Unplanned 10 cm: where the speed
+        comes from": with inf the H-LIP target follows the growing speed and the toe of a late
+        step into a one-step section strikes its far riser)."""
+        lim = self.p.extension_max_advance_m
+        if not math.isfinite(lim) or not np.all(np.isfinite(cur.ext_target0)):
+            return
+        d = cur.p_target[:2] - cur.ext_target0
+        n = float(np.hypot(*d))
+        if n > lim:
+            cur.p_target[:2] = cur.ext_target0 + d * (lim / n)
 
     def _push_next(self, cur: _Step, t: float, out: list) -> None:
         """The current SSP lasts longer: the next step must not start meanwhile."""
@@ -834,6 +849,7 @@ class Planner:
                 z_end, vz_end = float(s.p_swing[2]), float(s.v_swing[2])
                 xy0, vxy0 = s.p_swing[:2].copy(), s.v_swing[:2].copy()
         cur.ext_start = obs.t_s
+        cur.ext_target0 = cur.p_target[:2].copy()
         cur.ext_z0, cur.ext_vz0 = z_end, min(vz_end, 0.0)
         cur.ext_xy0, cur.ext_vxy0 = xy0, vxy0
 

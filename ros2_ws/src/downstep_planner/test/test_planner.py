@@ -131,6 +131,9 @@ def test_invalid_params_rejected():
         PlannerParams(t_ssp_s=-1.0)
     with pytest.raises(ValueError, match='first_stance_leg'):
         PlannerParams(first_stance_leg='middle')
+    for bad in (-0.01, math.nan):
+        with pytest.raises(ValueError, match='extension_max_advance_m'):
+            PlannerParams(extension_max_advance_m=bad)
     with pytest.raises(ValueError, match='unknown planner parameters'):
         PlannerParams.from_dict({'tssp': 0.3})
     assert math.isfinite(PlannerParams().z_com_m)

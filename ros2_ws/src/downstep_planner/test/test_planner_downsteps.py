@@ -220,3 +220,35 @@ def test_unplanned_depth_estimate_is_republished_while_the_foot_descends():
     distinct = sorted({round(d, 4) for d in depths})
     assert distinct[0] < 0.03 and distinct[-1] == pytest.approx(H, abs=2e-3)
     assert len([d for d in distinct if 0.03 <= d < H - 0.005]) >= 3, distinct
+
+
+def _late_step_targets(lim):
+    """Published swing targets (x, y) of the unplanned downstep step: the last one before the
+    detection and all from the detection (the extension start) on."""
+    pl = Planner(
+        PlannerParams(t_walk_start_s=1.0, vx_mps=0.5, accel_mps2=1.0, extension_max_advance_m=lim)
+    )
+    sim, _ = run(pl, t_end=4.5)
+    t_det = next(e[0] for e in pl.log if 'unplanned downstep detected' in e[1])
+    k = next(r.step_index for _, r in sim.published if r.downstep_status == DOWNSTEP_DETECTED)
+    xy = [
+        (t, (r.swing_bezier_x[-1], r.swing_bezier_y[-1]))
+        for t, r in sim.published
+        if r.step_index == k
+    ]
+    before = np.array([p for t, p in xy if t < t_det][-1])
+    after = np.array([p for t, p in xy if t >= t_det])
+    meas = [e for e in pl.log if 'measured depth' in e[1]]
+    return before, after, meas
+
+
+@pytest.mark.parametrize('lim', [0.0, 0.02])
+def test_extension_max_advance_bounds_the_late_step_target(lim):
+    """`extension_max_advance_m`: while the foot descends into the unplanned section, the
+    H-LIP target moves at most that far from where it was when the extension started; the
+    default (inf) lets it follow the H-LIP (9 cm in this toy run)."""
+    before, after, meas = _late_step_targets(lim)
+    assert np.hypot(*(after - before).T).max() <= lim + 1e-9
+    assert meas and float(meas[0][1].split()[-2]) == pytest.approx(H, abs=2e-3)
+    b_inf, a_inf, _ = _late_step_targets(math.inf)
+    assert np.hypot(*(a_inf - b_inf).T).max() > 0.05

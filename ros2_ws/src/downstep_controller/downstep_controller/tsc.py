@@ -332,10 +332,13 @@ def grf_band(f_d: float, p: ControllerParams) -> tuple[float, float]:
 
     (1-c) F^d - dF <= S F_h <= (1+c) F^d + dF. The paper prints dF with both signs; dF widens
     the band here, as its text requires ("the permissible set at the boundary of DSP is
-    nontrivial": with F^d = 0 a narrowing dF would leave an empty set).
+    nontrivial": with F^d = 0 a narrowing dF would leave an empty set). F^d < 0 (a reference
+    whose Hermite interpolation undershoots) counts as 0: below -dF / c the band would be empty
+    (lower > upper) and OSQP refuses the data.
     """
     if not p.grf_band_enabled or not np.isfinite(f_d):
         return -np.inf, np.inf
+    f_d = max(float(f_d), 0.0)
     return (1.0 - p.grf_c) * f_d - p.grf_delta_f, (1.0 + p.grf_c) * f_d + p.grf_delta_f
 
 

@@ -123,6 +123,8 @@ def test_grf_band_widens_and_switches_off():
     lo, hi = tsc.grf_band(0.0, p)
     assert lo < 0.0 < hi  # nontrivial at the DSP boundary
     assert tsc.grf_band(np.nan, p) == (-np.inf, np.inf)
+    # a negative F^d (Hermite undershoot) is 0, never an empty band
+    assert tsc.grf_band(-3000.0, p) == tsc.grf_band(0.0, p)
     off = ControllerParams(grf_band_enabled=False)
     assert tsc.grf_band(100.0, off) == (-np.inf, np.inf)
 

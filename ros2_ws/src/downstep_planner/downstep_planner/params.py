@@ -99,10 +99,14 @@ class PlannerParams:
     episode_embedding_planned: str = 'relative'
     episode_embedding_unplanned: str = 'human'
     episode_dsp_split_fraction: float = 1.0  # 'relative': DSP share of the load transfer [-]
-    episode_ssp2_scale_planned: float = 0.75  # SSP2 (the step out of the lowered section)
-    # lasts this times the scaled human SSP2; the surfaces are time-scaled with it [-]
+    episode_ssp2_scale_planned: float = 0.8  # SSP2 (the step out of the lowered section)
+    # lasts this times the scaled human SSP2 at 0 cm depth, linear in the depth to
+    # `episode_ssp2_scale_planned_10cm` at 10 cm (held beyond); the surfaces are time-scaled
+    # with it [-]
+    episode_ssp2_scale_planned_10cm: float = 0.6  # [-]
     episode_ssp2_scale_unplanned: float = 1.0  # the same for unplanned episodes (0.75 halves
     # the pelvis drop into an unplanned section: 14 -> 3-7 cm at 10 cm) [-]
+    episode_ssp2_scale_unplanned_10cm: float = 1.0  # [-]
     episode_end_blend: float = 0.6  # share of the last episode phase (SSP3) over which z_com^d
     # and F^d blend C1 into the nominal reference (0: switch at the window end) [-]
 
@@ -187,7 +191,12 @@ class PlannerParams:
                 raise ValueError(
                     f"{name} must be 'human' or 'relative', got {getattr(self, name)!r}"
                 )
-        for name in ('episode_ssp2_scale_planned', 'episode_ssp2_scale_unplanned'):
+        for name in (
+            'episode_ssp2_scale_planned',
+            'episode_ssp2_scale_planned_10cm',
+            'episode_ssp2_scale_unplanned',
+            'episode_ssp2_scale_unplanned_10cm',
+        ):
             if not 0.3 <= getattr(self, name) <= 1.5:
                 raise ValueError(f'{name} must be in [0.3, 1.5], got {getattr(self, name)!r}')
         if not self.extension_max_advance_m >= 0.0:  # NaN fails too; inf = no limit

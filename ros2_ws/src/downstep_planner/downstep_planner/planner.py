@@ -535,8 +535,20 @@ class Planner:
         if self.surfaces is None:  # no surfaces: nominal timing
             return np.array([0.5 * p.t_ssp_s, p.t_dsp_s, p.t_ssp_s, p.t_dsp_s, 0.5 * p.t_ssp_s])
         D = self.surfaces.phase_durations(0 if planned else 1, depth)
-        D[2] *= p.episode_ssp2_scale_planned if planned else p.episode_ssp2_scale_unplanned
+        D[2] *= self.ssp2_scale(planned, depth)
         return D
+
+    def ssp2_scale(self, planned: bool, depth_m: float) -> float:
+        """The SSP2 scale (README, "Embedding the surfaces at 0.6 m/s"): linear in the depth
+        from `episode_ssp2_scale_<kind>` at 0 cm to `episode_ssp2_scale_<kind>_10cm` at 10 cm,
+        held beyond (a deeper drop gains more speed over the foot in the section)."""
+        p = self.p
+        if planned:
+            s0, s10 = p.episode_ssp2_scale_planned, p.episode_ssp2_scale_planned_10cm
+        else:
+            s0, s10 = p.episode_ssp2_scale_unplanned, p.episode_ssp2_scale_unplanned_10cm
+        f = min(max(depth_m, 0.0) / 0.1, 1.0)
+        return float(s0 + (s10 - s0) * f)
 
     def _start_episode(self, step: _Step, planned: bool, t_detect: float = math.nan) -> None:
         p = self.p

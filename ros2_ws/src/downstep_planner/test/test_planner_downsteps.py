@@ -64,7 +64,10 @@ def scaled_min(planner, planned):
 def test_planned_downstep():
     pl = make()
     pl.announce(H, X0, LEN)
-    sim, traj = run(pl)
+    # 8 s: with the default SSP2 of 0.64 x the human's at 8 cm the toy LIP (no vertical
+    # dynamics: the drop does not speed it up as it does the robot) slows to 0.1-0.2 m/s for
+    # about a second after the section and is back at 0.5 m/s by 8 s (0.75: by 6.5 s)
+    sim, traj = run(pl, t_end=8.0)
     log = ' | '.join(e[1] for e in pl.log)
     assert 'planned downstep' in log and 'late' not in log and 'early' not in log, log
     refs = last_refs(sim)
@@ -76,9 +79,10 @@ def test_planned_downstep():
     assert X0 + pl.p.section_margin_m - 1e-9 <= r0.swing_bezier_x[-1] <= X0 + LEN
     assert r0.swing_bezier_z[-1] == pytest.approx(-H + 0.02)
     # scaled human timing of the downstep step: T_SSP / 2 + kappa T_SSP1,H(h); SSP2 (the
-    # step n_ds = 1) scaled by episode_ssp2_scale_planned
+    # step n_ds = 1) scaled by the SSP2 scale, linear in the depth between its 0 and 10 cm values
     D = pl.surfaces.phase_durations(0, H)
-    D[2] *= pl.p.episode_ssp2_scale_planned
+    s0, s10 = pl.p.episode_ssp2_scale_planned, pl.p.episode_ssp2_scale_planned_10cm
+    D[2] *= s0 + (s10 - s0) * H / 0.1
     assert r0.t_ssp == pytest.approx(0.5 * pl.p.t_ssp_s + D[0], abs=0.006)  # touchdown tick
     assert r0.t_dsp == pytest.approx(D[1], abs=1e-6)
     assert r1.t_ssp == pytest.approx(D[2], abs=1e-6)

@@ -121,11 +121,29 @@ def test_ssp2_scale_shortens_the_step_out_of_the_section(planned):
     kind = 0 if planned else 1
     name = 'episode_ssp2_scale_planned' if planned else 'episode_ssp2_scale_unplanned'
     other = 'episode_ssp2_scale_unplanned' if planned else 'episode_ssp2_scale_planned'
-    human = planner(**{name: 1.0, other: 0.5})._durations(planned, H)
-    scaled = planner(**{name: 0.75, other: 1.0})._durations(planned, H)
+    both = {name: 1.0, name + '_10cm': 1.0, other: 0.5, other + '_10cm': 0.5}
+    human = planner(**both)._durations(planned, H)
+    both = {name: 0.75, name + '_10cm': 0.75, other: 1.0, other + '_10cm': 1.0}
+    scaled = planner(**both)._durations(planned, H)
     assert human == pytest.approx(planner().surfaces.phase_durations(kind, H))
     assert scaled[2] == pytest.approx(0.75 * human[2])
     assert np.delete(scaled, 2) == pytest.approx(np.delete(human, 2))  # the other phases
+
+
+@pytest.mark.parametrize('planned', [True, False])
+def test_ssp2_scale_is_linear_in_the_depth(planned):
+    """episode_ssp2_scale_<kind> at 0 cm, episode_ssp2_scale_<kind>_10cm at 10 cm, linear in
+    between, held beyond (and at 0 cm for a non-positive depth); the other kind untouched."""
+    kind = 0 if planned else 1
+    name = 'episode_ssp2_scale_planned' if planned else 'episode_ssp2_scale_unplanned'
+    other = 'episode_ssp2_scale_unplanned' if planned else 'episode_ssp2_scale_planned'
+    pl = planner(**{name: 0.8, name + '_10cm': 0.6, other: 1.2, other + '_10cm': 1.2})
+    for depth, want in ((-0.01, 0.8), (0.0, 0.8), (0.025, 0.75), (0.05, 0.7), (0.1, 0.6)):
+        assert pl.ssp2_scale(planned, depth) == pytest.approx(want)
+    assert pl.ssp2_scale(planned, 0.15) == pytest.approx(0.6)
+    assert pl.ssp2_scale(not planned, 0.05) == pytest.approx(1.2)
+    D = pl._durations(planned, 0.05)
+    assert D[2] == pytest.approx(0.7 * pl.surfaces.phase_durations(kind, 0.05)[2])
 
 
 def test_embedding_is_chosen_per_kind():
@@ -150,6 +168,8 @@ def test_embedding_is_chosen_per_kind():
         {'episode_embedding_unplanned': 'relative '},
         {'episode_ssp2_scale_planned': 0.1},
         {'episode_ssp2_scale_unplanned': 2.0},
+        {'episode_ssp2_scale_planned_10cm': 0.1},
+        {'episode_ssp2_scale_unplanned_10cm': 1.6},
         {'episode_dsp_split_fraction': 0.0},
         {'episode_dsp_split_fraction': 1.5},
         {'episode_end_blend': -0.1},

@@ -11,8 +11,10 @@ Claims (the bridge's ground truth in the bag, never the controller's belief):
   threshold, and a final depth estimate within 2 cm of h; the pelvis goes down; no fall;
   >= 2 m past the section.
 One run per scenario (~10.5 s of sim each, --pipelined; shared by the scenario's two tests),
-about 1 min of wall time each on this 2-core machine. The "traversed" claims (no fall, >= 2 m
-past) do not hold reliably yet and are xfails (KNOWN_FALL_*); the others are plain tests.
+about 1 min of wall time each on this 2-core machine. The unplanned "traversed" claim (no
+fall, >= 2 m past) does not hold yet and is an xfail (KNOWN_FALL_UNPLANNED); the planned one is
+a plain test since session 4 (sim 9 of 9 placements at 10 cm, graph 4 of 4 runs; planner README,
+"Embedding the surfaces at 0.6 m/s").
 """
 
 from __future__ import annotations
@@ -127,14 +129,6 @@ def _scenario(kind: str, ros_env, ros_domain, tmp_path):
     return _RUNS[kind]
 
 
-KNOWN_FALL_PLANNED = pytest.mark.xfail(
-    strict=False,
-    reason='known open problem (session 3, 2026-12-13): planned traversal works in some foot '
-    'placements only: scripts/bench_downsteps.py (deterministic sim) 14/24 over 2.5-10 cm and 6 '
-    'event times, 10 cm 4/6; graph 10 cm 1 of 3 runs; the step out of the pit can stall behind '
-    'the far edge or the SSP3 rise launch the robot (planner README, "Embedding the surfaces at '
-    '0.6 m/s"); not strict: the graph runs are not bit-reproducible and some pass (XPASS)',
-)
 KNOWN_FALL_UNPLANNED = pytest.mark.xfail(
     strict=False,
     reason='known open problem (sessions 3-4, 2026-12-13): unplanned traversal 0/12 in the '
@@ -159,7 +153,6 @@ def test_planned_downstep_announced_and_met(ros_env, ros_domain, tmp_path):
     assert f['detection'] is None, brief  # a planned downstep is not "detected"
 
 
-@KNOWN_FALL_PLANNED
 def test_planned_downstep_traversed(ros_env, ros_domain, tmp_path):
     run = _scenario('planned', ros_env, ros_domain, tmp_path)
     _traversed(run, json.dumps(run[4], indent=1, default=str) + '\n' + run[1])

@@ -354,7 +354,7 @@ class Planner:
         comes from": with inf the H-LIP target follows the growing speed and the toe of a late
         step into a one-step section strikes its far riser)."""
         lim = self.p.extension_max_advance_m
-        if not math.isfinite(lim) or not np.all(np.isfinite(cur.ext_target0)):
+        if not math.isfinite(lim):
             return
         d = cur.p_target[:2] - cur.ext_target0
         n = float(np.hypot(*d))

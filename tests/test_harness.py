@@ -15,9 +15,6 @@ def test_leased_domains_are_distinct_valid_and_reusable_after_release():
     ids = [lease.domain_id for lease in leases]
     assert len(set(ids)) == 5
     assert all(d in harness.SAFE_DOMAIN_IDS and d != 42 for d in ids)
-    for d in ids:  # clear of Linux's ephemeral ports (32768..60999 by default)
-        ports = harness.fastdds_ports(d)
-        assert max(ports) < 32768 or min(ports) > 60999
     for lease in leases:
         lease.release()
     only = harness.lease_domain_id(candidates=(ids[0],))
@@ -25,6 +22,16 @@ def test_leased_domains_are_distinct_valid_and_reusable_after_release():
     with pytest.raises(RuntimeError, match='no free ROS_DOMAIN_ID'):
         harness.lease_domain_id(candidates=(ids[0],))  # held by `only`
     only.release()
+
+
+def test_every_candidate_domain_is_clear_of_the_ephemeral_ports():
+    """All candidates, not a leased sample: a lease depends on the pid, so a sample test
+    passes or fails by luck (domain 101, ports 32650..32899, once failed CI this way)."""
+    assert 42 not in harness.SAFE_DOMAIN_IDS and 0 not in harness.SAFE_DOMAIN_IDS
+    for d in harness.SAFE_DOMAIN_IDS:  # Linux's ephemeral ports: 32768..60999 by default
+        ports = harness.fastdds_ports(d)
+        assert max(ports) < 32768 or min(ports) > 60999, d
+    assert len(harness.SAFE_DOMAIN_IDS) >= 100
 
 
 def test_domain_with_bound_fastdds_port_is_skipped():

@@ -578,7 +578,9 @@ class Planner:
     def _maybe_planned_downstep(self, step: _Step) -> None:
         """Designate `step` as the planned downstep step (n_ds = 0) if its target is in an
         announced section; decided before its VLO, the target is then kept inside the section
-        and its SSP/DSP take the scaled human timing."""
+        and its SSP/DSP take the scaled human timing. Only a forward step from the near level
+        (stance foot before the section) is a downstep: a robot that stalled beyond the section
+        and steps back into it gets the nominal reference (the surfaces are forward walking)."""
         p = self.p
         ep = self.episode
         if ep is not None:
@@ -587,10 +589,13 @@ class Planner:
             return
         if step.n_ds >= 0:
             return
+        x_stance, x_target = float(step.p_stance[0]), float(step.p_target[0])
         for sec in self.sections:
             if (
                 sec.planned
-                and sec.x_start_m - p.section_margin_m <= step.p_target[0] < sec.x_end_m
+                and sec.x_start_m - p.section_margin_m <= x_target < sec.x_end_m
+                and x_stance < sec.x_start_m  # from the near level (README: re-entry)
+                and x_target > x_stance  # a forward step: the surfaces are forward downsteps
             ):
                 self._designate(step, sec, None)
                 self.log.append(

@@ -256,3 +256,27 @@ def test_extension_max_advance_bounds_the_late_step_target(lim):
     assert meas and float(meas[0][1].split()[-2]) == pytest.approx(H, abs=2e-3)
     b_inf, a_inf, _ = _late_step_targets(math.inf)
     assert np.hypot(*(a_inf - b_inf).T).max() > 0.05
+
+
+def test_a_step_back_into_a_planned_section_is_not_a_downstep():
+    """Only a forward step from the near level starts a planned episode: the human surfaces are
+    forward downsteps. A robot that stalled beyond the section and steps back into it (sim:
+    planned 2.5 cm, a second episode on the backward step ran away) or walks backwards over it
+    gets the nominal reference, with the lowered ground as the expected ground. (0.6 m long: the
+    far-edge rule `_clear_far_edges` assumes forward steps and moves a backward walker's target
+    off a shorter section.)"""
+    x0, length = -1.2, 0.6  # behind the start, walked over backwards
+    pl = Planner(PlannerParams(t_walk_start_s=1.0, vx_mps=-0.4, accel_mps2=1.0))
+    pl.announce(H, x0, length)
+    sim = LipSim(pl, ground=lambda x, t: -H if x0 <= x < x0 + length else 0.0)
+    feet = []
+    sim.run(6.0, on_tick=lambda s: feet.append(min(s.feet[Leg.LEFT][0], s.feet[Leg.RIGHT][0])))
+    assert min(feet) < x0 - 0.3  # walked past it
+    log = ' | '.join(e[1] for e in pl.log)
+    assert 'planned downstep' not in log and 'episode' not in log, log
+    refs = last_refs(sim)
+    assert all(r.steps_since_downstep < 0 for r in refs.values())
+    # feet did land in the section, and their references expected the lowered ground there
+    inside = [r for r in refs.values() if x0 <= r.swing_bezier_x[-1] < x0 + length]
+    assert len(inside) >= 2
+    assert all(r.swing_bezier_z[-1] == pytest.approx(-H + 0.02) for r in inside)

@@ -1,16 +1,22 @@
 #!/usr/bin/env python3
 """Downstep traversal rate of the one-process loop (scripts/sim_downstep.py) over a grid.
 
-Runs every (kind, depth, event time) of the grid, `--jobs` at a time, each as its own
-`sim_downstep.py --pipelined` process (deterministic; about 15-25 s of wall time each), and prints
-one line per run and a table: traversed (no fall, at least --past m walked beyond the lowered
-section's far edge), distance past the section, fall time. Several event times matter because
-where the feet land relative to the section changes with them, and a traversal that works for
-one placement only is not robust. Extra arguments after `--` go to every run (e.g.
+Runs every (kind, depth, event time, step length) of the grid, `--jobs` at a time, each as its
+own `sim_downstep.py --pipelined` process (deterministic; about 15-25 s of wall time each), and
+prints one line per run and a table: traversed (no fall, at least --past m walked beyond the
+lowered section's far edge), distance past the section, fall time. A traversal that works for
+one placement of the feet only is not robust, and two knobs change the placement: the event
+time picks the step (the section is placed at the next touchdown, so event times within one
+step give the SAME run; 0.43 s apart give another step, the other foot), and `--step-lengths`
+moves the section along the walk relative to that touchdown (terrain `expected_step_length_m`,
+the distance from the landing foot to the section's centre; at 0.6 m/s values below 0.27 m are
+clipped by the terrain's clearance from the landing foot). Extra arguments after `--` go to
+every run (e.g.
 `-- --planner-param episode_embedding_planned=human`; the planner README has the commands of
 its table).
 
     .venv/bin/python scripts/bench_downsteps.py                      # 2 kinds x 4 depths x 3 times
+    .venv/bin/python scripts/bench_downsteps.py --kinds planned --step-lengths 0.27 0.30 0.33
     .venv/bin/python scripts/bench_downsteps.py --kinds planned --depths 0.1 -- --planner-param X=Y
 
 Exit 0 when every run traversed, 1 otherwise, 2 on bad arguments.
@@ -55,6 +61,13 @@ def parse_args(argv=None) -> argparse.Namespace:
         help='depths, positive = down [m]',
     )
     p.add_argument('--at', nargs='+', type=float, default=[5.0, 5.45, 5.9], help='event times [s]')
+    p.add_argument(
+        '--step-lengths',
+        nargs='+',
+        type=float,
+        default=[None],
+        help="terrain expected_step_length_m values [m] (default: the run script's 0.45 s x v)",
+    )
     p.add_argument('--speed', type=float, default=0.6, help='commanded forward speed [m/s]')
     p.add_argument('--duration', type=float, default=10.0, help='sim seconds after walking starts')
     p.add_argument(
@@ -69,6 +82,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     bad = [d for d in a.depths if not (0.0 < d <= 0.2)]
     if bad:
         p.error(f'depths must be in (0, 0.2] m, got {bad}')
+    bad = [v for v in a.step_lengths if v is not None and not (0.1 <= v <= 1.0)]
+    if bad:
+        p.error(f'step lengths must be in [0.1, 1] m, got {bad}')
     if a.jobs < 1:
         p.error('--jobs must be >= 1')
     if a.duration <= 0.0 or a.past < 0.0:
@@ -77,8 +93,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     return a
 
 
-def run_one(kind: str, depth: float, at: float, a: argparse.Namespace, tmp: Path) -> dict:
-    out = tmp / f'{kind}_{depth:g}_{at:g}.json'
+def run_one(
+    kind: str, depth: float, at: float, sl: float | None, a: argparse.Namespace, tmp: Path
+) -> dict:
+    out = tmp / f'{kind}_{depth:g}_{at:g}_{sl}.json'
     cmd = [
         sys.executable,
         str(SIM),
@@ -96,11 +114,18 @@ def run_one(kind: str, depth: float, at: float, a: argparse.Namespace, tmp: Path
         '--quiet',
         '--json',
         str(out),
+        *([] if sl is None else ['--expected-step-length', str(sl)]),
         *a.extra,
     ]
     t0 = time.monotonic()
     proc = subprocess.run(cmd, capture_output=True, text=True)
-    r = {'kind': kind, 'depth_m': depth, 'at_s': at, 'wall_s': time.monotonic() - t0}
+    r = {
+        'kind': kind,
+        'depth_m': depth,
+        'at_s': at,
+        'step_length_m': sl,
+        'wall_s': time.monotonic() - t0,
+    }
     if not out.exists():
         r['error'] = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ['no output']
         return r
@@ -117,19 +142,27 @@ def run_one(kind: str, depth: float, at: float, a: argparse.Namespace, tmp: Path
     return r
 
 
+def _sl(r: dict) -> str:
+    sl = r.get('step_length_m')
+    return '' if sl is None else f', step {sl:g} m'
+
+
 def main(argv=None) -> int:
     a = parse_args(argv)
-    grid = [(k, d, t) for k in a.kinds for d in a.depths for t in a.at]
+    grid = [
+        (k, d, t, sl) for k in a.kinds for d in a.depths for t in a.at for sl in a.step_lengths
+    ]
     print(f'{len(grid)} runs, {a.jobs} at a time; extra: {" ".join(a.extra) or "-"}', flush=True)
     results = []
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(a.jobs) as pool:
-        futures = [pool.submit(run_one, k, d, t, a, Path(tmp)) for k, d, t in grid]
+        futures = [pool.submit(run_one, k, d, t, sl, a, Path(tmp)) for k, d, t, sl in grid]
         for i, f in enumerate(futures, 1):
             r = f.result()
             results.append(r)
             if 'error' in r:
                 print(
-                    f'[{i}/{len(grid)}] {r["kind"]} {r["depth_m"]:g} m at {r["at_s"]:g} s: '
+                    f'[{i}/{len(grid)}] {r["kind"]} {r["depth_m"]:g} m at {r["at_s"]:g} s'
+                    f'{_sl(r)}: '
                     f'ERROR {r["error"]}',
                     flush=True,
                 )
@@ -139,10 +172,10 @@ def main(argv=None) -> int:
             fall = f', fell at {r["t_fall_s"]:.2f} s' if r['fell'] else ''
             print(
                 f'[{i}/{len(grid)}] {r["kind"]:9s} {100 * r["depth_m"]:4.1f} cm at '
-                f'{r["at_s"]:.2f} s: {verdict} ({past}{fall}; {r["wall_s"]:.0f} s wall)',
+                f'{r["at_s"]:.2f} s{_sl(r)}: {verdict} ({past}{fall}; {r["wall_s"]:.0f} s wall)',
                 flush=True,
             )
-    print('\ntraversed per kind and depth (of the event times):')
+    print('\ntraversed per kind and depth (of the event times x step lengths):')
     for k in a.kinds:
         cells = []
         for d in a.depths:

@@ -1,9 +1,9 @@
 """scripts/bench_downsteps.py: the one-process downstep loop over a grid (no ROS).
 
-One grid cell runs here (planned 10 cm at 0.6 m/s, event at 5.0 s: about 25 s of wall time):
-with the planner's defaults it must be traversed (no fall in 12 s, >= 2 m past the section)
-and the foot must have met the lowered ground. The whole grid is a benchmark, not a test (see
-the planner README, "Embedding the surfaces at 0.6 m/s").
+One grid cell runs here (planned 10 cm at 0.6 m/s, event at 5.0 s, the section 0.30 m ahead of
+the landing foot instead of the run script's 0.27 m: about 25 s of wall time): with the
+planner's defaults it must be traversed (no fall in 12 s, >= 2 m past the section). The whole
+grid is a benchmark, not a test (see the planner README, "Embedding the surfaces at 0.6 m/s").
 """
 
 import json
@@ -21,16 +21,37 @@ import bench_downsteps  # noqa: E402
 def test_planned_10cm_is_traversed_in_the_one_process_loop(tmp_path):
     out = tmp_path / 'bench.json'
     code = bench_downsteps.main(
-        ['--kinds', 'planned', '--depths', '0.1', '--at', '5.0', '--jobs', '1', '--json', str(out)]
+        [
+            '--kinds',
+            'planned',
+            '--depths',
+            '0.1',
+            '--at',
+            '5.0',
+            '--step-lengths',
+            '0.30',
+            '--jobs',
+            '1',
+            '--json',
+            str(out),
+        ]
     )
     (r,) = json.loads(out.read_text())['results']
     assert 'error' not in r, r
+    assert r['step_length_m'] == 0.30
     assert r['traversed'] and not r['fell'] and r['past_m'] >= 2.0, r
     assert code == 0
 
 
 @pytest.mark.parametrize(
-    'args', [['--depths', '0'], ['--depths', '0.3'], ['--jobs', '0'], ['--duration', '0']]
+    'args',
+    [
+        ['--depths', '0'],
+        ['--depths', '0.3'],
+        ['--jobs', '0'],
+        ['--duration', '0'],
+        ['--step-lengths', '0.05'],
+    ],
 )
 def test_bad_arguments_are_refused(args, capsys):
     with pytest.raises(SystemExit) as e:

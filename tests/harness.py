@@ -32,24 +32,27 @@ import weakref
 REPO_ROOT = Path(__file__).resolve().parents[1]
 ENV_SH = REPO_ROOT / 'scripts' / 'env.sh'
 
-# Fast DDS ports: 7400 + 250 * domain + offset; domains 0..232 fit in 16 bits. A domain is
-# safe when its whole 250-port block is clear of Linux's ephemeral range (32768..60999 by
-# default): 1..100 and 215..232 (101's block reaches 32899). 0 and 42 (env.sh's default) are
-# what people use by hand.
+
+def fastdds_ports(domain_id: int) -> range:
+    """The UDP ports Fast DDS uses on a domain (port base 7400, domain gain 250)."""
+    return range(7400 + 250 * domain_id, 7400 + 250 * (domain_id + 1))
+
+
+# Domains 0..232 fit in 16 bits. A domain is safe when its whole port block is clear of
+# Linux's ephemeral range (32768..60999 by default): 1..100 and 215..232 (101's block reaches
+# 32899). 0 and 42 (env.sh's default) are what people use by hand.
 EPHEMERAL_PORTS = range(32768, 61000)
 SAFE_DOMAIN_IDS = tuple(
     d
     for d in range(1, 233)
     if d != 42
-    and (7400 + 250 * (d + 1) <= EPHEMERAL_PORTS.start or 7400 + 250 * d >= EPHEMERAL_PORTS.stop)
+    and (
+        fastdds_ports(d).stop <= EPHEMERAL_PORTS.start
+        or fastdds_ports(d).start >= EPHEMERAL_PORTS.stop
+    )
 )
 DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'downstep-ros-domains'
 _lease_counter = itertools.count()
-
-
-def fastdds_ports(domain_id: int) -> range:
-    """The UDP ports Fast DDS uses on a domain (port base 7400, domain gain 250)."""
-    return range(7400 + 250 * domain_id, 7400 + 250 * (domain_id + 1))
 
 
 def udp_ports_in_use() -> set[int]:

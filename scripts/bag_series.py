@@ -23,7 +23,12 @@ RECOVERY_TOL = 0.10  # "returned to nominal": within 10 % [-]
 KIND_PLANNED, KIND_UNPLANNED = 0, 1  # downstep_msgs/DownstepEvent.KIND_*
 DOWNSTEP_DETECTED = 2  # downstep_msgs/PlannerReference.DOWNSTEP_DETECTED
 FOOT_HEIGHT_M = 0.02  # foot point above the ground at contact (planner.yaml) [m]
+LEVEL_Z_M = 0.0  # the level ground's surface in the world (cassie_mujoco_bridge.terrain) [m]
 IMPACT_WINDOW_S = 0.2  # impact peak: this long after the foot meets the downstep [s]
+FLOOR_WINDOW_S = 0.3  # the foot that met the section stood on its floor within this [s]
+FLOOR_SHARE = 0.7  # ... its foot point at least this share of the depth below the level [-]
+FOOT_HALF_EXTENT_M = 0.10  # foot capsule half-length + radius along the sole (bridge model) [m]
+EDGE_MARGIN_M = 0.015  # ... and its whole sole within it, the heel this far past its start [m]
 WEIGHT_N = 33.312 * 9.81  # Cassie's weight (reference MJCF mass) [N]
 STATUS_DECIMATE = 10  # keep every 10th /controller/status (2 kHz -> 200 Hz), plus GRF peaks
 
@@ -262,6 +267,31 @@ def downstep_facts(s: Series, speed_cmd_mps: float, z_com_nominal_m: float = mat
         'leg': 'left' if leg_met == 0 else 'right',
         'foot_z_m': float(p_met[2]),
     }
+    # the foot really stood on the lowered floor, not bridging the near edge with its heel on
+    # the upper level (the foot then pivots about the edge and its point may sink most of the
+    # depth; seen with the heel end up to 0.4 cm inside the edge): its whole sole landed within
+    # the section, the heel end at least EDGE_MARGIN_M past the near edge (a toe near the far
+    # riser is fine), and its lowest loaded foot point there within FLOOR_WINDOW_S went down
+    # FLOOR_SHARE of the depth
+    sole_inside = (
+        p_met[0] - FOOT_HALF_EXTENT_M >= sec['x_start_m'] + EDGE_MARGIN_M
+        and p_met[0] + FOOT_HALF_EXTENT_M <= sec['x_end_m']
+    )
+    wf = (s.t >= t_met) & (s.t <= t_met + FLOOR_WINDOW_S)
+    wf &= s.fz[:, leg_met] > CONTACT_FZ_N
+    wf &= (s.foot[:, leg_met, 0] >= sec['x_start_m']) & (s.foot[:, leg_met, 0] < sec['x_end_m'])
+    z_floor = LEVEL_Z_M - sec['depth_m'] + FOOT_HEIGHT_M
+    z_low = float(np.min(s.foot[wf, leg_met, 2])) if wf.any() else math.nan
+    out['met'].update(
+        foot_z_min_m=z_low,
+        floor_foot_z_m=z_floor,
+        sole_inside=bool(sole_inside),
+        floor_reached=bool(
+            sole_inside
+            and math.isfinite(z_low)
+            and z_low <= LEVEL_Z_M + FOOT_HEIGHT_M - FLOOR_SHARE * sec['depth_m']
+        ),
+    )
     # the pelvis went down with the foot: lowest pelvis/CoM height within 0.6 s after meeting
     i_met = _first_index(s.t >= t_met)
     before = (s.t >= t_met - 1.0) & (s.t < t_met - 0.4)

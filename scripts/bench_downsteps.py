@@ -3,15 +3,17 @@
 
 Runs every (kind, depth, event time, step length) of the grid, `--jobs` at a time, each as its
 own `sim_downstep.py --pipelined` process (deterministic; about 15-25 s of wall time each), and
-prints one line per run and a table: traversed (no fall, at least --past m walked beyond the
-lowered section's far edge), distance past the section, fall time. A traversal that works for
-one placement of the feet only is not robust, and two knobs change the placement: the event
-time picks the step (the section is placed at the next touchdown, so event times within one
-step give the SAME run; 0.43 s apart give another step, the other foot), and `--step-lengths`
-moves the section along the walk relative to that touchdown (terrain `expected_step_length_m`,
-the distance from the landing foot to the section's centre; at 0.6 m/s values below 0.27 m are
-clipped by the terrain's clearance from the landing foot). Extra arguments after `--` go to
-every run (e.g.
+prints one line per run and a table: traversed (no fall, the foot that met the section stood on
+its floor, and at least --past m walked beyond the lowered section's far edge), distance past
+the section, fall time. "off the floor": the foot met the section but never stood on its floor
+(its heel on the upper level at the near edge: the robot did not step down at all; session 6,
+bag_series.downstep_facts 'floor_reached'). A traversal that works for one placement of the
+feet only is not robust, and two knobs change the placement: the event time picks the step (the
+section is placed at the next touchdown, so event times within one step give the SAME run; 0.43
+s apart give another step, the other foot), and `--step-lengths` moves the section along the
+walk relative to that touchdown (terrain `expected_step_length_m`, the distance from the
+landing foot to the section's centre; at 0.6 m/s values below 0.27 m are clipped by the
+terrain's clearance from the landing foot). Extra arguments after `--` go to every run (e.g.
 `-- --planner-param episode_embedding_planned=human`; the planner README has the commands of
 its table).
 
@@ -138,7 +140,14 @@ def run_one(
         past_m=past if past is not None and math.isfinite(past) else None,
         line=proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else '',
     )
-    r['traversed'] = (not r['fell']) and r['past_m'] is not None and r['past_m'] >= a.past
+    met = ds.get('met') or {}
+    r['floor_reached'] = bool(met.get('floor_reached'))
+    r['traversed'] = (
+        (not r['fell'])
+        and r['floor_reached']
+        and r['past_m'] is not None
+        and r['past_m'] >= a.past
+    )
     return r
 
 
@@ -167,7 +176,14 @@ def main(argv=None) -> int:
                     flush=True,
                 )
                 continue
-            verdict = 'traversed' if r['traversed'] else ('FELL' if r['fell'] else 'short')
+            if r['traversed']:
+                verdict = 'traversed'
+            elif r['fell']:
+                verdict = 'FELL'
+            else:
+                verdict = 'short' if r['floor_reached'] else 'off the floor'
+            if r['fell'] and not r['floor_reached']:
+                verdict += ', off the floor'
             past = f'{r["past_m"]:.2f} m past' if r['past_m'] is not None else 'not past'
             fall = f', fell at {r["t_fall_s"]:.2f} s' if r['fell'] else ''
             print(

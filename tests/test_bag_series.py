@@ -90,8 +90,8 @@ def test_recovery_never_when_still_low_at_the_end():
     assert r['steps_com_height'] is None
 
 
-def test_downstep_facts_find_the_meeting_and_the_impact():
-    s, sec = gait()
+def with_terrain(s, sec):
+    """The series with one /terrain/state message of the section."""
     s.terrain = [
         (
             0.0,
@@ -100,8 +100,8 @@ def test_downstep_facts_find_the_meeting_and_the_impact():
                 (),
                 {
                     'active': True,
-                    'kind': 0,
-                    'depth': 0.1,
+                    'kind': sec['kind'],
+                    'depth': sec['depth_m'],
                     'x_start': sec['x_start_m'],
                     'x_end': sec['x_end_m'],
                     'drop_time': np.nan,
@@ -109,10 +109,39 @@ def test_downstep_facts_find_the_meeting_and_the_impact():
             )(),
         )
     ]
-    f = bag_series.downstep_facts(s, 0.5)
+    return s
+
+
+def test_downstep_facts_find_the_meeting_and_the_impact():
+    s, sec = gait()
+    f = bag_series.downstep_facts(with_terrain(s, sec), 0.5)
     assert f['present'] and f['kind'] == 'planned'
     assert f['met']['t_s'] == pytest.approx(6 * T_STEP)
     assert f['met']['leg'] == 'right'  # step 6: (6 - 1) % 2 = 1
     assert f['grf_impact_peak']['fz_n'] == pytest.approx(700.0)
     assert f['grf_impact_peak']['band_at_peak_n'] == [100.0, 500.0]
     assert f['detection'] is None
+
+
+@pytest.mark.parametrize(
+    'x_start_shift,sink,sole_inside,floor_reached',
+    [
+        (0.0, 1.0, True, True),  # the whole sole in the section, the foot on its floor
+        (0.0, 0.4, True, False),  # in the section but only 4 of the 10 cm down
+        (0.07, 1.0, False, False),  # heel over the near edge (on the upper level): bridging
+        (0.045, 1.0, False, False),  # heel end 0.5 cm inside the edge: it rests on the corner
+        (0.03, 1.0, True, True),  # heel end 2 cm inside the edge
+    ],
+)
+def test_floor_reached_needs_the_sole_inside_and_the_foot_down(
+    x_start_shift, sink, sole_inside, floor_reached
+):
+    """The foot that meets a section only stepped DOWN when its sole landed within it and its
+    point went most of the depth down (a foot bridging the near edge pivots on it)."""
+    s, sec = gait(depth=0.1 * sink)
+    sec['depth_m'] = 0.1
+    sec['x_start_m'] += x_start_shift  # 0.15 m behind the foot point before the shift
+    f = bag_series.downstep_facts(with_terrain(s, sec), 0.5)
+    assert f['met']['sole_inside'] is sole_inside
+    assert f['met']['floor_reached'] is floor_reached
+    assert f['met']['foot_z_min_m'] == pytest.approx(0.02 - 0.1 * sink)

@@ -2,7 +2,8 @@
 
 One grid cell runs here (planned 10 cm at 0.6 m/s, event at 5.0 s, the section 0.30 m ahead of
 the landing foot instead of the run script's 0.27 m: about 25 s of wall time): with the
-planner's defaults it must be traversed (no fall in 12 s, >= 2 m past the section). The whole
+planner's defaults it must be traversed (no fall in 12 s, the foot that met the section stood
+on its floor, >= 2 m past the section). The whole
 grid is a benchmark, not a test (see the planner README, "Embedding the surfaces at 0.6 m/s").
 """
 
@@ -40,6 +41,7 @@ def test_planned_10cm_is_traversed_in_the_one_process_loop(tmp_path):
     assert 'error' not in r, r
     assert r['step_length_m'] == 0.30
     assert r['traversed'] and not r['fell'] and r['past_m'] >= 2.0, r
+    assert r['floor_reached'], r
     assert code == 0
 
 

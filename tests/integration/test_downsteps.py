@@ -1,4 +1,4 @@
-"""Planned and unplanned 10 cm downsteps at 0.6 m/s through the run script, judged from the bag.
+"""Planned and unplanned downsteps at 0.6 m/s through the run script, judged from the bag.
 
 Claims (the bridge's ground truth in the bag, never the controller's belief):
 - planned: the event goes through /downstep/inject, the bridge lowers the section and announces
@@ -10,11 +10,14 @@ Claims (the bridge's ground truth in the bag, never the controller's belief):
   before the touchdown, with the foot below the expected ground by more than the detection
   threshold, and a final depth estimate within 2 cm of h; the pelvis goes down; no fall;
   >= 2 m past the section.
-One run per scenario (~10.5 s of sim each, --pipelined; shared by the scenario's two tests),
-about 1 min of wall time each on this 2-core machine. The unplanned "traversed" claim (no
-fall, >= 2 m past) does not hold yet and is an xfail (KNOWN_FALL_UNPLANNED); the planned one is
-a plain test since session 4 (sim 9 of 9 placements at 10 cm, graph 4 of 4 runs; planner README,
-"Embedding the surfaces at 0.6 m/s").
+One run per scenario and depth (~10.5 s of sim each, --pipelined; shared by its tests), about
+30 s of wall time each on this 2-core machine. 10 cm for both kinds (the paper's case), and the
+planned traversal also at 7.5, 5 and 2.5 cm (`test_planned_downstep_traversed_at_depth`, the same
+placement: event at 5.0 s). The unplanned "traversed" claim (no fall, >= 2 m past) does not hold
+yet and is an xfail (KNOWN_FALL_UNPLANNED); planned 10 and 7.5 cm are plain tests (sim at this
+placement 3/3 each over the three section offsets, 8/9 and 9/9 over nine placements; graph 7.5
+cm 3/3 in session 6, 2.49-2.64 m past, and 4/4 in session 5), planned 5 and 2.5 cm non-strict
+xfails (KNOWN_SHALLOW_PLANNED; planner README, "Embedding the surfaces at 0.6 m/s", "Session 6").
 """
 
 from __future__ import annotations
@@ -49,14 +52,14 @@ SMALL_BAG = '^/(clock|cassie/state|cassie/torque_command|cassie/joint_states)$'
 DOWNSTEP_PLANNED, DOWNSTEP_DETECTED = 1, 2
 
 
-def _run(scenario: str, ros_env: dict, domain: int, bag: Path):
+def _run(scenario: str, ros_env: dict, domain: int, bag: Path, depth_m: float = DEPTH_M):
     cmd = [
         'bash',
         str(ROOT / 'scripts' / 'run_downstep.sh'),
         '--scenario',
         scenario,
         '--height',
-        str(DEPTH_M),
+        str(depth_m),
         '--speed',
         str(SPEED_MPS),
         '--at',
@@ -89,11 +92,11 @@ def _run(scenario: str, ros_env: dict, domain: int, bag: Path):
     return res, report, summary, series, facts
 
 
-def _common(run, kind: str):
+def _common(run, kind: str, depth_m: float = DEPTH_M):
     res, report, summary, s, f = run
     brief = report + '\n' + json.dumps(f, indent=1, default=str)
     assert f.get('present'), brief
-    assert f['kind'] == kind and abs(f['depth_m'] - DEPTH_M) < 1e-9, brief
+    assert f['kind'] == kind and abs(f['depth_m'] - depth_m) < 1e-9, brief
     assert len(s.inject) == 1 and s.inject[0][1].kind == (
         KIND_PLANNED if kind == 'planned' else KIND_UNPLANNED
     ), brief
@@ -105,8 +108,8 @@ def _common(run, kind: str):
     leg = 0 if met['leg'] == 'left' else 1
     after = (s.t >= met['t_s']) & (s.t <= met['t_s'] + 0.3)
     z_rest = float(np.min(s.foot[after, leg, 2]))
-    assert abs(z_rest - (FOOT_HEIGHT_M - DEPTH_M)) < 0.015, f'foot rests at {z_rest}\n' + brief
-    assert f['pelvis_drop_m'] > 0.5 * DEPTH_M, brief
+    assert abs(z_rest - (FOOT_HEIGHT_M - depth_m)) < 0.015, f'foot rests at {z_rest}\n' + brief
+    assert f['pelvis_drop_m'] > 0.5 * depth_m, brief
     assert summary['downstep']['met']['t_s'] == pytest.approx(met['t_s']), brief
     return f, s, brief
 
@@ -120,13 +123,15 @@ def _traversed(run, brief):
     assert f['distance_past_section_m'] >= PAST_M, brief
 
 
-_RUNS: dict = {}  # one run per scenario, shared by its two tests
+_RUNS: dict = {}  # one run per (scenario, depth), shared by its tests
 
 
-def _scenario(kind: str, ros_env, ros_domain, tmp_path):
-    if kind not in _RUNS:
-        _RUNS[kind] = _run(kind, ros_env, ros_domain, tmp_path / f'{kind}.mcap')
-    return _RUNS[kind]
+def _scenario(kind: str, ros_env, ros_domain, tmp_path, depth_m: float = DEPTH_M):
+    key = (kind, depth_m)
+    if key not in _RUNS:
+        bag = tmp_path / f'{kind}_{round(1000 * depth_m)}mm.mcap'
+        _RUNS[key] = _run(kind, ros_env, ros_domain, bag, depth_m)
+    return _RUNS[key]
 
 
 KNOWN_FALL_UNPLANNED = pytest.mark.xfail(
@@ -156,6 +161,35 @@ def test_planned_downstep_announced_and_met(ros_env, ros_domain, tmp_path):
 def test_planned_downstep_traversed(ros_env, ros_domain, tmp_path):
     run = _scenario('planned', ros_env, ros_domain, tmp_path)
     _traversed(run, json.dumps(run[4], indent=1, default=str) + '\n' + run[1])
+
+
+KNOWN_SHALLOW_PLANNED = pytest.mark.xfail(
+    strict=False,
+    reason='known open problem (session 6, 2026-12-13): after a planned 2.5 or 5 cm downstep '
+    'the step out of the section stalls or rings (mean speed 0.47-0.51 m/s); graph runs: 5 cm '
+    '3 of 4 walked on (one fell at 9.9 s), 2.5 cm 2 of 2 but only 2.03 / 2.12 m past; sim 6 and '
+    "4 of 9 placements (planner README, 'Embedding the surfaces at 0.6 m/s'); not strict (XPASS)",
+)
+
+
+@pytest.mark.parametrize(
+    'depth_m',
+    [
+        0.075,
+        pytest.param(0.05, marks=KNOWN_SHALLOW_PLANNED),
+        pytest.param(0.025, marks=KNOWN_SHALLOW_PLANNED),
+    ],
+    ids=['7.5cm', '5cm', '2.5cm'],
+)
+def test_planned_downstep_traversed_at_depth(depth_m, ros_env, ros_domain, tmp_path):
+    """The shallower planned downsteps: the terrain is real (foot on the floor, pelvis down
+    half the depth), the planner marked the step PLANNED before the foot met it, and the robot
+    walked on (no fall, >= 2 m past)."""
+    run = _scenario('planned', ros_env, ros_domain, tmp_path, depth_m)
+    f, s, brief = _common(run, 'planned', depth_m)
+    t_planned = [t for t, m in s.refs if m.downstep_status == DOWNSTEP_PLANNED]
+    assert t_planned and t_planned[0] < f['met']['t_s'], brief
+    _traversed(run, brief)
 
 
 def test_unplanned_downstep_detected_from_penetration(ros_env, ros_domain, tmp_path):

@@ -16,7 +16,7 @@ planned traversal also at 7.5, 5 and 2.5 cm (`test_planned_downstep_traversed_at
 placement: event at 5.0 s). The unplanned "traversed" claim (no fall, >= 2 m past) does not hold
 yet and is an xfail (KNOWN_FALL_UNPLANNED); planned 10 and 7.5 cm are plain tests (sim at this
 placement 3/3 each over the three section offsets, 8/9 and 9/9 over nine placements; graph 7.5
-cm 5/5 in session 6, 2.49-2.64 m past, and 4/4 in session 5), planned 5 and 2.5 cm non-strict
+cm 6/6 in session 6, 2.49-2.64 m past, and 4/4 in session 5), planned 5 and 2.5 cm non-strict
 xfails (KNOWN_SHALLOW_PLANNED; planner README, "Embedding the surfaces at 0.6 m/s", "Session 6").
 """
 
@@ -167,7 +167,7 @@ KNOWN_SHALLOW_PLANNED = pytest.mark.xfail(
     strict=False,
     reason='known open problem (session 6, 2026-12-13): after a planned 2.5 or 5 cm downstep '
     'the step out of the section stalls or rings (mean speed 0.47-0.51 m/s); graph runs: 5 cm '
-    '5 of 6 walked on (one fell at 9.9 s), 2.5 cm 2 of 4 (2.03 / 2.12 m past); sim 6 and '
+    '6 of 7 walked on (one fell at 9.9 s), 2.5 cm 3 of 5 (2.03-2.12 m past); sim 6 and '
     "4 of 9 placements (planner README, 'Embedding the surfaces at 0.6 m/s'); not strict (XPASS)",
 )
 

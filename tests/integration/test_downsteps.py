@@ -136,11 +136,12 @@ def _scenario(kind: str, ros_env, ros_domain, tmp_path, depth_m: float = DEPTH_M
 
 KNOWN_FALL_UNPLANNED = pytest.mark.xfail(
     strict=False,
-    reason='known open problem (sessions 3-4, 2026-12-13): unplanned traversal 0/12 in the '
-    'deterministic sim (scripts/bench_downsteps.py), graph 10 cm fell: the CoM reaches the pit '
-    'touchdown at 1.0-1.2 m/s over the pit foot (late detection, the rear leg pushed by the '
-    "human DSP1 band) and the human SSP2 carries it to 1.8 m/s (planner README, 'Unplanned 10 "
-    "cm: where the speed comes from'); not strict (XPASS)",
+    reason='known open problem (sessions 3-6, 2026-12-13): unplanned traversal 0/36 in the '
+    'deterministic sim (scripts/bench_downsteps.py, nine placements), graph 10 cm fell: the '
+    'late foot lands short (the swing leg is straight at touchdown), the CoM meets the pit at '
+    '0.84 m/s and leaves DSP1 at 1.0 m/s over the pit foot (the rear leg pushed by the human '
+    "DSP1 band), the human SSP2 carries it to 1.8 m/s (planner README, 'Unplanned 10 cm: where "
+    "the speed comes from', 'Session 6'); not strict (XPASS)",
 )
 
 

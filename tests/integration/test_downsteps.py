@@ -138,7 +138,7 @@ KNOWN_FALL_UNPLANNED = pytest.mark.xfail(
     strict=False,
     reason='known open problem (sessions 3-6, 2026-12-13): unplanned traversal 0/36 in the '
     'deterministic sim (scripts/bench_downsteps.py, nine placements), graph 10 cm fell: the '
-    'late foot lands short (the swing leg is straight at touchdown), the CoM meets the pit at '
+    'late foot lands short (it stays where the nominal swing ended), the CoM meets the pit at '
     '0.84 m/s and leaves DSP1 at 1.0 m/s over the pit foot (the rear leg pushed by the human '
     "DSP1 band), the human SSP2 carries it to 1.8 m/s (planner README, 'Unplanned 10 cm: where "
     "the speed comes from', 'Session 6'); not strict (XPASS)",

@@ -3,8 +3,8 @@
 One grid cell runs here (planned 10 cm at 0.6 m/s, event at 5.0 s, the section 0.30 m ahead of
 the landing foot instead of the run script's 0.27 m: about 25 s of wall time): with the
 planner's defaults it must be traversed (no fall in 12 s, the foot that met the section stood
-on its floor, >= 2 m past the section). The whole
-grid is a benchmark, not a test (see the planner README, "Embedding the surfaces at 0.6 m/s").
+on its floor, >= 2 m past the section). The whole grid is a benchmark, not a test (see the
+planner README, "Embedding the surfaces at 0.6 m/s").
 """
 
 import json

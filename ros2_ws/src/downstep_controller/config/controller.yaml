@@ -10,6 +10,7 @@ controller:
   kd_swing_pos: 20.0  # [1/s]
   kp_swing_rot: 50.0  # swing foot pitch and yaw [1/s^2]
   kd_swing_rot: 10.0  # [1/s]
+  kd_swing_spring: 10.0  # swing knee torque += this x shin-spring rate: damps the spring ringing after lift-off (0: off) [N m s/rad]
   w_pelvis_rot: 10.0  # [-]
   w_com_z: 10.0  # [-]
   w_com_xy: 10.0  # [-]

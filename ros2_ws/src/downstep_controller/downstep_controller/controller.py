@@ -14,6 +14,7 @@ import time
 
 from cassie_mujoco_bridge.constants import ACTUATOR_NAMES, SIDES
 from downstep_planner.reference_sample import Domain, Leg, ReferenceSample
+import mujoco
 import numpy as np
 
 from downstep_controller import tsc
@@ -74,6 +75,11 @@ class TaskSpaceController:
         self._tau_last = np.zeros(nu)
         # actuator index of each foot motor (ACTUATOR_NAMES order)
         self._foot_actuator = {side: ACTUATOR_NAMES.index(f'{side}-foot') for side in SIDES}
+        self._knee_actuator = {side: ACTUATOR_NAMES.index(f'{side}-knee') for side in SIDES}
+        m, joint = self.dyn.model, mujoco.mjtObj.mjOBJ_JOINT
+        self._shin_dof = {
+            side: int(m.jnt_dofadr[mujoco.mj_name2id(m, joint, f'{side}-shin')]) for side in SIDES
+        }
         self._xy_target = None
         self._t_last = None
         self._last_swing = {}  # side -> last swing reference (p, v) from an SSP sample
@@ -159,6 +165,7 @@ class TaskSpaceController:
         self._update_contacts(obs, ref)
 
         tau = None
+        swing = None  # swing side of the plan that answered
         self.last_qp = None
         for plan in self._plans(obs, ref):
             ta = time.perf_counter()
@@ -185,6 +192,7 @@ class TaskSpaceController:
             status.qp_solve_time_s += res.solve_time_s
             if res.ok:
                 tau = res.x
+                swing = plan.swing
                 status.domain, status.backup_in_use = plan.domain, plan.backup
                 self._report_grf(status, qp, tau)
                 break
@@ -192,11 +200,27 @@ class TaskSpaceController:
             tau = self._fallback(obs)
             status.fallback_in_use = True
             status.domain = ref.domain
+        elif swing is not None and p.kd_swing_spring > 0.0:
+            tau = tau + self._spring_damping(obs, swing)
         tau = np.clip(tau, -dyn.idx.torque_limit, dyn.idx.torque_limit)
         self._tau_last = tau.copy()
         status.z_com_actual = float(dyn.data.subtree_com[dyn.idx.pelvis_body, 2])
         status.tick_time_s = time.perf_counter() - t0
         return tau, status
+
+    def _spring_damping(self, obs: Observation, swing: str) -> np.ndarray:
+        """Active damping of the swing leg's shin spring: tau_knee = kd_swing_spring * rate.
+
+        The QP's model holds the springs rigid, so it neither sees nor damps the shin/heel mode
+        (about 22 Hz, model damping 0.1 N m s/rad) that rings after lift-off; its swing-foot
+        feedback, measured across the springs, even pumped it (README, "Swing springs"). The knee
+        motor drives the knee-spring link; a torque along the shin's rate relative to it takes
+        energy out of the mode. Zero when the spring is at rest; added after the QP.
+        """
+        out = np.zeros(len(self.dyn.idx.actuated_dof))
+        rate = obs.qvel[self._shin_dof[swing]]
+        out[self._knee_actuator[swing]] = self.params.kd_swing_spring * rate
+        return out
 
     def _update_targets(self, ref: ReferenceSample, dt: float) -> None:
         if ref.domain == Domain.STAND:

@@ -1,0 +1,71 @@
+"""Active damping of the swing leg's shin spring (README, "Swing springs").
+
+The QP holds the springs rigid, so after lift-off the shin/heel mode (about 22 Hz, model
+damping 0.1 N m s/rad) rings through the swing, and the swing-foot feedback, measured across the
+spring, pumped it: with a short DSP (the old stance leg unloaded in 30 ms) the swing foot rang
+at +-5 m/s and touched down early. `kd_swing_spring` adds kd * shin rate to the swing knee.
+"""
+
+from dataclasses import replace
+
+from cassie_mujoco_bridge.constants import ACTUATOR_NAMES
+from downstep_controller.closed_loop import CassieSim, HoldParams, PlannerReference, run
+from downstep_controller.controller import TaskSpaceController
+from downstep_controller.params import ControllerParams
+from downstep_planner.params import PlannerParams
+from downstep_planner.reference_sample import Domain
+import mujoco
+import numpy as np
+import pytest
+
+SIDES = ('left', 'right')
+
+
+def shin_dofs(model) -> dict:
+    joint = mujoco.mjtObj.mjOBJ_JOINT
+    return {s: int(model.jnt_dofadr[mujoco.mj_name2id(model, joint, f'{s}-shin')]) for s in SIDES}
+
+
+def test_damping_torque_is_on_the_swing_knee_only(model_path):
+    ctl = TaskSpaceController(replace(ControllerParams(), kd_swing_spring=7.0), model_path)
+    dofs = shin_dofs(ctl.dyn.model)
+    obs = CassieSim(model_path).observation()
+    for side in SIDES:
+        obs.qvel[:] = 0.0
+        obs.qvel[dofs[side]] = -2.5
+        tau = ctl._spring_damping(obs, side)  # actuator order (ACTUATOR_NAMES)
+        assert tau[ACTUATOR_NAMES.index(f'{side}-knee')] == pytest.approx(7.0 * -2.5)
+        assert np.count_nonzero(tau) == 1
+        obs.qvel[dofs[side]] = 0.0
+        assert not np.any(ctl._spring_damping(obs, side))  # a spring at rest: no torque
+
+
+def swing_shin_rates(model_path, kd: float, t_dsp_s: float) -> np.ndarray:
+    """Shin-spring rate of the swing leg in every SSP tick after 2.5 s of a 5 s walk."""
+    sim = CassieSim(model_path, HoldParams(release_s=0.7))
+    ctl = TaskSpaceController(replace(ControllerParams(), kd_swing_spring=kd), model_path)
+    pp = PlannerParams(vx_mps=0.6, t_walk_start_s=1.5, t_dsp_s=t_dsp_s)
+    dofs = shin_dofs(sim.model)
+    rates = []
+
+    def on_tick(o, ref, tau, status):
+        if ref.domain == Domain.SSP and o.t_s > 2.5:
+            rates.append(o.qvel[dofs[ref.stance_leg.other.side]])
+
+    log = run(sim, ctl, PlannerReference(pp), 5.0, keep_status=False, on_tick=on_tick)
+    assert not log.fell
+    return np.array(rates)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ('t_dsp_s', 'rms_max'),
+    # measured (this change, 5 s walks): kd 10: rms 0.34 / 0.99 rad/s; kd 0: 0.71 / 2.73
+    [(0.1, 0.5), (0.03, 1.5)],
+)
+def test_swing_spring_ringing_is_damped(model_path, t_dsp_s, rms_max):
+    """Walking at 0.6 m/s with the nominal DSP and with a 30 ms DSP (a sharp lift-off)."""
+    rates = swing_shin_rates(model_path, ControllerParams().kd_swing_spring, t_dsp_s)
+    assert len(rates) > 2000  # about 2.5 s of single support
+    rms = float(np.sqrt(np.mean(rates**2)))
+    assert rms < rms_max, f'swing shin-spring rate rms {rms:.2f} rad/s'

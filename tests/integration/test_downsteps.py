@@ -15,9 +15,9 @@ One run per scenario and depth (~10.5 s of sim each, --pipelined; shared by its 
 planned traversal also at 7.5, 5 and 2.5 cm (`test_planned_downstep_traversed_at_depth`, the same
 placement: event at 5.0 s). The unplanned "traversed" claim (no fall, >= 2 m past) does not hold
 yet and is an xfail (KNOWN_FALL_UNPLANNED); planned 10 and 7.5 cm are plain tests (sim at this
-placement 3/3 each over the three section offsets, 8/9 and 9/9 over nine placements; graph 7.5
-cm 6/6 in session 6, 2.49-2.64 m past, and 4/4 in session 5), planned 5 and 2.5 cm non-strict
-xfails (KNOWN_SHALLOW_PLANNED; planner README, "Embedding the surfaces at 0.6 m/s", "Session 6").
+placement 3/3 each over the three section offsets, 9/9 and 9/9 over nine placements since
+session 7; graph 7.5 cm 6/6 in session 6, 2.49-2.64 m past, and 4/4 in session 5), planned 5 and
+2.5 cm non-strict xfails (KNOWN_SHALLOW_PLANNED; planner README, "Session 6", "Session 7").
 """
 
 from __future__ import annotations
@@ -136,7 +136,7 @@ def _scenario(kind: str, ros_env, ros_domain, tmp_path, depth_m: float = DEPTH_M
 
 KNOWN_FALL_UNPLANNED = pytest.mark.xfail(
     strict=False,
-    reason='known open problem (sessions 3-6, 2026-12-13): unplanned traversal 0/36 in the '
+    reason='known open problem (sessions 3-7, 2026-12-13): unplanned traversal 0/36 in the '
     'deterministic sim (scripts/bench_downsteps.py, nine placements), graph 10 cm fell: the '
     'late foot lands short (it stays where the nominal swing ended), the CoM meets the pit at '
     '0.84 m/s and leaves DSP1 at 1.0 m/s over the pit foot (the rear leg pushed by the human '
@@ -166,10 +166,11 @@ def test_planned_downstep_traversed(ros_env, ros_domain, tmp_path):
 
 KNOWN_SHALLOW_PLANNED = pytest.mark.xfail(
     strict=False,
-    reason='known open problem (session 6, 2026-12-13): after a planned 2.5 or 5 cm downstep '
-    'the step out of the section stalls or rings (mean speed 0.47-0.51 m/s); graph runs: 5 cm '
-    '6 of 7 walked on (one fell at 9.9 s), 2.5 cm 3 of 5 (2.03-2.12 m past); sim 6 and '
-    "4 of 9 placements (planner README, 'Embedding the surfaces at 0.6 m/s'); not strict (XPASS)",
+    reason='known open problem (sessions 6-7, 2026-12-13): after a planned 2.5 or 5 cm downstep '
+    'the step out of the section stalls or rings (mean speed 0.47-0.51 m/s); graph runs with '
+    'the swing-spring damping (session 7): 5 cm 5 of 6 walked on (one fell at 9.5 s), 2.5 cm 5 '
+    'of 6 (one 1.39 m past); sim 7 and 7 of 9 placements (planner README, "Session 7"); not '
+    'strict (XPASS)',
 )
 
 

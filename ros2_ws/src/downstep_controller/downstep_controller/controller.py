@@ -76,10 +76,7 @@ class TaskSpaceController:
         # actuator index of each foot motor (ACTUATOR_NAMES order)
         self._foot_actuator = {side: ACTUATOR_NAMES.index(f'{side}-foot') for side in SIDES}
         self._knee_actuator = {side: ACTUATOR_NAMES.index(f'{side}-knee') for side in SIDES}
-        m, joint = self.dyn.model, mujoco.mjtObj.mjOBJ_JOINT
-        self._shin_dof = {
-            side: int(m.jnt_dofadr[mujoco.mj_name2id(m, joint, f'{side}-shin')]) for side in SIDES
-        }
+        self._shin_dof = {side: self._joint_dof(f'{side}-shin') for side in SIDES}
         self._xy_target = None
         self._t_last = None
         self._last_swing = {}  # side -> last swing reference (p, v) from an SSP sample
@@ -207,6 +204,13 @@ class TaskSpaceController:
         status.z_com_actual = float(dyn.data.subtree_com[dyn.idx.pelvis_body, 2])
         status.tick_time_s = time.perf_counter() - t0
         return tau, status
+
+    def _joint_dof(self, name: str) -> int:
+        m = self.dyn.model
+        j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if j < 0:
+            raise ValueError(f'the model has no joint named {name!r}')
+        return int(m.jnt_dofadr[j])
 
     def _spring_damping(self, obs: Observation, swing: str) -> np.ndarray:
         """Active damping of the swing leg's shin spring: tau_knee = kd_swing_spring * rate.

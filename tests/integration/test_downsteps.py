@@ -168,8 +168,8 @@ KNOWN_SHALLOW_PLANNED = pytest.mark.xfail(
     strict=False,
     reason='known open problem (sessions 6-7, 2026-12-13): after a planned 2.5 or 5 cm downstep '
     'the step out of the section stalls or rings (mean speed 0.47-0.51 m/s); graph runs with '
-    'the swing-spring damping (session 7): 5 cm 6 of 8 walked on (one fell at 9.5 s), 2.5 cm 6 '
-    'of 8 (one 1.39 m past); sim 7 and 7 of 9 placements (planner README, "Session 7"); not '
+    'the swing-spring damping (session 7): 5 cm 6 of 9 walked on, 2.5 cm 6 of 9 (two CI '
+    'rehearsals failed both); sim 7 and 7 of 9 placements (planner README, "Session 7"); not '
     'strict (XPASS)',
 )
 

@@ -12,9 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import time
 
-from cassie_mujoco_bridge.constants import ACTUATOR_NAMES, SIDES
+from cassie_mujoco_bridge.constants import ACTUATOR_NAMES, SIDES, SPRING_LEG_JOINTS
 from downstep_planner.reference_sample import Domain, Leg, ReferenceSample
-import mujoco
 import numpy as np
 
 from downstep_controller import tsc
@@ -76,7 +75,10 @@ class TaskSpaceController:
         # actuator index of each foot motor (ACTUATOR_NAMES order)
         self._foot_actuator = {side: ACTUATOR_NAMES.index(f'{side}-foot') for side in SIDES}
         self._knee_actuator = {side: ACTUATOR_NAMES.index(f'{side}-knee') for side in SIDES}
-        self._shin_dof = {side: self._joint_dof(f'{side}-shin') for side in SIDES}
+        # CassieIndices.spring_dof (resolved by name): per side in SIDES order, SPRING_LEG_JOINTS
+        springs = self.dyn.idx.spring_dof.reshape(len(SIDES), len(SPRING_LEG_JOINTS))
+        shin = SPRING_LEG_JOINTS.index('shin')
+        self._shin_dof = {side: int(springs[k, shin]) for k, side in enumerate(SIDES)}
         self._xy_target = None
         self._t_last = None
         self._last_swing = {}  # side -> last swing reference (p, v) from an SSP sample
@@ -204,13 +206,6 @@ class TaskSpaceController:
         status.z_com_actual = float(dyn.data.subtree_com[dyn.idx.pelvis_body, 2])
         status.tick_time_s = time.perf_counter() - t0
         return tau, status
-
-    def _joint_dof(self, name: str) -> int:
-        m = self.dyn.model
-        j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
-        if j < 0:
-            raise ValueError(f'the model has no joint named {name!r}')
-        return int(m.jnt_dofadr[j])
 
     def _spring_damping(self, obs: Observation, swing: str) -> np.ndarray:
         """Active damping of the swing leg's shin spring: tau_knee = kd_swing_spring * rate.

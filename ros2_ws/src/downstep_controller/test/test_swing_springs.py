@@ -8,7 +8,7 @@ at +-5 m/s and touched down early. `kd_swing_spring` adds kd * shin rate to the 
 
 from dataclasses import replace
 
-from cassie_mujoco_bridge.constants import ACTUATOR_NAMES
+from cassie_mujoco_bridge.constants import ACTUATOR_NAMES, SIDES
 from downstep_controller.closed_loop import CassieSim, HoldParams, PlannerReference, run
 from downstep_controller.controller import TaskSpaceController
 from downstep_controller.params import ControllerParams
@@ -17,8 +17,6 @@ from downstep_planner.reference_sample import Domain
 import mujoco
 import numpy as np
 import pytest
-
-SIDES = ('left', 'right')
 
 
 def shin_dofs(model) -> dict:

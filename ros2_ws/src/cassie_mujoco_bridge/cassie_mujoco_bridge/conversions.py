@@ -106,6 +106,7 @@ class MessageFiller:
         m.left_contact, m.right_contact = o.contact
         m.applied_torque = o.applied_torque
         m.mode = o.mode
+        _point(m.angular_momentum, v[49:52])
         return m
 
     def fill_odom(self, o: CassieObservation) -> Odometry:
@@ -191,6 +192,9 @@ class CdrWriter:
         off += 2
         align(8)
         fmt.append('10dB')  # applied torque, mode
+        off += 81
+        align(8)
+        fmt.append('3d')  # angular momentum
         self.state = struct.Struct(''.join(fmt))
         self._header = b'\x00\x01\x00\x00'
 
@@ -226,6 +230,7 @@ class CdrWriter:
             o.contact[1],
             *v[39:49],
             o.mode,
+            *v[49:52],
         )
 
 

@@ -42,8 +42,9 @@ FLAT = dict(
     wrench=slice(25, 37),
     contact=slice(37, 39),
     torque=slice(39, 49),
+    angmom=slice(49, 52),
 )
-FLAT_QPOS = 49  # qpos starts here, qvel follows it
+FLAT_QPOS = 52  # qpos starts here, qvel follows it
 
 
 class CassieObservation:
@@ -106,6 +107,10 @@ class CassieObservation:
     @property
     def applied_torque(self) -> np.ndarray:  # (10,) torque of the last tick, actuator order [N m]
         return self.flat[FLAT['torque']]
+
+    @property
+    def l_com_in_world(self) -> np.ndarray:  # (3,) angular momentum about the CoM [kg m^2/s]
+        return self.flat[FLAT['angmom']]
 
 
 def resolve_model_path(model_path: str) -> str:
@@ -234,6 +239,7 @@ class CassieSim:
         self._w_body = d.qvel[da + 3 : da + 6]
         self._com = d.subtree_com[self._pelvis]
         self._com_vel = d.subtree_linvel[self._pelvis]
+        self._angmom = d.subtree_angmom[self._pelvis]  # about the CoM (mj_subtreeVel)
         self._foot_xpos = [d.geom_xpos[g] for g in self._foot_gids]
         self._buf6 = np.zeros(6)
         self._tau = np.zeros(m.nu)  # applied (clamped) torque of the last tick
@@ -358,6 +364,7 @@ class CassieSim:
                 self._wrench,
                 self._contact_f,
                 self._tau,
+                self._angmom,
                 self._qpos,
                 self._qvel,
             )

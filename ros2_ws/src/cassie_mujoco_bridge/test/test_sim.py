@@ -356,3 +356,26 @@ def test_mujoco_warnings_are_reported(model_name, tmp_path, monkeypatch):
     sim.data.qvel[10] = 1e12  # a diverged state: MuJoCo resets it and counts a warning
     sim.step(np.zeros(sim.model.nu))
     assert sim.warnings().get('mjWARN_BADQVEL', 0) >= 1
+
+
+def test_angular_momentum_about_the_com(model_name):
+    """CassieState.angular_momentum: sum over bodies of m (x - c) x v + R I R^T w, about the
+    whole-body CoM c, computed here from each body's inertial-frame velocity."""
+    sim = make_sim(model_name)
+    rng = np.random.default_rng(3)
+    m, d = sim.model, sim.data
+    d.qvel[:] = rng.normal(0.0, 0.5, m.nv)
+    mujoco.mj_forward(m, d)
+    o = sim.observation()
+    c = o.p_com_in_world
+    L = np.zeros(3)
+    vel = np.zeros(6)
+    for b in range(1, m.nbody):
+        if sim.model.body_rootid[b] != sim.model.body_rootid[sim.idx.pelvis_body]:
+            continue
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, b, vel, 0)  # [w, v], world
+        R = d.ximat[b].reshape(3, 3)
+        w, v = vel[:3], vel[3:]
+        L += m.body_mass[b] * np.cross(d.xipos[b] - c, v) + R @ (m.body_inertia[b] * (R.T @ w))
+    assert np.linalg.norm(L) > 1.0  # a state that moves
+    np.testing.assert_allclose(o.l_com_in_world, L, rtol=1e-9, atol=1e-9)

@@ -26,3 +26,5 @@ uint8 MODE_HELD = 0                    # pelvis held by the bridge (start-up)
 uint8 MODE_RUNNING = 1                 # pelvis free, commanded torques applied
 uint8 MODE_DAMPING = 2                 # watchdog: safe damping mode, commands ignored
 uint8 mode                             # one of MODE_* [-]
+
+geometry_msgs/Vector3 angular_momentum # whole-body (centroidal) angular momentum about the CoM, world frame [kg m^2/s]

@@ -208,6 +208,7 @@ class SimDownstep:
             left_contact=bool(o.contact[0]),
             right_contact=bool(o.contact[1]),
             running=o.mode == self.MODE_RUNNING,
+            l_com_in_world=o.l_com_in_world.copy(),
         )
 
     def _trace(self, st, o) -> None:

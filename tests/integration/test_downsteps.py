@@ -13,8 +13,11 @@ Claims (the bridge's ground truth in the bag, never the controller's belief):
 One run per scenario and depth (~10.5 s of sim each, --pipelined; shared by its tests), about
 30 s of wall time each on this 2-core machine. 10 cm for both kinds (the paper's case), and the
 planned traversal also at 7.5, 5 and 2.5 cm (`test_planned_downstep_traversed_at_depth`, the same
-placement: event at 5.0 s). The unplanned "traversed" claim (no fall, >= 2 m past) does not hold
-yet and is an xfail (KNOWN_FALL_UNPLANNED); planned 10 and 7.5 cm are plain tests (sim at this
+placement: event at 5.0 s), the unplanned traversal also at 5 and 2.5 cm
+(`test_unplanned_downstep_traversed_at_depth`, plain tests since session 8; the pelvis over
+those shallow unplanned drops stays level, `test_unplanned_pelvis_goes_down_at_depth`, an xfail).
+The unplanned 10 cm "traversed" claim (no fall, >= 2 m past) does not hold yet and is an xfail
+(KNOWN_FALL_UNPLANNED); planned 10 and 7.5 cm are plain tests (sim at this
 placement 3/3 each over the three section offsets, 9/9 and 9/9 over nine placements since
 session 7; graph 7.5 cm 6/6 in session 6, 2.49-2.64 m past, and 4/4 in session 5), planned 5 and
 2.5 cm non-strict xfails (KNOWN_SHALLOW_PLANNED; planner README, "Session 6", "Session 7").
@@ -92,7 +95,7 @@ def _run(scenario: str, ros_env: dict, domain: int, bag: Path, depth_m: float = 
     return res, report, summary, series, facts
 
 
-def _common(run, kind: str, depth_m: float = DEPTH_M):
+def _common(run, kind: str, depth_m: float = DEPTH_M, pelvis: bool = True):
     res, report, summary, s, f = run
     brief = report + '\n' + json.dumps(f, indent=1, default=str)
     assert f.get('present'), brief
@@ -109,7 +112,8 @@ def _common(run, kind: str, depth_m: float = DEPTH_M):
     after = (s.t >= met['t_s']) & (s.t <= met['t_s'] + 0.3)
     z_rest = float(np.min(s.foot[after, leg, 2]))
     assert abs(z_rest - (FOOT_HEIGHT_M - depth_m)) < 0.015, f'foot rests at {z_rest}\n' + brief
-    assert f['pelvis_drop_m'] > 0.5 * depth_m, brief
+    if pelvis:
+        assert f['pelvis_drop_m'] > 0.5 * depth_m, brief
     assert summary['downstep']['met']['t_s'] == pytest.approx(met['t_s']), brief
     return f, s, brief
 
@@ -136,12 +140,11 @@ def _scenario(kind: str, ros_env, ros_domain, tmp_path, depth_m: float = DEPTH_M
 
 KNOWN_FALL_UNPLANNED = pytest.mark.xfail(
     strict=False,
-    reason='known open problem (sessions 3-7, 2026-12-13): unplanned traversal 0/36 in the '
-    'deterministic sim (scripts/bench_downsteps.py, nine placements), graph 10 cm fell: the '
-    'late foot lands short (it stays where the nominal swing ended), the CoM meets the pit at '
-    '0.84 m/s and leaves DSP1 at 1.0 m/s over the pit foot (the rear leg pushed by the human '
-    "DSP1 band), the human SSP2 carries it to 1.8 m/s (planner README, 'Unplanned 10 cm: where "
-    "the speed comes from', 'Session 6'); not strict (XPASS)",
+    reason='known open problem (sessions 3-8): unplanned 10 cm 0/9 in the deterministic sim '
+    '(scripts/bench_downsteps.py, nine placements; 2.5 and 5 cm 5/9 and 7/9 since session 8): '
+    'the CoM reaches the pit foot at 1.1 m/s, the landing springs rebound and launch it (vz '
+    '+0.35 m/s) while z_com^d asks for a dip, and the SSP2 carries it to 1.5 m/s before the '
+    "capped step out of the pit (planner README, 'Session 8'); not strict (XPASS)",
 )
 
 
@@ -227,3 +230,45 @@ def test_unplanned_depth_estimated(ros_env, ros_domain, tmp_path):
 def test_unplanned_downstep_traversed(ros_env, ros_domain, tmp_path):
     run = _scenario('unplanned', ros_env, ros_domain, tmp_path)
     _traversed(run, json.dumps(run[4], indent=1, default=str) + '\n' + run[1])
+
+
+def _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path):
+    """The shared checks of a shallower unplanned run: nothing announced, the drop came as the
+    foot approached, the planner detected it from penetration before the touchdown, the foot
+    rests on the lowered floor."""
+    run = _scenario('unplanned', ros_env, ros_domain, tmp_path, depth_m)
+    f, s, brief = _common(run, 'unplanned', depth_m, pelvis=False)
+    assert not s.announce and not f['announced'], brief
+    det = f['detection']
+    assert det is not None, 'never detected\n' + brief
+    assert f['drop_time_s'] < det['t_s'] < f['met']['t_s'] + 0.006, brief
+    assert det['foot_below_expected_m'] > THRESHOLD_M - 0.003, brief
+    return run, f, brief
+
+
+@pytest.mark.parametrize('depth_m', [0.05, 0.025], ids=['5cm', '2.5cm'])
+def test_unplanned_downstep_traversed_at_depth(depth_m, ros_env, ros_domain, tmp_path):
+    """Unplanned 5 and 2.5 cm (session 8: the late step's DSP, the swing chasing the re-planned
+    target, the constant DSP velocity; sim 6/9 and 9/9 placements, planner README "Session
+    8"): detected, the foot on the floor, no fall, >= 2 m past."""
+    run, _f, brief = _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path)
+    _traversed(run, brief)
+
+
+KNOWN_LEVEL_PELVIS_UNPLANNED = pytest.mark.xfail(
+    strict=False,
+    reason='known open problem (session 8, 2026-12-14): over a shallow unplanned drop the '
+    'pelvis stays level (0.3-0.4 cm down at 2.5 and 5 cm in the sim): the late foot lands, '
+    "its springs rebound (measured 640-760 N against the QP's 410-470 N) and lift the CoM "
+    'while z_com^d asks for a 2-4 cm dip; the pit leg stays extended (planner README, '
+    '"Session 8"); not strict (XPASS)',
+)
+
+
+@KNOWN_LEVEL_PELVIS_UNPLANNED
+@pytest.mark.parametrize('depth_m', [0.05, 0.025], ids=['5cm', '2.5cm'])
+def test_unplanned_pelvis_goes_down_at_depth(depth_m, ros_env, ros_domain, tmp_path):
+    """The issue's "the pelvis really goes down with the foot" for the shallower unplanned
+    drops: at least half the depth within 0.6 s of the foot meeting the section."""
+    _run, f, brief = _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path)
+    assert f['pelvis_drop_m'] > 0.5 * depth_m, brief

@@ -172,18 +172,16 @@ def descent_ctrl(
     )
 
 
-def extension_horizontal_ctrl(
-    p0: float, v0_mps: float, pf: float, t_window_s: float, n_reach: int = 3
-) -> np.ndarray:
-    """Quintic horizontal swing of a late-touchdown extension (the "reflex" reach).
+def chase_ctrl(p_m: float, v_mps: float, tau_s: float, t_window_s: float) -> np.ndarray:
+    """Linear (degree 1) horizontal swing of a late-touchdown extension: the re-planned target
+    p and its rate v, as a curve over the window [0, T] of the step clock that passes p at tau
+    with slope v (control points [p - v tau, p + v (T - tau)]).
 
-    From the swing state at the extension start (p0, v0) to the re-planned target pf: control
-    points [p0, p0 + v0 T / 5, pf, pf, pf, pf] (n_reach = 3 points at pf after the velocity
-    point and the end), so that b(0) = p0, b'(0) = v0 T, and the foot is within 20 % of the
-    way from pf by s = 0.5 (the window T is the longest extension; the foot usually lands
-    before its end). b'(1) = b''(1) = 0.
+    The swing task then drives the foot toward where the target is, at the target's speed
+    (README "Session 8"); a curve that ends at rest on the target (the quintic reach before)
+    commands a deceleration while the foot is still 5-10 cm behind a target that moves at
+    1-2 m/s.
     """
     if not t_window_s > 0.0:
         raise ValueError(f't_window_s must be > 0, got {t_window_s}')
-    p1 = p0 + v0_mps * t_window_s / 5.0
-    return np.array([p0, p1] + [pf] * (n_reach + 1), dtype=float)
+    return np.array([p_m - v_mps * tau_s, p_m + v_mps * (t_window_s - tau_s)], dtype=float)

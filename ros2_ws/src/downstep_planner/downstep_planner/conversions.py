@@ -105,6 +105,7 @@ def obs_from_state(m: CassieState) -> PlannerObservation:
         left_contact=bool(m.left_contact),
         right_contact=bool(m.right_contact),
         running=int(m.mode) == CassieState.MODE_RUNNING,
+        l_com_in_world=_vec(m.angular_momentum),
     )
 
 

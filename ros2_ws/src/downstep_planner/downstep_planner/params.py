@@ -24,6 +24,12 @@ class PlannerParams:
     foot_height_m: float = 0.02  # foot point (capsule centre) above ground at contact [m]
 
     # --- gait (H-LIP)
+    # The velocity of the H-LIP state in single support: 'angular_momentum' = L / (m z0) with L
+    # the angular momentum about the stance contact point (the ALIP of Gong and Grizzle; needs
+    # PlannerObservation.l_com_in_world, else the CoM velocity is used); 'com' = the CoM
+    # velocity (the paper; the default: with the controller's constant DSP velocity the ALIP
+    # state lost planned 2.5 / 5 cm downsteps, README "Session 8") [-]
+    hlip_velocity: str = 'com'
     z_com_m: float = 0.85  # nominal walking CoM height above the stance ground, H-LIP z0 [m]
     t_ssp_s: float = 0.35  # single-support duration [s]
     t_dsp_s: float = 0.1  # double-support duration [s]
@@ -72,8 +78,14 @@ class PlannerParams:
     # --- touchdown handling
     early_touchdown_min_phase: float = 0.5  # swing contact after this SSP phase ends the SSP [-]
     max_extension_s: float = 0.25  # late touchdown: SSP extended at most this long [s]
-    extension_max_advance_m: float = math.inf  # late touchdown: the H-LIP target moves at
-    # most this far from its position at the extension start [m]
+    extension_max_advance_m: float = 0.03  # late touchdown: the H-LIP target moves at most
+    # this far FORWARD (along the heading) from its position at the extension start; the
+    # lateral target is free (README "Session 8": a one-step section leaves a late foot a few
+    # cm before its toe meets the far riser) [m]
+    extension_chase_max_speed_mps: float = 2.0  # late touchdown: the horizontal swing
+    # reference is the re-planned target moving at its own rate, clipped to this [m/s]
+    t_dsp_late_s: float = 0.05  # DSP after a late touchdown (the CoM is over the late foot;
+    # a nominal DSP lets it run ahead, README "Session 8"); >= t_dsp_s: off [s]
     descent_speed_mps: float = 0.8  # swing foot keeps descending at this speed when late [m/s]
     descent_blend_s: float = 0.03  # blend from the swing velocity to the descent [s]
 
@@ -97,7 +109,8 @@ class PlannerParams:
     # (stance leg in SSP, moving to the landing leg over the first
     # `episode_dsp_split_fraction` of each episode DSP) [-]
     episode_embedding_planned: str = 'relative'
-    episode_embedding_unplanned: str = 'human'
+    episode_embedding_unplanned: str = 'relative'  # README "Session 8"
+
     episode_dsp_split_fraction: float = 1.0  # 'relative': DSP share of the load transfer [-]
     episode_ssp2_scale_planned: float = 0.8  # SSP2 (the step out of the lowered section)
     # lasts this times the scaled human SSP2 at 0 cm depth, linear in the depth to
@@ -128,6 +141,7 @@ class PlannerParams:
             'replan_min_interval_s',
             'max_extension_s',
             'descent_speed_mps',
+            'extension_chase_max_speed_mps',
             'descent_blend_s',
             'penetration_threshold_m',
             'max_depth_m',
@@ -154,6 +168,7 @@ class PlannerParams:
             'section_margin_m',
             'speed_correction_max_mps',
             't_dsp_saturated_s',
+            't_dsp_late_s',
         )
         for name in non_negative:
             v = getattr(self, name)
@@ -203,6 +218,10 @@ class PlannerParams:
             raise ValueError(
                 'extension_max_advance_m must be >= 0 m (inf: no limit), got '
                 f'{self.extension_max_advance_m!r}'
+            )
+        if self.hlip_velocity not in ('angular_momentum', 'com'):
+            raise ValueError(
+                f"hlip_velocity must be 'angular_momentum' or 'com', got {self.hlip_velocity!r}"
             )
         if not 0.0 <= self.episode_end_blend <= 1.0:
             raise ValueError(

@@ -26,8 +26,8 @@ import numpy as np
 
 from downstep_planner.bezier import (
     SwingProfile,
+    chase_ctrl,
     descent_ctrl,
-    extension_horizontal_ctrl,
     swing_horizontal_ctrl,
     swing_vertical_ctrl,
 )
@@ -61,6 +61,9 @@ class PlannerObservation:
     left_contact: bool  # left foot touches the terrain [-]
     right_contact: bool  # right foot touches the terrain [-]
     running: bool = True  # the robot is free (bridge MODE_RUNNING), not held [-]
+    # whole-body angular momentum about the CoM [kg m^2/s] (CassieState.angular_momentum); None:
+    # unknown, the H-LIP then uses the CoM velocity (params.hlip_velocity)
+    l_com_in_world: np.ndarray | None = None
 
     def foot(self, leg: Leg) -> np.ndarray:
         return np.asarray(
@@ -106,9 +109,9 @@ class _Step:
     ext_start: float = math.nan  # sim time the late-touchdown extension started [s]
     ext_z0: float = 0.0
     ext_vz0: float = 0.0
-    ext_xy0: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # swing x, y [m]
-    ext_vxy0: np.ndarray = field(default_factory=lambda: np.zeros(2))  # and rates [m/s]
     ext_target0: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # target then
+    target_rate: np.ndarray = field(default_factory=lambda: np.zeros(2))  # while extending [m/s]
+    target_rate_at: tuple | None = None  # (t, target xy) of the last rate update
     last_pub_t: float = -math.inf
     last_pub_target: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     ref: StepReference | None = None
@@ -338,6 +341,7 @@ class Planner:
         if not swing_contact:
             self._replan_target(cur, obs)
             self._limit_extension_advance(cur)
+            self._update_target_rate(cur, t)
             if self._target_moved(cur, t, min_interval=0.0):  # every tick while falling
                 out.append(self._publish(cur, t))
         if swing_contact:
@@ -349,17 +353,32 @@ class Planner:
             self._touchdown(cur, obs, out)
 
     def _limit_extension_advance(self, cur: _Step) -> None:
-        """While extending, the horizontal target moves at most `extension_max_advance_m` from
-        where it was when the extension started (README, "Unplanned 10 cm: where the speed
-        comes from": with inf the H-LIP target follows the growing speed and the toe of a late
-        step into a one-step section strikes its far riser)."""
+        """While extending, the horizontal target moves at most `extension_max_advance_m`
+        forward (along the heading) from where it was when the extension started; sideways it
+        follows the H-LIP (README, "Unplanned 10 cm: where the speed comes from": unlimited, the
+        H-LIP target follows the growing speed and the toe of a late step into a one-step
+        section strikes its far riser; "Session 8": the lateral target is what keeps the robot
+        from falling sideways after the late step)."""
         lim = self.p.extension_max_advance_m
         if not math.isfinite(lim):
             return
-        d = cur.p_target[:2] - cur.ext_target0
-        n = float(np.hypot(*d))
-        if n > lim:
-            cur.p_target[:2] = cur.ext_target0 + d * (lim / n)
+        d = self._R.T @ (cur.p_target[:2] - cur.ext_target0)
+        if d[0] > lim:
+            d[0] = lim
+            cur.p_target[:2] = cur.ext_target0 + self._R @ d
+
+    def _update_target_rate(self, cur: _Step, t: float) -> None:
+        """The rate of the re-planned target while extending: the finite difference over the
+        last re-plan, averaged with the previous estimate (the re-plans come every planner tick,
+        5 ms), each axis clipped to `extension_chase_max_speed_mps`."""
+        xy = cur.p_target[:2].copy()
+        prev = cur.target_rate_at
+        cur.target_rate_at = (t, xy)
+        if prev is None or t - prev[0] <= 1e-6:
+            return
+        vmax = self.p.extension_chase_max_speed_mps
+        v = np.clip((xy - prev[1]) / (t - prev[0]), -vmax, vmax)
+        cur.target_rate = 0.5 * (cur.target_rate + v)
 
     def _push_next(self, cur: _Step, t: float, out: list) -> None:
         """The current SSP lasts longer: the next step must not start meanwhile."""
@@ -448,13 +467,20 @@ class Planner:
         cur.t_touch = obs.t_s
         self._measure_step(cur, obs)
         ep = self.episode
+        late = cur.extending
         if ep is not None:
             if cur.index == ep.k0:
                 ep.t_td1 = obs.t_s
+                if late:  # the surfaces' DSP1 shrinks with the step's (see below)
+                    ep.durations[1] = min(float(ep.durations[1]), self.p.t_dsp_late_s)
                 cur.t_dsp = float(ep.durations[1])
             elif cur.index == ep.k0 + 1:
                 ep.t_td2 = obs.t_s
                 cur.t_dsp = float(ep.durations[3])
+        if late:
+            # the CoM is over the late foot and keeps its speed: a nominal DSP lets it run
+            # ahead of the foot that must catch it (README "Session 8")
+            cur.t_dsp = min(cur.t_dsp, self.p.t_dsp_late_s)
         out.append(self._publish(cur, obs.t_s))
         self._next = self._plan_next(cur, obs, preliminary=False)
         out.append(self._publish(self._next, obs.t_s))
@@ -728,16 +754,38 @@ class Planner:
         vy = math.copysign(min(abs(p.vy_mps), ramp), p.vy_mps)
         return vx, vy
 
+    def hlip_velocity(self, step: _Step, obs: PlannerObservation) -> np.ndarray:
+        """The velocity (world x, y) of the H-LIP state in the SSP of `step` [m/s].
+
+        'angular_momentum' (`hlip_velocity`): v = (L_y, -L_x) / (m z0), with L = L_com + m (c -
+        p_c) x v_com the angular momentum about the stance contact point p_c (the foot point
+        `foot_height_m` lower); for the LIP, L = m z0 v_com, and unlike the CoM velocity it
+        changes only by the gravity torque m g (c - p_c) (the ALIP of Gong and Grizzle), so the
+        swing leg's motion (the CoM velocity swings +-0.1-0.2 m/s with it) does not enter the
+        prediction. 'com', or no angular momentum observed: the CoM velocity (the paper).
+        """
+        v = np.asarray(obs.v_com_in_world, dtype=float)
+        L = obs.l_com_in_world
+        if self.p.hlip_velocity == 'com' or L is None or not np.all(np.isfinite(L)):
+            return v[:2].copy()
+        m, z0 = self.p.mass_kg, self.p.z_com_m
+        r = np.asarray(obs.p_com_in_world, dtype=float) - step.p_stance
+        r[2] += self.p.foot_height_m
+        Lc = np.asarray(L, dtype=float) + m * np.cross(r, v)
+        return np.array([Lc[1], -Lc[0]]) / (m * z0)
+
     def predicted_pre_impact(self, step: _Step, obs: PlannerObservation) -> np.ndarray:
-        """H-LIP prediction of [[p_x, v_x], [p_y, v_y]] (heading frame) at the SSP end."""
+        """H-LIP prediction of [[p_x, v_x], [p_y, v_y]] (heading frame) at the SSP end (in the
+        SSP the velocity is `hlip_velocity`; before it, in the DSP, the CoM velocity)."""
         R = self._R
         rel = R.T @ (np.asarray(obs.p_com_in_world[:2]) - step.p_stance[:2])
-        vel = R.T @ np.asarray(obs.v_com_in_world[:2])
         t = obs.t_s
         if t < step.t_start:  # the DSP before this step: constant velocity
+            vel = R.T @ np.asarray(obs.v_com_in_world[:2])
             rel = rel + vel * (step.t_start - t)
             t_rem = self._expected_t_ssp(step)
         else:
+            vel = R.T @ self.hlip_velocity(step, obs)
             t_rem = max(0.0, step.t_start + self._expected_t_ssp(step) - t)
         hl = self._hlip_for(step)
         return np.array([hl.predict_pre_impact([rel[i], vel[i]], t_rem) for i in (0, 1)])
@@ -859,16 +907,17 @@ class Planner:
         ref = cur.ref
         z_end = cur.p_target[2]
         vz_end = -self.p.v_touchdown_mps
-        xy0, vxy0 = cur.p_target[:2].copy(), np.zeros(2)
         if ref is not None:
             s = evaluate(replace(ref), obs.t_s)
             if s.domain == 1:
                 z_end, vz_end = float(s.p_swing[2]), float(s.v_swing[2])
-                xy0, vxy0 = s.p_swing[:2].copy(), s.v_swing[:2].copy()
         cur.ext_start = obs.t_s
         cur.ext_target0 = cur.p_target[:2].copy()
+        cur.target_rate, cur.target_rate_at = np.zeros(2), None
+        # from the foot when it is below the reference (a foot 8 mm low at the SSP end was
+        # pulled back up 6 mm before it descended: 40 ms lost, README "Session 8")
+        z_end = min(z_end, float(obs.foot(cur.swing)[2]))
         cur.ext_z0, cur.ext_vz0 = z_end, min(vz_end, 0.0)
-        cur.ext_xy0, cur.ext_vxy0 = xy0, vxy0
 
     # ---- vertical references (z_com^d, F^d) -----------------------------------------------
 
@@ -1060,14 +1109,13 @@ class Planner:
                 cz = descent_ctrl(
                     step.ext_z0, step.ext_vz0, p.descent_speed_mps, t_ssp_ref, p.descent_blend_s
                 )
-            if step.touched or not np.all(np.isfinite(step.ext_xy0)):
+            if step.touched:
                 cx = np.array([step.p_target[0]])
                 cy = np.array([step.p_target[1]])
-            else:  # reach the re-planned target early in the window, from where the swing is
+            else:  # chase the re-planned target: its position now and its rate
+                tau = t - t0
                 cx, cy = (
-                    extension_horizontal_ctrl(
-                        step.ext_xy0[i], step.ext_vxy0[i], step.p_target[i], t_ssp_ref
-                    )
+                    chase_ctrl(step.p_target[i], step.target_rate[i], tau, t_ssp_ref)
                     for i in (0, 1)
                 )
         else:

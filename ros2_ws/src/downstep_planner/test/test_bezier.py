@@ -122,20 +122,20 @@ def test_step_up_horizontal_swing_starts_late():
         np.testing.assert_array_equal(bezier.swing_horizontal_ctrl(p0, pf, prof), Q)
 
 
-@pytest.mark.parametrize('v0', [0.0, 0.8, -0.3])
-def test_extension_reach_starts_from_the_swing_state_and_ends_at_rest_on_the_target(v0):
-    from downstep_planner.bezier import bezier_eval, extension_horizontal_ctrl
+@pytest.mark.parametrize('v', [0.0, 1.3, -0.4])
+def test_chase_passes_the_target_now_at_its_rate(v):
+    """The extension's horizontal reference: at the step-clock time tau it is the target p,
+    moving at the target's rate v (the swing task's velocity feed-forward), at any later time
+    of the window the target extrapolated."""
+    from downstep_planner.bezier import bezier_eval, chase_ctrl
 
-    p0, pf, T = 1.90, 2.05, 0.25
-    c = extension_horizontal_ctrl(p0, v0, pf, T)
-    b0, db0, _ = bezier_eval(c, 0.0)
-    b1, db1, ddb1 = bezier_eval(c, 1.0)
-    assert b0 == pytest.approx(p0) and db0 / T == pytest.approx(v0)
-    assert b1 == pytest.approx(pf) and db1 == pytest.approx(0.0) and ddb1 == pytest.approx(0.0)
-    if v0 == 0.0:  # most of the way by the middle of the window (the foot lands early)
-        assert abs(bezier_eval(c, 0.5)[0] - pf) <= 0.2 * abs(pf - p0)
+    p, tau, T = 2.05, 0.04, 0.25
+    c = chase_ctrl(p, v, tau, T)
+    b, db, ddb = bezier_eval(c, tau / T)
+    assert b == pytest.approx(p) and db / T == pytest.approx(v) and ddb == pytest.approx(0.0)
+    assert bezier_eval(c, 0.2 / T)[0] == pytest.approx(p + v * (0.2 - tau))
     with pytest.raises(ValueError):
-        extension_horizontal_ctrl(p0, v0, pf, 0.0)
+        chase_ctrl(p, v, tau, 0.0)
 
 
 @pytest.mark.parametrize('profile', list(SwingProfile))

@@ -108,6 +108,77 @@ def test_late_touchdown_extends_ssp_with_descending_foot():
     assert not [e for e in sim.planner.log if 'DSP anyway' in e[1]]
 
 
+@pytest.mark.parametrize('late_dsp', [0.05, 1.0])
+def test_dsp_after_a_late_touchdown(late_dsp):
+    """`t_dsp_late_s`: the step that touched down late (the foot descended into a drop) gets
+    that DSP instead of the nominal one (>= t_dsp_s: off); the steps before keep theirs."""
+    sim = LipSim(make(t_dsp_late_s=late_dsp), ground=lambda x, t: -0.05 if x > 0.6 else 0.0)
+    sim.run(4.0)
+    t_late = next(e[0] for e in sim.planner.log if 'late touchdown' in e[1])
+    late = next(r for t, r in sim.published if t > t_late and r.mode == MODE_WALK)
+    last = {}
+    for _, r in sim.published:
+        last[r.step_index] = r
+    p = sim.planner.p
+    assert last[late.step_index].t_dsp == pytest.approx(min(late_dsp, p.t_dsp_s))
+    assert last[late.step_index - 1].t_dsp == pytest.approx(p.t_dsp_s)
+
+
+def test_extension_reference_chases_the_moving_target():
+    """While the foot descends late, the horizontal swing reference published at t passes the
+    re-planned target at t with the target's rate, not a curve that stops on it: the reference
+    velocity follows the rate of the published targets and stays within the speed bound."""
+    pl = make(extension_max_advance_m=math.inf)  # the target keeps moving forward
+    sim = LipSim(pl, ground=lambda x, t: -0.05 if x > 0.6 else 0.0)
+    sim.run(4.0)
+    t_late = next(e[0] for e in sim.planner.log if 'late touchdown' in e[1])
+    k = next(r.step_index for t, r in sim.published if t >= t_late and r.mode == MODE_WALK)
+    ext = {t: r for t, r in sim.published if r.step_index == k and t >= t_late}
+    ext = sorted((t, r) for t, r in ext.items() if len(r.swing_bezier_x) == 2)  # in the air
+    assert len(ext) >= 4
+    ts = np.array([t for t, _ in ext])
+    xy = np.array([evaluate(r, t).p_swing[:2] for t, r in ext])
+    v = np.array([evaluate(r, t).v_swing[:2] for t, r in ext])
+    rate = (xy[2:] - xy[:-2]) / (ts[2:] - ts[:-2])[:, None]  # over two re-plans
+    assert np.median(rate[:, 0]) > 0.5  # the target moves forward in this run
+    assert np.all(np.abs(v) <= sim.planner.p.extension_chase_max_speed_mps + 1e-9)
+    # the feed-forward follows the target's rate (a filtered finite difference, one re-plan
+    # behind), where a curve that stops on the target had slowed to zero
+    assert np.median(np.abs(v[3:, 0] - rate[1:, 0])) < 0.05
+    assert v[3:, 0].min() > 0.5
+
+
+def test_hlip_velocity_from_the_angular_momentum():
+    """v = (L_y, -L_x) / (m z0), L about the stance contact point: the CoM velocity for a point
+    mass at z0 over the contact, plus (L_com,y, -L_com,x) / (m z0) for a spinning body (a swing
+    leg moving forward); the CoM velocity in 'com' mode or without L."""
+    from downstep_planner.planner import PlannerObservation, _Step
+
+    pl = make(hlip_velocity='angular_momentum')
+    p = pl.p
+    stance = np.array([0.3, 0.1, p.foot_height_m])
+    step = _Step(0, Leg.LEFT, 0.0, p.t_ssp_s, p.t_dsp_s, stance, stance, stance, 0.0, 0.0)
+    v = np.array([0.6, -0.2, 0.0])
+    com = np.array([0.35, 0.05, p.z_com_m])
+    z = np.zeros(3)
+
+    def obs(L):
+        return PlannerObservation(0.1, com, v, z, z, True, False, l_com_in_world=L)
+
+    np.testing.assert_allclose(pl.hlip_velocity(step, obs(np.zeros(3))), v[:2], atol=1e-12)
+    L = np.array([0.8, 2.5, 0.0])
+    m, z0 = p.mass_kg, p.z_com_m
+    expect = v[:2] + np.array([L[1], -L[0]]) / (m * z0)
+    np.testing.assert_allclose(pl.hlip_velocity(step, obs(L)), expect, atol=1e-12)
+    np.testing.assert_allclose(pl.hlip_velocity(step, obs(None)), v[:2])
+    com_mode = make(hlip_velocity='com')
+    np.testing.assert_allclose(com_mode.hlip_velocity(step, obs(L)), v[:2])
+    # and the prediction uses it: a larger velocity, a larger predicted pre-impact state
+    x_a = pl.predicted_pre_impact(step, obs(L))
+    x_c = com_mode.predicted_pre_impact(step, obs(L))
+    assert x_a[0, 1] > x_c[0, 1] and x_a[1, 1] < x_c[1, 1]
+
+
 def test_evaluate_is_fast():
     import time
 
@@ -134,6 +205,10 @@ def test_invalid_params_rejected():
     for bad in (-0.01, math.nan):
         with pytest.raises(ValueError, match='extension_max_advance_m'):
             PlannerParams(extension_max_advance_m=bad)
+    with pytest.raises(ValueError, match='hlip_velocity'):
+        PlannerParams(hlip_velocity='capture_point')
+    with pytest.raises(ValueError, match='t_dsp_late_s'):
+        PlannerParams(t_dsp_late_s=-0.1)
     with pytest.raises(ValueError, match='unknown planner parameters'):
         PlannerParams.from_dict({'tssp': 0.3})
     assert math.isfinite(PlannerParams().z_com_m)

@@ -134,7 +134,13 @@ def test_planned_references_are_c1_across_steps():
 
 
 def test_unplanned_downstep_detected_measured_and_recovered():
-    pl = make()
+    # the 'human' embedding: its z_com^d minimum is the scaled human one (scaled_min); the
+    # default 'relative' is checked on the robot (scripts/bench_downsteps.py, README "Session 8")
+    pl = Planner(
+        PlannerParams(
+            t_walk_start_s=1.0, vx_mps=0.5, accel_mps2=1.0, episode_embedding_unplanned='human'
+        )
+    )
     obs_log = []
     orig = pl.update
 
@@ -235,11 +241,7 @@ def _late_step_targets(lim):
     sim, _ = run(pl, t_end=4.5)
     t_det = next(e[0] for e in pl.log if 'unplanned downstep detected' in e[1])
     k = next(r.step_index for _, r in sim.published if r.downstep_status == DOWNSTEP_DETECTED)
-    xy = [
-        (t, (r.swing_bezier_x[-1], r.swing_bezier_y[-1]))
-        for t, r in sim.published
-        if r.step_index == k
-    ]
+    xy = [(t, tuple(evaluate(r, t).p_swing[:2])) for t, r in sim.published if r.step_index == k]
     before = np.array([p for t, p in xy if t < t_det][-1])
     after = np.array([p for t, p in xy if t >= t_det])
     meas = [e for e in pl.log if 'measured depth' in e[1]]
@@ -247,15 +249,19 @@ def _late_step_targets(lim):
 
 
 @pytest.mark.parametrize('lim', [0.0, 0.02])
-def test_extension_max_advance_bounds_the_late_step_target(lim):
+def test_extension_max_advance_bounds_the_late_step_target_forward_only(lim):
     """`extension_max_advance_m`: while the foot descends into the unplanned section, the
-    H-LIP target moves at most that far from where it was when the extension started; the
-    default (inf) lets it follow the H-LIP (9 cm in this toy run)."""
+    H-LIP target moves at most that far forward (the heading is +x) from where it was when the
+    extension started; without a limit it follows the H-LIP (9 cm in this toy run); sideways it
+    follows the H-LIP either way."""
     before, after, meas = _late_step_targets(lim)
-    assert np.hypot(*(after - before).T).max() <= lim + 1e-9
+    assert (after[:, 0] - before[0]).max() <= lim + 1e-9
     assert meas and float(meas[0][1].split()[-2]) == pytest.approx(H, abs=2e-3)
     b_inf, a_inf, _ = _late_step_targets(math.inf)
-    assert np.hypot(*(a_inf - b_inf).T).max() > 0.05
+    assert (a_inf[:, 0] - b_inf[0]).max() > 0.05
+    lateral = np.abs(after[:, 1] - before[1]).max()
+    assert lateral > 0.01
+    assert lateral == pytest.approx(np.abs(a_inf[:, 1] - b_inf[1]).max(), rel=0.2)
 
 
 def test_a_step_back_into_a_planned_section_is_not_a_downstep():

@@ -77,6 +77,8 @@ class StateDecoder:
         off += 8 * 10
         o_mode = off
         off += 1
+        off = _align(off, 8)
+        off += 8 * 3  # angular_momentum (not read here; part of the size check)
         size = base + off
         if len(raw) < size:
             raise ValueError(

@@ -170,11 +170,11 @@ def test_planned_downstep_traversed(ros_env, ros_domain, tmp_path):
 
 KNOWN_SHALLOW_PLANNED = pytest.mark.xfail(
     strict=False,
-    reason='known open problem (sessions 6-7, 2026-12-13): after a planned 2.5 or 5 cm downstep '
-    'the step out of the section stalls or rings (mean speed 0.47-0.51 m/s); graph runs with '
-    'the swing-spring damping (session 7): 5 cm 6 of 9 walked on, 2.5 cm 6 of 9 (two CI '
-    'rehearsals failed both); sim 7 and 7 of 9 placements (planner README, "Session 7"); not '
-    'strict (XPASS)',
+    reason='known open problem (sessions 6-8): after a planned 2.5 or 5 cm downstep the step out '
+    'of the section stalls or rings (mean speed 0.47-0.51 m/s); graph runs with the swing-spring '
+    'damping (session 7): 5 cm 6 of 9 walked on, 2.5 cm 6 of 9; with the constant DSP velocity '
+    '(session 8): 0 of 2 each; sim 5 and 6 of 9 placements (7 and 7 in session 7; planner '
+    'README, "Session 8"); not strict (XPASS)',
 )
 
 
@@ -250,9 +250,9 @@ def _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path):
 KNOWN_FLAKY_UNPLANNED_5CM = pytest.mark.xfail(
     strict=False,
     reason='known open problem (session 8, 2026-12-14): unplanned 5 cm through the graph walked '
-    'on in 3 of 4 runs; the fourth walked 4.8 m past the section and then fell in a speed '
-    'run-away (1.05 m/s mean); sim 7 of 9 placements, this one traversed (planner README, '
-    '"Session 8"); not strict (XPASS)',
+    'on in 4 of 5 runs; one walked 4.8 m past the section and then fell in a speed run-away '
+    '(1.05 m/s mean); sim 7 of 9 placements, this one traversed (planner README, "Session 8"); '
+    'not strict (XPASS)',
 )
 
 

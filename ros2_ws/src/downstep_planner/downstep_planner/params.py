@@ -110,7 +110,6 @@ class PlannerParams:
     # `episode_dsp_split_fraction` of each episode DSP) [-]
     episode_embedding_planned: str = 'relative'
     episode_embedding_unplanned: str = 'relative'  # README "Session 8"
-
     episode_dsp_split_fraction: float = 1.0  # 'relative': DSP share of the load transfer [-]
     episode_ssp2_scale_planned: float = 0.8  # SSP2 (the step out of the lowered section)
     # lasts this times the scaled human SSP2 at 0 cm depth, linear in the depth to

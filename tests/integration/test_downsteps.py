@@ -19,7 +19,7 @@ non-strict xfail, KNOWN_FLAKY_UNPLANNED_5CM; the pelvis over
 those shallow unplanned drops stays level, `test_unplanned_pelvis_goes_down_at_depth`, an xfail).
 The unplanned 10 cm "traversed" claim (no fall, >= 2 m past) does not hold yet and is an xfail
 (KNOWN_FALL_UNPLANNED); planned 7.5 cm became a non-strict xfail in session 8
-(KNOWN_REGRESSION_PLANNED_7CM5: 4 of 6 graph runs with the constant DSP velocity); planned 10
+(KNOWN_REGRESSION_PLANNED_7CM5: 5 of 7 graph runs with the constant DSP velocity); planned 10
 cm is a plain test, and so was 7.5 cm before (sim at this
 placement 3/3 each over the three section offsets, 9/9 and 9/9 over nine placements since
 session 7; graph 7.5 cm 6/6 in session 6, 2.49-2.64 m past, and 4/4 in session 5), planned 5 and
@@ -175,7 +175,7 @@ KNOWN_SHALLOW_PLANNED = pytest.mark.xfail(
     reason='known open problem (sessions 6-8): after a planned 2.5 or 5 cm downstep the step out '
     'of the section stalls or rings (mean speed 0.47-0.51 m/s); graph runs with the swing-spring '
     'damping (session 7): 5 cm 6 of 9 walked on, 2.5 cm 6 of 9; with the constant DSP velocity '
-    '(session 8): 0 of 2 each; sim 5 and 6 of 9 placements (7 and 7 in session 7; planner '
+    '(session 8): 5 cm 1 of 4, 2.5 cm 2 of 4; sim 5 and 6 of 9 placements (7 and 7 in session 7; planner '
     'README, "Session 8"); not strict (XPASS)',
 )
 
@@ -184,7 +184,7 @@ KNOWN_REGRESSION_PLANNED_7CM5 = pytest.mark.xfail(
     strict=False,
     reason='regression of session 8 (2026-12-14), open: with the constant DSP velocity '
     '(downstep_controller w_dsp_com_acc 100, what the unplanned traversals need) planned 7.5 '
-    'cm through the graph walked on in 4 of 6 runs (10 of 10 in sessions 5-7); the two others '
+    'cm through the graph walked on in 5 of 7 runs (10 of 10 in sessions 5-7); the two others '
     'stalled after the step out of the section (0.45 m/s mean) and fell 1.5 m past it; the '
     'deterministic sim still traverses 9 of 9 placements (planner README, "Session 8"); not '
     'strict (XPASS)',
@@ -263,7 +263,7 @@ def _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path):
 KNOWN_FLAKY_UNPLANNED_5CM = pytest.mark.xfail(
     strict=False,
     reason='known open problem (session 8, 2026-12-14): unplanned 5 cm through the graph walked '
-    'on in 4 of 5 runs; one walked 4.8 m past the section and then fell in a speed run-away '
+    'on in 6 of 7 runs; one walked 4.8 m past the section and then fell in a speed run-away '
     '(1.05 m/s mean); sim 7 of 9 placements, this one traversed (planner README, "Session 8"); '
     'not strict (XPASS)',
 )

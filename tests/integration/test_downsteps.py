@@ -175,8 +175,8 @@ KNOWN_SHALLOW_PLANNED = pytest.mark.xfail(
     reason='known open problem (sessions 6-8): after a planned 2.5 or 5 cm downstep the step out '
     'of the section stalls or rings (mean speed 0.47-0.51 m/s); graph runs with the swing-spring '
     'damping (session 7): 5 cm 6 of 9 walked on, 2.5 cm 6 of 9; with the constant DSP velocity '
-    '(session 8): 5 cm 1 of 4, 2.5 cm 2 of 4; sim 5 and 6 of 9 placements (7 and 7 in session 7; planner '
-    'README, "Session 8"); not strict (XPASS)',
+    '(session 8): 5 cm 1 of 4, 2.5 cm 2 of 4; sim 5 and 6 of 9 placements (7 and 7 in session '
+    '7; planner README, "Session 8"); not strict (XPASS)',
 )
 
 

@@ -211,9 +211,9 @@ def test_planned_downstep_traversed_at_depth(depth_m, ros_env, ros_domain, tmp_p
     _traversed(run, brief)
 
 
-def test_unplanned_downstep_detected_from_penetration(ros_env, ros_domain, tmp_path):
-    run = _scenario('unplanned', ros_env, ros_domain, tmp_path)
-    f, s, brief = _common(run, 'unplanned')
+def _detected_from_penetration(f, s, brief):
+    """An unplanned run: the planner never heard of it, the section dropped as the foot
+    approached, the planner found it from penetration before the touchdown."""
     # the planner never heard of it
     assert not s.announce and not f['announced'], brief
     assert not any(m.downstep_status == DOWNSTEP_PLANNED for _, m in s.refs), brief
@@ -223,6 +223,12 @@ def test_unplanned_downstep_detected_from_penetration(ros_env, ros_domain, tmp_p
     assert det is not None, 'never detected\n' + brief
     assert f['drop_time_s'] < det['t_s'] < f['met']['t_s'] + 0.006, brief
     assert det['foot_below_expected_m'] > THRESHOLD_M - 0.003, brief
+
+
+def test_unplanned_downstep_detected_from_penetration(ros_env, ros_domain, tmp_path):
+    run = _scenario('unplanned', ros_env, ros_domain, tmp_path)
+    f, s, brief = _common(run, 'unplanned')
+    _detected_from_penetration(f, s, brief)
 
 
 @pytest.mark.xfail(
@@ -247,16 +253,11 @@ def test_unplanned_downstep_traversed(ros_env, ros_domain, tmp_path):
 
 
 def _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path):
-    """The shared checks of a shallower unplanned run: nothing announced, the drop came as the
-    foot approached, the planner detected it from penetration before the touchdown, the foot
-    rests on the lowered floor."""
+    """The shared checks of a shallower unplanned run: the foot rests on the lowered floor (the
+    pelvis is checked apart) and the drop was detected from penetration alone."""
     run = _scenario('unplanned', ros_env, ros_domain, tmp_path, depth_m)
     f, s, brief = _common(run, 'unplanned', depth_m, pelvis=False)
-    assert not s.announce and not f['announced'], brief
-    det = f['detection']
-    assert det is not None, 'never detected\n' + brief
-    assert f['drop_time_s'] < det['t_s'] < f['met']['t_s'] + 0.006, brief
-    assert det['foot_below_expected_m'] > THRESHOLD_M - 0.003, brief
+    _detected_from_penetration(f, s, brief)
     return run, f, brief
 
 

@@ -467,20 +467,19 @@ class Planner:
         cur.t_touch = obs.t_s
         self._measure_step(cur, obs)
         ep = self.episode
-        late = cur.extending
         if ep is not None:
             if cur.index == ep.k0:
                 ep.t_td1 = obs.t_s
-                if late:  # the surfaces' DSP1 shrinks with the step's (see below)
-                    ep.durations[1] = min(float(ep.durations[1]), self.p.t_dsp_late_s)
                 cur.t_dsp = float(ep.durations[1])
             elif cur.index == ep.k0 + 1:
                 ep.t_td2 = obs.t_s
                 cur.t_dsp = float(ep.durations[3])
-        if late:
+        if cur.extending:
             # the CoM is over the late foot and keeps its speed: a nominal DSP lets it run
             # ahead of the foot that must catch it (README "Session 8")
             cur.t_dsp = min(cur.t_dsp, self.p.t_dsp_late_s)
+            if ep is not None and cur.index == ep.k0:
+                ep.durations[1] = cur.t_dsp  # the surfaces' DSP1 stays aligned with the step
         out.append(self._publish(cur, obs.t_s))
         self._next = self._plan_next(cur, obs, preliminary=False)
         out.append(self._publish(self._next, obs.t_s))

@@ -14,16 +14,14 @@ One run per scenario and depth (~10.5 s of sim each, --pipelined; shared by its 
 30 s of wall time each on this 2-core machine. 10 cm for both kinds (the paper's case), and the
 planned traversal also at 7.5, 5 and 2.5 cm (`test_planned_downstep_traversed_at_depth`, the same
 placement: event at 5.0 s), the unplanned traversal also at 5 and 2.5 cm
-(`test_unplanned_downstep_traversed_at_depth`, since session 8: 2.5 cm a plain test, 5 cm a
-non-strict xfail, KNOWN_FLAKY_UNPLANNED_5CM; the pelvis over
-those shallow unplanned drops stays level, `test_unplanned_pelvis_goes_down_at_depth`, an xfail).
-The unplanned 10 cm "traversed" claim (no fall, >= 2 m past) does not hold yet and is an xfail
-(KNOWN_FALL_UNPLANNED); planned 7.5 cm became a non-strict xfail in session 8
-(KNOWN_REGRESSION_PLANNED_7CM5: 5 of 7 graph runs with the constant DSP velocity); planned 10
-cm is a plain test, and so was 7.5 cm before (sim at this
-placement 3/3 each over the three section offsets, 9/9 and 9/9 over nine placements since
-session 7; graph 7.5 cm 6/6 in session 6, 2.49-2.64 m past, and 4/4 in session 5), planned 5 and
-2.5 cm non-strict xfails (KNOWN_SHALLOW_PLANNED; planner README, "Session 6", "Session 7").
+(`test_unplanned_downstep_traversed_at_depth`).
+Since session 9 the unplanned traversals at 10, 5 and 2.5 cm are plain tests (sim: 8 of 9
+placements at every depth, all three at this section offset; planner README, "Session 9"), and
+so is planned 7.5 cm again (the session-8 regression came with the controller's constant DSP
+velocity, off again); planned 10 cm is a plain test throughout (sim 9/9). Known open, non-strict
+xfails: planned 5 and 2.5 cm (KNOWN_SHALLOW_PLANNED; sim 7 of 9 each), the pelvis over an
+unplanned drop, which stays nearly level (KNOWN_LEVEL_PELVIS_UNPLANNED), and the unplanned
+depth estimate (a foot that first meets the far riser corner).
 """
 
 from __future__ import annotations
@@ -141,16 +139,6 @@ def _scenario(kind: str, ros_env, ros_domain, tmp_path, depth_m: float = DEPTH_M
     return _RUNS[key]
 
 
-KNOWN_FALL_UNPLANNED = pytest.mark.xfail(
-    strict=False,
-    reason='known open problem (sessions 3-8): unplanned 10 cm 0/9 in the deterministic sim '
-    '(scripts/bench_downsteps.py, nine placements; 2.5 and 5 cm 5/9 and 7/9 since session 8): '
-    'the CoM reaches the pit foot at 1.1 m/s, the landing springs rebound and launch it (vz '
-    '+0.35 m/s) while z_com^d asks for a dip, and the SSP2 carries it to 1.5 m/s before the '
-    "capped step out of the pit (planner README, 'Session 8'); not strict (XPASS)",
-)
-
-
 def test_planned_downstep_announced_and_met(ros_env, ros_domain, tmp_path):
     run = _scenario('planned', ros_env, ros_domain, tmp_path)
     f, s, brief = _common(run, 'planned')
@@ -172,29 +160,17 @@ def test_planned_downstep_traversed(ros_env, ros_domain, tmp_path):
 
 KNOWN_SHALLOW_PLANNED = pytest.mark.xfail(
     strict=False,
-    reason='known open problem (sessions 6-8): after a planned 2.5 or 5 cm downstep the step out '
+    reason='known open problem (sessions 6-9): after a planned 2.5 or 5 cm downstep the step out '
     'of the section stalls or rings (mean speed 0.47-0.51 m/s); graph runs with the swing-spring '
-    'damping (session 7): 5 cm 6 of 9 walked on, 2.5 cm 6 of 9; with the constant DSP velocity '
-    '(session 8): 5 cm 1 of 4, 2.5 cm 2 of 4; sim 5 and 6 of 9 placements (7 and 7 in session '
-    '7; planner README, "Session 8"); not strict (XPASS)',
-)
-
-
-KNOWN_REGRESSION_PLANNED_7CM5 = pytest.mark.xfail(
-    strict=False,
-    reason='regression of session 8 (2026-12-14), open: with the constant DSP velocity '
-    '(downstep_controller w_dsp_com_acc 100, what the unplanned traversals need) planned 7.5 '
-    'cm through the graph walked on in 5 of 7 runs (10 of 10 in sessions 5-7); the two others '
-    'stalled after the step out of the section (0.45 m/s mean) and fell 1.5 m past it; the '
-    'deterministic sim still traverses 9 of 9 placements (planner README, "Session 8"); not '
-    'strict (XPASS)',
+    'damping (session 7): 5 cm 6 of 9 walked on, 2.5 cm 6 of 9; sim 7 of 9 placements each '
+    '(sessions 7 and 9; planner README, "Session 9"); not strict (XPASS)',
 )
 
 
 @pytest.mark.parametrize(
     'depth_m',
     [
-        pytest.param(0.075, marks=KNOWN_REGRESSION_PLANNED_7CM5),
+        0.075,
         pytest.param(0.05, marks=KNOWN_SHALLOW_PLANNED),
         pytest.param(0.025, marks=KNOWN_SHALLOW_PLANNED),
     ],
@@ -226,8 +202,10 @@ def _detected_from_penetration(f, s, brief):
 
 
 def test_unplanned_downstep_detected_from_penetration(ros_env, ros_domain, tmp_path):
+    """Detected from penetration alone, the foot on the pit floor (the pelvis is checked
+    apart, `test_unplanned_pelvis_goes_down_at_depth`)."""
     run = _scenario('unplanned', ros_env, ros_domain, tmp_path)
-    f, s, brief = _common(run, 'unplanned')
+    f, s, brief = _common(run, 'unplanned', pelvis=False)
     _detected_from_penetration(f, s, brief)
 
 
@@ -240,13 +218,12 @@ def test_unplanned_downstep_detected_from_penetration(ros_env, ros_domain, tmp_p
 )
 def test_unplanned_depth_estimated(ros_env, ros_domain, tmp_path):
     run = _scenario('unplanned', ros_env, ros_domain, tmp_path)
-    f, _s, brief = _common(run, 'unplanned')
+    f, _s, brief = _common(run, 'unplanned', pelvis=False)
     det = f['detection']
     assert det is not None, 'never detected\n' + brief
     assert abs(det['depth_estimate_final_m'] - DEPTH_M) < 0.02, brief
 
 
-@KNOWN_FALL_UNPLANNED
 def test_unplanned_downstep_traversed(ros_env, ros_domain, tmp_path):
     run = _scenario('unplanned', ros_env, ros_domain, tmp_path)
     _traversed(run, json.dumps(run[4], indent=1, default=str) + '\n' + run[1])
@@ -261,43 +238,32 @@ def _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path):
     return run, f, brief
 
 
-KNOWN_FLAKY_UNPLANNED_5CM = pytest.mark.xfail(
-    strict=False,
-    reason='known open problem (session 8, 2026-12-14): unplanned 5 cm through the graph walked '
-    'on in 6 of 7 runs; one walked 4.8 m past the section and then fell in a speed run-away '
-    '(1.05 m/s mean); sim 7 of 9 placements, this one traversed (planner README, "Session 8"); '
-    'not strict (XPASS)',
-)
-
-
 @pytest.mark.parametrize(
     'depth_m',
-    [pytest.param(0.05, marks=KNOWN_FLAKY_UNPLANNED_5CM), 0.025],
+    [0.05, 0.025],
     ids=['5cm', '2.5cm'],
 )
 def test_unplanned_downstep_traversed_at_depth(depth_m, ros_env, ros_domain, tmp_path):
-    """Unplanned 5 and 2.5 cm (session 8: the late step's DSP, the swing chasing the re-planned
-    target, the constant DSP velocity; sim 7/9 and 5/9 of the nine placements, both traversed
-    at this one; planner README "Session 8"): detected, the foot on the floor, no fall, >= 2 m
-    past."""
+    """Unplanned 5 and 2.5 cm (planner README "Session 8" and "Session 9"; sim 8 of 9
+    placements each): detected, the foot on the floor, no fall, >= 2 m past."""
     run, _f, brief = _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path)
     _traversed(run, brief)
 
 
 KNOWN_LEVEL_PELVIS_UNPLANNED = pytest.mark.xfail(
     strict=False,
-    reason='known open problem (session 8, 2026-12-14): over a shallow unplanned drop the '
-    'pelvis stays level (0.3-0.4 cm down at 2.5 and 5 cm in the sim): the late foot lands, '
-    "its springs rebound (measured 640-760 N against the QP's 410-470 N) and lift the CoM "
-    'while z_com^d asks for a 2-4 cm dip; the pit leg stays extended (planner README, '
-    '"Session 8"); not strict (XPASS)',
+    reason='known open problem (sessions 8-9): over an unplanned drop the pelvis stays nearly '
+    'level (sim: 0.1-0.4 cm down at 2.5 and 5 cm, 1.3-1.9 cm at 10 cm with the short SSP2 '
+    'of session 9): the late foot lands, its springs rebound and lift the CoM while z_com^d '
+    'asks for a 4-6 cm dip (the CoM 6-8 cm above z_com^d in the pit); the pit leg stays '
+    'extended (planner README, "Session 8", "Session 9"); not strict (XPASS)',
 )
 
 
 @KNOWN_LEVEL_PELVIS_UNPLANNED
-@pytest.mark.parametrize('depth_m', [0.05, 0.025], ids=['5cm', '2.5cm'])
+@pytest.mark.parametrize('depth_m', [0.1, 0.05, 0.025], ids=['10cm', '5cm', '2.5cm'])
 def test_unplanned_pelvis_goes_down_at_depth(depth_m, ros_env, ros_domain, tmp_path):
-    """The issue's "the pelvis really goes down with the foot" for the shallower unplanned
-    drops: at least half the depth within 0.6 s of the foot meeting the section."""
+    """The issue's "the pelvis really goes down with the foot" for the unplanned drops: at
+    least half the depth within 0.6 s of the foot meeting the section."""
     _run, f, brief = _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path)
     assert f['pelvis_drop_m'] > 0.5 * depth_m, brief

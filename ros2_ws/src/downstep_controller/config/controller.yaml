@@ -19,7 +19,7 @@ controller:
   w_torque: 0.0001  # [1/(N m)^2 scale-free weight]
   w_force: 1.0e-06  # [1/N^2]
   w_stance_ankle: 1.0  # SSP: extra weight on the stance foot torque [1/(N m)^2]
-  w_dsp_com_acc: 100.0  # DSP: zero horizontal CoM acceleration (the H-LIP DSP, paper Sec. III-B; README "DSP") [-]
+  w_dsp_com_acc: 0.0  # DSP: zero horizontal CoM acceleration (the H-LIP DSP, paper Sec. III-B; README "DSP") [-]
   w_cop: 0.0001  # STAND/DSP CoP centring, (f_toe_z - f_heel_z)^2 per foot [1/N^2]
   w_cop_ssp: 0.0  # the same in SSP (centring there brakes the H-LIP walk) [1/N^2]
   mu: 0.6  # friction pyramid coefficient [-]

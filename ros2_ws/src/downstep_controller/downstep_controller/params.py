@@ -38,7 +38,8 @@ class ControllerParams:
     w_torque: float = 1e-4  # [1/(N m)^2 scale-free weight]
     w_force: float = 1e-6  # [1/N^2]
     w_stance_ankle: float = 1.0  # SSP: extra weight on the stance foot torque [1/(N m)^2]
-    w_dsp_com_acc: float = 100.0  # DSP: zero horizontal CoM acceleration (the H-LIP DSP) [-]
+    w_dsp_com_acc: float = 0.0  # DSP: zero horizontal CoM acceleration (the H-LIP DSP;
+    # README "DSP": off again since session 9) [-]
     w_cop: float = 1e-4  # STAND/DSP CoP centring, (f_toe_z - f_heel_z)^2 per foot [1/N^2]
     w_cop_ssp: float = 0.0  # the same in SSP (centring there brakes the H-LIP walk) [1/N^2]
 

@@ -30,6 +30,9 @@ class PlannerParams:
     # velocity (the paper; the default: with the controller's constant DSP velocity the ALIP
     # state lost planned 2.5 / 5 cm downsteps, README "Session 8") [-]
     hlip_velocity: str = 'com'
+    # ... in the steps of a detected unplanned episode (the late step and the two after it):
+    # 'same' = hlip_velocity, or 'com' / 'angular_momentum' (README "Session 9") [-]
+    hlip_velocity_unplanned: str = 'angular_momentum'
     z_com_m: float = 0.85  # nominal walking CoM height above the stance ground, H-LIP z0 [m]
     t_ssp_s: float = 0.35  # single-support duration [s]
     t_dsp_s: float = 0.1  # double-support duration [s]
@@ -118,7 +121,8 @@ class PlannerParams:
     episode_ssp2_scale_planned_10cm: float = 0.6  # [-]
     episode_ssp2_scale_unplanned: float = 1.0  # the same for unplanned episodes (0.75 halves
     # the pelvis drop into an unplanned section: 14 -> 3-7 cm at 10 cm) [-]
-    episode_ssp2_scale_unplanned_10cm: float = 1.0  # [-]
+    episode_ssp2_scale_unplanned_10cm: float = 0.7  # (README "Session 9": 0.7 traverses 10 cm
+    # with the ALIP state of `hlip_velocity_unplanned`, 1.0 runs away) [-]
     episode_end_blend: float = 0.6  # share of the last episode phase (SSP3) over which z_com^d
     # and F^d blend C1 into the nominal reference (0: switch at the window end) [-]
 
@@ -221,6 +225,11 @@ class PlannerParams:
         if self.hlip_velocity not in ('angular_momentum', 'com'):
             raise ValueError(
                 f"hlip_velocity must be 'angular_momentum' or 'com', got {self.hlip_velocity!r}"
+            )
+        if self.hlip_velocity_unplanned not in ('same', 'angular_momentum', 'com'):
+            raise ValueError(
+                "hlip_velocity_unplanned must be 'same', 'angular_momentum' or 'com', got "
+                f'{self.hlip_velocity_unplanned!r}'
             )
         if not 0.0 <= self.episode_end_blend <= 1.0:
             raise ValueError(

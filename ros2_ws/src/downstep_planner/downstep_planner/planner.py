@@ -761,11 +761,22 @@ class Planner:
         `foot_height_m` lower); for the LIP, L = m z0 v_com, and unlike the CoM velocity it
         changes only by the gravity torque m g (c - p_c) (the ALIP of Gong and Grizzle), so the
         swing leg's motion (the CoM velocity swings +-0.1-0.2 m/s with it) does not enter the
-        prediction. 'com', or no angular momentum observed: the CoM velocity (the paper).
+        prediction. 'com', or no angular momentum observed: the CoM velocity (the paper). The
+        steps of a detected unplanned episode use `hlip_velocity_unplanned` unless it is 'same'.
         """
         v = np.asarray(obs.v_com_in_world, dtype=float)
         L = obs.l_com_in_world
-        if self.p.hlip_velocity == 'com' or L is None or not np.all(np.isfinite(L)):
+        mode = self.p.hlip_velocity
+        ep = self.episode
+        if (
+            self.p.hlip_velocity_unplanned != 'same'
+            and ep is not None
+            and not ep.planned
+            and math.isfinite(ep.t_detect)
+            and ep.k0 <= step.index <= ep.k0 + 2
+        ):
+            mode = self.p.hlip_velocity_unplanned
+        if mode == 'com' or L is None or not np.all(np.isfinite(L)):
             return v[:2].copy()
         m, z0 = self.p.mass_kg, self.p.z_com_m
         r = np.asarray(obs.p_com_in_world, dtype=float) - step.p_stance

@@ -179,6 +179,47 @@ def test_hlip_velocity_from_the_angular_momentum():
     assert x_a[0, 1] > x_c[0, 1] and x_a[1, 1] < x_c[1, 1]
 
 
+def test_hlip_velocity_in_a_detected_unplanned_episode():
+    """`hlip_velocity_unplanned` (default 'angular_momentum') replaces `hlip_velocity` ('com')
+    for the steps k0..k0+2 of an unplanned episode once it is detected, and nowhere else: not
+    before the detection, not in a planned episode, not after the window's steps, not with
+    'same'."""
+    from downstep_planner.planner import PlannerObservation, _Episode, _Step
+
+    pl = make(hlip_velocity='com')
+    assert pl.p.hlip_velocity_unplanned == 'angular_momentum'
+    p = pl.p
+    stance = np.array([0.3, 0.1, p.foot_height_m])
+    v = np.array([0.6, -0.2, 0.0])
+    com = np.array([0.35, 0.05, p.z_com_m])
+    L = np.array([0.8, 2.5, 0.0])
+    alip = v[:2] + np.array([L[1], -L[0]]) / (p.mass_kg * p.z_com_m)
+    obs = PlannerObservation(0.1, com, v, np.zeros(3), np.zeros(3), True, False, l_com_in_world=L)
+
+    def step(k):
+        return _Step(k, Leg.LEFT, 0.0, p.t_ssp_s, p.t_dsp_s, stance, stance, stance, 0.0, 0.0)
+
+    def episode(planned, t_detect):
+        return _Episode(planned, 0.05, 7, Leg.RIGHT, 0.0, np.full(5, 0.1), t_detect=t_detect)
+
+    pl.episode = episode(False, 0.05)
+    for k in (7, 8, 9):
+        np.testing.assert_allclose(pl.hlip_velocity(step(k), obs), alip, atol=1e-12)
+    for k in (6, 10):
+        np.testing.assert_allclose(pl.hlip_velocity(step(k), obs), v[:2])
+    pl.episode = episode(False, math.nan)  # armed, not detected yet
+    np.testing.assert_allclose(pl.hlip_velocity(step(7), obs), v[:2])
+    pl.episode = episode(True, math.nan)
+    np.testing.assert_allclose(pl.hlip_velocity(step(7), obs), v[:2])
+    pl.episode = None
+    np.testing.assert_allclose(pl.hlip_velocity(step(7), obs), v[:2])
+    same = make(hlip_velocity='com', hlip_velocity_unplanned='same')
+    same.episode = episode(False, 0.05)
+    np.testing.assert_allclose(same.hlip_velocity(step(7), obs), v[:2])
+    with pytest.raises(ValueError, match='hlip_velocity_unplanned'):
+        PlannerParams(hlip_velocity_unplanned='alip')
+
+
 def test_evaluate_is_fast():
     import time
 

@@ -200,17 +200,21 @@ def plot(s: bag_series.Series, facts: dict, t0: float, t1: float, title: str, pa
     return path
 
 
-def main(argv=None) -> int:
-    args = parse_args(argv)
-    s = bag_series.load(args.bag)
+def write_figures(
+    bag: Path, window: tuple = (1.5, 3.0), out_dir: Path | None = None
+) -> list[Path]:
+    """Write <stem>_downstep.png and <stem>_overview.png for a bag; returns their paths.
+
+    Raises ValueError when the bag holds no /cassie/state/low_rate series.
+    """
+    s = bag_series.load(bag)
     if s.t.size < 2:
-        print(f'plot_bag: no /cassie/state/low_rate in {args.bag}', file=sys.stderr)
-        return 1
+        raise ValueError(f'no /cassie/state/low_rate in {bag}')
     speed = next((m.velocity_x for _, m in reversed(s.refs) if m.mode == 1), math.nan)
     facts = bag_series.downstep_facts(s, speed)
-    out_dir = args.out_dir or args.bag.parent
+    out_dir = out_dir or bag.parent
     out_dir.mkdir(parents=True, exist_ok=True)
-    stem = args.bag.stem
+    stem = bag.stem
     if facts.get('present'):
         what = f'{facts["kind"]} downstep of {100 * facts["depth_m"]:.1f} cm'
         met = facts.get('met')
@@ -230,12 +234,22 @@ def main(argv=None) -> int:
     t_first, t_last = float(s.t[0]), float(s.t[-1])
     met = facts.get('met') if facts.get('present') else None
     if met:
-        t0 = max(t_first, met['t_s'] - args.window[0])
-        t1 = min(t_last, met['t_s'] + args.window[1])
+        t0 = max(t_first, met['t_s'] - window[0])
+        t1 = min(t_last, met['t_s'] + window[1])
     else:
         t0, t1 = t_first, t_last
     written.append(plot(s, facts, t0, t1, title, out_dir / f'{stem}_downstep.png'))
     written.append(plot(s, facts, t_first, t_last, title, out_dir / f'{stem}_overview.png'))
+    return [Path(p) for p in written]
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    try:
+        written = write_figures(args.bag, tuple(args.window), args.out_dir)
+    except ValueError as exc:
+        print(f'plot_bag: {exc}', file=sys.stderr)
+        return 1
     for p in written:
         print(p)
     return 0

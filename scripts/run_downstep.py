@@ -75,6 +75,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     )
     p.add_argument('--stand', action='store_true', help='stand only, no walking')
     p.add_argument(
+        '--no-plots',
+        action='store_true',
+        help='do not write the figures (scripts/plot_bag.py: <bag stem>_downstep.png and '
+        '_overview.png beside the bag)',
+    )
+    p.add_argument(
         '--composed',
         action='store_true',
         help='bridge, planner and controller in one process with one executor '
@@ -170,6 +176,18 @@ def default_bag(scenario: str) -> Path:
 def sim_end_time(args) -> float:
     start = args.release_after if args.stand else args.walk_start
     return start + args.duration
+
+
+def _figures(bag: Path) -> str:
+    """The run's figures (scripts/plot_bag.py) beside the bag; a failure is reported, not
+    raised: the bag and the summary are written already."""
+    try:
+        import plot_bag  # matplotlib: imported only when plotting
+
+        return ' '.join(str(p) for p in plot_bag.write_figures(bag))
+    except Exception as exc:  # noqa: BLE001 - any plotting failure must not lose the run
+        print(f'run_downstep: the figures failed: {exc!r}', file=sys.stderr)
+        return f'none (plotting failed: {exc}); retry with scripts/plot_bag.py {bag}'
 
 
 def main(argv=None) -> int:
@@ -337,6 +355,8 @@ def main(argv=None) -> int:
     summary_path.write_text(json.dumps(summary, indent=2, sort_keys=True))
     print(run_summary.one_line(summary))
     print(f'bag: {bag}\nsummary: {summary_path}\nlogs: {log_dir}')
+    if not args.no_plots:
+        print(f'figures: {_figures(bag)}')
     if outcome == 'stalled':
         return EXIT_STALLED
     if outcome in ('error',):

@@ -71,3 +71,17 @@ def test_setup_is_idempotent_and_fast():
     assert res.returncode == 0, res.stdout + res.stderr
     assert 'up to date' in res.stdout
     assert elapsed < 20.0, f'second setup run took {elapsed:.1f} s'
+
+
+def test_run_downstep_survives_a_plotting_failure(tmp_path, capsys):
+    """The figures come after the bag and the summary: a bag the plotter cannot read is reported
+    (stderr, and the 'figures:' line says how to retry), not raised."""
+    sys.path.insert(0, str(SCRIPTS))
+    import run_downstep
+
+    bag = tmp_path / 'broken.mcap'
+    bag.write_bytes(b'not an mcap file')
+    line = run_downstep._figures(bag)
+    assert line.startswith('none (plotting failed') and str(bag) in line
+    assert 'the figures failed' in capsys.readouterr().err
+    assert not list(tmp_path.glob('*.png'))

@@ -17,9 +17,9 @@ placement: event at 5.0 s), the unplanned traversal also at 5 and 2.5 cm
 (`test_unplanned_downstep_traversed_at_depth`).
 Since session 9 unplanned 10, 5 and 2.5 cm are traversed in the sim at 8 of 9 placements each
 (all three at this section offset; planner README, "Session 9"): 2.5 cm is a plain test, 10 and
-5 cm non-strict xfails (KNOWN_FLAKY_UNPLANNED: 10 cm 11 of 13 graph runs with these defaults,
-5 cm 3 of 3, and 4 of 4 with the session-8 DSP row). Planned 7.5 cm stays a non-strict xfail
-(KNOWN_FLAKY_PLANNED_7CM5: 2 of 3 graph runs with these defaults, sim 9/9), planned 10 cm is a
+5 cm non-strict xfails (KNOWN_FLAKY_UNPLANNED: 10 cm 12 of 14 graph runs with these defaults,
+5 cm 4 of 4, and 4 of 4 with the session-8 DSP row). Planned 7.5 cm stays a non-strict xfail
+(KNOWN_FLAKY_PLANNED_7CM5: 3 of 4 graph runs with these defaults, sim 9/9), planned 10 cm is a
 plain test throughout (sim 9/9). Known open,
 non-strict xfails: planned 5 and 2.5 cm (KNOWN_SHALLOW_PLANNED; sim 7 of 9 each), the pelvis over
 an unplanned drop, which stays nearly level (KNOWN_LEVEL_PELVIS_UNPLANNED), and the unplanned
@@ -144,10 +144,10 @@ def _scenario(kind: str, ros_env, ros_domain, tmp_path, depth_m: float = DEPTH_M
 KNOWN_FLAKY_UNPLANNED = pytest.mark.xfail(
     strict=False,
     reason='known open problem (session 9, 2026-12-14): unplanned 10 and 5 cm are traversed in '
-    'most graph runs but not all: 10 cm walked on in 11 of 13 runs with the session-9 defaults '
+    'most graph runs but not all: 10 cm walked on in 12 of 14 runs with the session-9 defaults '
     '(one fell after the section had been placed one step earlier than usual, one fell sideways '
-    '2 s after the downstep, 1.5 m past it, once the speed had recovered), 5 cm in 3 '
-    'of 3 with these defaults, 4 of 4 with the session-8 controller DSP row still on and 8 of 9 '
+    '2 s after the downstep, 1.5 m past it, once the speed had recovered), 5 cm in 4 '
+    'of 4 with these defaults, 4 of 4 with the session-8 controller DSP row still on and 8 of 9 '
     'in session 8; sim 8 of 9 placements each (planner README, "Session 9"); not strict (XPASS)',
 )
 
@@ -183,8 +183,8 @@ KNOWN_SHALLOW_PLANNED = pytest.mark.xfail(
 KNOWN_FLAKY_PLANNED_7CM5 = pytest.mark.xfail(
     strict=False,
     reason='known open problem (sessions 8-9): planned 7.5 cm through the graph walked on in 10 '
-    'of 10 runs in sessions 5-7, 5 of 7 in session 8 (the controller DSP row, off again), and 2 '
-    'of 3 with the session-9 defaults (the third, in a CI rehearsal, fell 1.9 m past the '
+    'of 10 runs in sessions 5-7, 5 of 7 in session 8 (the controller DSP row, off again), and 3 '
+    'of 4 with the session-9 defaults (the other, in a CI rehearsal, fell 1.9 m past the '
     'section, mean speed 0.49 m/s); the deterministic sim traverses 9 of 9 placements (planner '
     'README, "Session 9"); not strict (XPASS)',
 )

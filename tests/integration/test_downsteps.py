@@ -20,10 +20,10 @@ Since session 9 unplanned 10, 5 and 2.5 cm are traversed in the sim at 8 of 9 pl
 5 cm non-strict xfails (KNOWN_FLAKY_UNPLANNED: 10 cm 12 of 14 graph runs with these defaults,
 5 cm 4 of 4, and 4 of 4 with the session-8 DSP row). Planned 7.5 cm stays a non-strict xfail
 (KNOWN_FLAKY_PLANNED_7CM5: 3 of 4 graph runs with these defaults, sim 9/9), planned 10 cm is a
-plain test throughout (sim 9/9). Known open,
-non-strict xfails: planned 5 and 2.5 cm (KNOWN_SHALLOW_PLANNED; sim 7 of 9 each), the pelvis over
-an unplanned drop, which stays nearly level (KNOWN_LEVEL_PELVIS_UNPLANNED), and the unplanned
-depth estimate (a foot that first meets the far riser corner).
+plain test throughout (sim 9/9). Known open, non-strict xfails: planned 5 and 2.5 cm
+(KNOWN_SHALLOW_PLANNED; sim 7 of 9 each), the pelvis over an unplanned drop, which stays nearly
+level (KNOWN_LEVEL_PELVIS_UNPLANNED), and the unplanned depth estimate (a foot that first meets
+the far riser corner).
 """
 
 from __future__ import annotations
@@ -116,9 +116,15 @@ def _common(run, kind: str, depth_m: float = DEPTH_M, pelvis: bool = True):
     z_rest = float(np.min(s.foot[after, leg, 2]))
     assert abs(z_rest - (FOOT_HEIGHT_M - depth_m)) < 0.015, f'foot rests at {z_rest}\n' + brief
     if pelvis:
-        assert f['pelvis_drop_m'] > 0.5 * depth_m, brief
+        _pelvis_went_down(f, depth_m, brief)
     assert summary['downstep']['met']['t_s'] == pytest.approx(met['t_s']), brief
     return f, s, brief
+
+
+def _pelvis_went_down(f, depth_m, brief):
+    """The pelvis went down at least half the depth within 0.6 s of the foot meeting the
+    section (bag_series.downstep_facts 'pelvis_drop_m')."""
+    assert f['pelvis_drop_m'] > 0.5 * depth_m, brief
 
 
 def _traversed(run, brief):
@@ -297,8 +303,8 @@ def test_unplanned_downstep_traversed_at_depth(depth_m, ros_env, ros_domain, tmp
 KNOWN_LEVEL_PELVIS_UNPLANNED = pytest.mark.xfail(
     strict=False,
     reason='known open problem (sessions 8-9): over an unplanned drop the pelvis stays nearly '
-    'level (sim: 0.1-0.4 cm down at 2.5 and 5 cm, 1.3-1.9 cm at 10 cm with the short SSP2 '
-    'of session 9): the late foot lands, its springs rebound and lift the CoM while z_com^d '
+    'level (sim with the session-9 defaults: 0.2-0.6 cm down at 2.5-7.5 cm, 2.0-2.7 cm at 10 '
+    'cm): the late foot lands, its springs rebound and lift the CoM while z_com^d '
     'asks for a 4-6 cm dip (the CoM 6-8 cm above z_com^d in the pit); the pit leg stays '
     'extended (planner README, "Session 8", "Session 9"); not strict (XPASS)',
 )
@@ -310,4 +316,4 @@ def test_unplanned_pelvis_goes_down_at_depth(depth_m, ros_env, ros_domain, tmp_p
     """The issue's "the pelvis really goes down with the foot" for the unplanned drops: at
     least half the depth within 0.6 s of the foot meeting the section."""
     _run, f, brief = _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path)
-    assert f['pelvis_drop_m'] > 0.5 * depth_m, brief
+    _pelvis_went_down(f, depth_m, brief)

@@ -767,13 +767,12 @@ class Planner:
         v = np.asarray(obs.v_com_in_world, dtype=float)
         L = obs.l_com_in_world
         mode = self.p.hlip_velocity
-        ep = self.episode
+        ep = self._episode_of(step)
         if (
             self.p.hlip_velocity_unplanned != 'same'
             and ep is not None
             and not ep.planned
             and math.isfinite(ep.t_detect)
-            and ep.k0 <= step.index <= ep.k0 + 2
         ):
             mode = self.p.hlip_velocity_unplanned
         if mode == 'com' or L is None or not np.all(np.isfinite(L)):
@@ -1006,9 +1005,14 @@ class Planner:
         out['dfb'] = dtotal * (1.0 - a_share) - total * da_share
         return out
 
-    def _in_window(self, step: _Step, t: float) -> bool:
+    def _episode_of(self, step: _Step) -> _Episode | None:
+        """The current episode if `step` is one of its three steps (n_ds = 0, 1, 2), else None."""
         ep = self.episode
-        if ep is None or self.surfaces is None or not ep.k0 <= step.index <= ep.k0 + 2:
+        return ep if ep is not None and ep.k0 <= step.index <= ep.k0 + 2 else None
+
+    def _in_window(self, step: _Step, t: float) -> bool:
+        ep = self._episode_of(step)
+        if ep is None or self.surfaces is None:
             return False
         if not ep.planned and not (math.isfinite(ep.t_detect) and t >= ep.t_detect):
             return False
@@ -1033,8 +1037,8 @@ class Planner:
 
     def _in_window_any(self, step: _Step, ta: float, tb: float) -> bool:
         """The episode's surface window overlaps [ta, tb] for this step."""
-        ep = self.episode
-        if ep is None or self.surfaces is None or not ep.k0 <= step.index <= ep.k0 + 2:
+        ep = self._episode_of(step)
+        if ep is None or self.surfaces is None:
             return False
         b = ep.bounds(self._t_now)
         lo = b[0] if ep.planned else max(b[0], ep.t_detect)

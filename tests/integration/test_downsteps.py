@@ -306,7 +306,10 @@ KNOWN_LEVEL_PELVIS_UNPLANNED = pytest.mark.xfail(
     'level (sim with the session-9 defaults: 0.2-0.6 cm down at 2.5-7.5 cm, 2.0-2.7 cm at 10 '
     'cm): the late foot lands, its springs rebound and lift the CoM while z_com^d '
     'asks for a 4-6 cm dip (the CoM 6-8 cm above z_com^d in the pit); the pit leg stays '
-    'extended (planner README, "Session 8", "Session 9"); not strict (XPASS)',
+    'extended (planner README, "Session 8", "Session 9"); session 10: with the planner option '
+    '`touchdown_anchor_s` 0.2 (off by default: unplanned 7.5 cm traversed 3 of 9 with it) the '
+    'sim pelvis goes down 1.5 / 2.8 / 4.3 / 4.3 cm at 2.5 / 5 / 7.5 / 10 cm (planner README, '
+    '"Session 10"); not strict (XPASS)',
 )
 
 

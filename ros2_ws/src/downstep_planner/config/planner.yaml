@@ -56,6 +56,7 @@ planner_node:
     section_margin_m: 0.12  # foot point this far inside a planned section and beyond its far edge for later steps (foot half extent 0.10 + 0.02) [m]
     detect_blend_s: 0.08  # unplanned: blend from the nominal to the surfaces [s]
     knot_spacing_s: 0.02  # Hermite knot spacing of the surface parts [s]
+    touchdown_anchor_s: 0.0  # unplanned: z_com^d restarts from the measured CoM at the late touchdown and rejoins the surfaces over this time (README "Session 10"; 0: off) [s]
     use_surfaces: true  # z_com / GRF from the human surfaces during downsteps [-]
     surfaces_file: ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
     episode_embedding_planned: relative  # 'human' | 'relative' (README: embedding the surfaces at 0.6 m/s) [-]

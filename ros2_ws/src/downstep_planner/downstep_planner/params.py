@@ -102,6 +102,11 @@ class PlannerParams:
     # its far edge for the steps after it (foot half extent 0.10 m + 2 cm) [m]
     detect_blend_s: float = 0.08  # unplanned: blend from the nominal to the surfaces [s]
     knot_spacing_s: float = 0.02  # Hermite knot spacing of the surface parts [s]
+    # unplanned: at the late touchdown z_com^d restarts from the measured CoM height and
+    # vertical velocity with zero acceleration and rejoins the surfaces by a quintic over this
+    # time; F^d gets m times the quintic's acceleration (README "Session 10"; 0:
+    # off) [s]
+    touchdown_anchor_s: float = 0.0
     use_surfaces: bool = True  # z_com / GRF from the human surfaces during downsteps [-]
     surfaces_file: str = ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
     # How the surfaces become an episode's z_com^d and F^d, per kind (planner README,
@@ -172,6 +177,7 @@ class PlannerParams:
             'speed_correction_max_mps',
             't_dsp_saturated_s',
             't_dsp_late_s',
+            'touchdown_anchor_s',
         )
         for name in non_negative:
             v = getattr(self, name)

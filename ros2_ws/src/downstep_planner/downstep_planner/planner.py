@@ -151,6 +151,7 @@ class _Episode:
     t_detect: float = math.nan  # unplanned: detection time (blend start) [s]
     t_td1_pred: float = math.nan  # unplanned, before touchdown: the extension end [s]
     blend: np.ndarray | None = None  # unplanned: nominal - surface at t_detect (6 channels)
+    anchor: np.ndarray | None = None  # unplanned: (dz, dvz, daz): measured CoM - surface at t_td1
     section: Section | None = None  # planned: the announced section
 
     def bounds(self, t_now: float = -math.inf) -> np.ndarray:
@@ -167,6 +168,35 @@ class _Episode:
         b3 = self.t_td2 if math.isfinite(self.t_td2) else b2 + D[2]
         b4 = b3 + D[3]
         return np.array([b0, b1, b2, b3, b4, b4 + D[4]])
+
+
+def anchor_offset(anchor, s: float, T: float) -> tuple[float, float, float, float]:
+    """The quintic e(t) of the touchdown re-anchoring and its first three time derivatives at
+    s = (t - t_td) / T in [0, 1]: e, de/dt, d2e/dt2 = anchor (the offsets at s = 0), and e and
+    its first two derivatives zero at s = 1 (quintic Hermite basis)."""
+    p0, v0, a0 = float(anchor[0]), float(anchor[1]) * T, float(anchor[2]) * T * T
+    s = min(max(s, 0.0), 1.0)
+    s2, s3 = s * s, s * s * s
+    s4, s5 = s3 * s, s3 * s2
+    h0 = (
+        1 - 10 * s3 + 15 * s4 - 6 * s5,
+        -30 * s2 + 60 * s3 - 30 * s4,
+        -60 * s + 180 * s2 - 120 * s3,
+        -60 + 360 * s - 360 * s2,
+    )
+    h1 = (
+        s - 6 * s3 + 8 * s4 - 3 * s5,
+        1 - 18 * s2 + 32 * s3 - 15 * s4,
+        -36 * s + 96 * s2 - 60 * s3,
+        -36 + 192 * s - 180 * s2,
+    )
+    h2 = (
+        0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5,
+        s - 4.5 * s2 + 6 * s3 - 2.5 * s4,
+        1 - 9 * s + 18 * s2 - 10 * s3,
+        -9 + 36 * s - 30 * s2,
+    )
+    return tuple((p0 * h0[k] + v0 * h1[k] + a0 * h2[k]) / T**k for k in range(4))
 
 
 def _rot(heading: float) -> np.ndarray:
@@ -480,9 +510,35 @@ class Planner:
             cur.t_dsp = min(cur.t_dsp, self.p.t_dsp_late_s)
             if ep is not None and cur.index == ep.k0:
                 ep.durations[1] = cur.t_dsp  # the surfaces' DSP1 stays aligned with the step
+        if ep is not None and cur.index == ep.k0:
+            self._anchor_at_touchdown(cur, obs, ep)
         out.append(self._publish(cur, obs.t_s))
         self._next = self._plan_next(cur, obs, preliminary=False)
         out.append(self._publish(self._next, obs.t_s))
+
+    def _anchor_at_touchdown(self, cur: _Step, obs: PlannerObservation, ep: _Episode) -> None:
+        """Touchdown re-anchoring (planner README, "Session 10"): the offsets of the measured CoM
+        height and vertical velocity from the surfaces' z_com^d at the late touchdown, and the
+        offset that makes the reference's acceleration zero there (the surfaces' own is
+        (F^d_total - W) / m)."""
+        ep.anchor = None
+        p = self.p
+        if ep.planned or p.touchdown_anchor_s <= 0.0 or self.surfaces is None:
+            return
+        if not self._in_window(cur, obs.t_s):
+            return
+        z, dz, fs, _dfs, fw, _dfw = self._surface_vertical(cur, obs.t_s, ep)
+        a = (fs + fw - self._weight) / p.mass_kg
+        ep.anchor = np.array(
+            [float(obs.p_com_in_world[2]) - z, float(obs.v_com_in_world[2]) - dz, -a]
+        )
+        self.log.append(
+            (
+                obs.t_s,
+                f'touchdown anchor: CoM {100 * ep.anchor[0]:+.1f} cm, '
+                f'{ep.anchor[1]:+.2f} m/s from z_com^d',
+            )
+        )
 
     def _advance(self, obs: PlannerObservation) -> None:
         cur = self._cur
@@ -978,6 +1034,15 @@ class Planner:
             w, dw = 1 - w, -dw / Tb
             out[0::2] += ep.blend[0::2] * w
             out[1::2] += ep.blend[1::2] * w + ep.blend[0::2] * dw
+        Ta = self.p.touchdown_anchor_s
+        if ep.anchor is not None and ep.t_td1 <= t < ep.t_td1 + Ta:
+            e, de, dde, ddde = anchor_offset(ep.anchor, (t - ep.t_td1) / Ta, Ta)
+            out[0] += e
+            out[1] += de
+            f = np.maximum(out[2::2], 0.0)  # the stance and swing legs' F^d
+            share = f / f.sum() if f.sum() > 0.0 else np.array([1.0, 0.0])
+            out[2::2] += self.p.mass_kg * dde * share
+            out[3::2] += self.p.mass_kg * ddde * share  # (the share's own rate left out)
         return tuple(out)
 
     def _relative_sample(self, v: dict, v0: dict, i: int, phi: float, T: float) -> dict:
@@ -1030,6 +1095,10 @@ class Planner:
             n = max(2, int(math.ceil((hi - lo) / self.p.knot_spacing_s)) + 1)
             taus.update(float(v - t0) for v in np.linspace(lo, hi, n))
             taus.update(float(v - t0) for v in b if t0 <= v <= t0 + T)
+            if self.episode.anchor is not None:
+                t_a = self.episode.t_td1 + self.p.touchdown_anchor_s
+                if t0 <= t_a <= t0 + T:
+                    taus.add(float(t_a - t0))
         knots = np.array(sorted(taus))
         knots = knots[np.concatenate([[True], np.diff(knots) > 1e-4])]
         vals = np.array([self._vertical(step, t0 + k) for k in knots])

@@ -179,3 +179,65 @@ def test_embedding_is_chosen_per_kind():
 def test_bad_embedding_parameters_are_refused(kw):
     with pytest.raises(ValueError, match=next(iter(kw))):
         PlannerParams(**kw)
+
+
+def test_touchdown_anchor_restarts_z_com_from_the_measured_com_with_a_consistent_f():
+    """`touchdown_anchor_s` (README "Touchdown re-anchoring"): at the late touchdown of an
+    unplanned episode z_com^d takes the measured CoM height and vertical velocity with zero
+    acceleration (total F^d = W); F^d - F^d(unanchored) = m d2/dt2 (z^d - z^d(unanchored));
+    from t_td1 + touchdown_anchor_s on it is the surfaces' reference again; a planned episode
+    and touchdown_anchor_s = 0 are not anchored."""
+    from downstep_planner.planner import PlannerObservation
+
+    Ta = 0.2
+    pl = planner(touchdown_anchor_s=Ta)
+    ep = episode(pl, planned=False)
+    t_td = ep.t_vlo + ep.durations[0] + 0.03  # 30 ms late
+    ep.t_detect, ep.t_td1 = t_td - 0.08, t_td
+    pl.episode, pl._t_now = ep, t_td
+    W, m = pl._weight, pl.p.mass_kg
+
+    def unanchored(t):
+        a, ep.anchor = ep.anchor, None
+        try:
+            return sample(pl, ep, t)[0]
+        finally:
+            ep.anchor = a
+
+    s0 = unanchored(t_td)
+    z_meas, vz_meas = s0[0] + 0.04, s0[1] + 0.35  # the CoM 4 cm above, falling slower
+    z = np.zeros(3)
+    obs = PlannerObservation(
+        t_td, np.array([0.0, 0.0, z_meas]), np.array([0.5, 0.0, vz_meas]), z, z, True, True
+    )
+    pl._anchor_at_touchdown(step_on(Leg.LEFT, 0, ep.t_vlo, pl), obs, ep)
+    assert ep.anchor is not None
+    v = sample(pl, ep, t_td)[0]
+    assert v[0] == pytest.approx(z_meas, abs=1e-9)
+    assert v[1] == pytest.approx(vz_meas, abs=1e-9)
+    assert v[2] + v[4] == pytest.approx(W, abs=1e-6)
+    assert any('touchdown anchor' in e[1] for e in pl.log)
+
+    def offset(t):
+        return sample(pl, ep, t)[0] - unanchored(t)
+
+    h = 1e-4
+    for t in np.linspace(t_td, t_td + Ta, 21)[1:-1]:
+        dde = (offset(t + h)[0] - 2 * offset(t)[0] + offset(t - h)[0]) / h**2
+        d = offset(t)
+        assert d[2] + d[4] == pytest.approx(m * dde, rel=1e-3, abs=0.5)
+        assert d[1] == pytest.approx((offset(t + h)[0] - offset(t - h)[0]) / (2 * h), abs=1e-5)
+    for t in (t_td + Ta, t_td + Ta + 0.05, ep.bounds()[4]):
+        np.testing.assert_array_equal(sample(pl, ep, t)[0], unanchored(t))
+
+    planned = episode(pl, planned=True)
+    planned.t_td1 = t_td
+    pl.episode = planned
+    pl._anchor_at_touchdown(step_on(Leg.LEFT, 0, planned.t_vlo, pl), obs, planned)
+    assert planned.anchor is None
+    off = planner(touchdown_anchor_s=0.0)
+    ep2 = episode(off, planned=False)
+    ep2.t_detect, ep2.t_td1 = ep.t_detect, t_td
+    off.episode, off._t_now = ep2, t_td
+    off._anchor_at_touchdown(step_on(Leg.LEFT, 0, ep2.t_vlo, off), obs, ep2)
+    assert ep2.anchor is None

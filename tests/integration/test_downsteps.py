@@ -22,8 +22,9 @@ Since session 9 unplanned 10, 5 and 2.5 cm are traversed in the sim at 8 of 9 pl
 (KNOWN_FLAKY_PLANNED_7CM5: 3 of 4 graph runs with these defaults, sim 9/9), planned 10 cm is a
 plain test throughout (sim 9/9). Known open, non-strict xfails: planned 5 and 2.5 cm
 (KNOWN_SHALLOW_PLANNED; sim 7 of 9 each), the pelvis over an unplanned drop, which stays nearly
-level (KNOWN_LEVEL_PELVIS_UNPLANNED), and the unplanned depth estimate (a foot that first meets
-the far riser corner).
+level (KNOWN_LEVEL_PELVIS_UNPLANNED; since session 10 it goes down by more than half the depth
+at 2.5-7.5 cm in the sim, not yet reliably through the graph), and the unplanned depth estimate
+(a foot that first meets the far riser corner).
 """
 
 from __future__ import annotations
@@ -306,10 +307,10 @@ KNOWN_LEVEL_PELVIS_UNPLANNED = pytest.mark.xfail(
     'level (sim with the session-9 defaults: 0.2-0.6 cm down at 2.5-7.5 cm, 2.0-2.7 cm at 10 '
     'cm): the late foot lands, its springs rebound and lift the CoM while z_com^d '
     'asks for a 4-6 cm dip (the CoM 6-8 cm above z_com^d in the pit); the pit leg stays '
-    'extended (planner README, "Session 8", "Session 9"); session 10: with the planner option '
-    '`touchdown_anchor_s` 0.2 (off by default: unplanned 7.5 cm traversed 3 of 9 with it) the '
-    'sim pelvis goes down 1.5 / 2.8 / 4.3 / 4.3 cm at 2.5 / 5 / 7.5 / 10 cm (planner README, '
-    '"Session 10"); not strict (XPASS)',
+    'extended (planner README, "Session 8", "Session 9"). Session 10 defaults (the touchdown '
+    're-anchoring of z_com^d, `touchdown_anchor_s` 0.2): the sim pelvis goes down 1.5 / 2.8 / '
+    '4.3 / 4.3 cm at 2.5 / 5 / 7.5 / 10 cm (planner README, "Session 10"), 10 cm short of half '
+    'the depth; in the first graph run 5 cm passed, 2.5 and 10 cm did not; not strict (XPASS)',
 )
 
 

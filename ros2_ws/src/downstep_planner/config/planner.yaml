@@ -16,7 +16,7 @@ planner_node:
     heading_rad: 0.0  # walking heading, world yaw [rad]
     accel_mps2: 0.5  # ramp of the commanded speed from 0 after walking starts [m/s^2]
     max_step_x_m: 0.6  # |sagittal step size| limit [m]
-    min_width_m: 0.12  # lateral foot distance limits [m]
+    min_width_m: 0.04  # lateral foot distance limits (0.12 before session 10: README "Session 10") [m]
     max_width_m: 0.45  # [m]
     t_ssp_estimate_gain: 0.3  # H-LIP touchdown-time estimate: weight per measured SSP [-]
     speed_integral_gain: 0.15  # outer speed loop gain per touchdown (0: off) [-]
@@ -56,7 +56,7 @@ planner_node:
     section_margin_m: 0.12  # foot point this far inside a planned section and beyond its far edge for later steps (foot half extent 0.10 + 0.02) [m]
     detect_blend_s: 0.08  # unplanned: blend from the nominal to the surfaces [s]
     knot_spacing_s: 0.02  # Hermite knot spacing of the surface parts [s]
-    touchdown_anchor_s: 0.0  # unplanned: z_com^d restarts from the measured CoM at the late touchdown and rejoins the surfaces over this time (README "Session 10"; 0: off) [s]
+    touchdown_anchor_s: 0.2  # unplanned: z_com^d restarts from the measured CoM at the late touchdown and rejoins the surfaces over this time (README "Session 10"; 0: off) [s]
     use_surfaces: true  # z_com / GRF from the human surfaces during downsteps [-]
     surfaces_file: ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
     episode_embedding_planned: relative  # 'human' | 'relative' (README: embedding the surfaces at 0.6 m/s) [-]

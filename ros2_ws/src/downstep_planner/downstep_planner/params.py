@@ -42,7 +42,7 @@ class PlannerParams:
     heading_rad: float = 0.0  # walking heading, world yaw [rad]
     accel_mps2: float = 0.5  # ramp of the commanded speed from 0 after walking starts [m/s^2]
     max_step_x_m: float = 0.6  # |sagittal step size| limit [m]
-    min_width_m: float = 0.12  # lateral foot distance limits [m]
+    min_width_m: float = 0.04  # lateral foot distance limits (0.12 before session 10) [m]
     max_width_m: float = 0.45  # [m]
     t_ssp_estimate_gain: float = 0.3  # weight of each measured nominal SSP in the running
     #   estimate of the touchdown time that the H-LIP predicts with (0: nominal t_ssp_s) [-]
@@ -105,8 +105,8 @@ class PlannerParams:
     # unplanned: at the late touchdown z_com^d restarts from the measured CoM height and
     # vertical velocity with zero acceleration and rejoins the surfaces by a quintic over this
     # time; F^d gets m times the quintic's acceleration (README "Session 10"; 0:
-    # off) [s]
-    touchdown_anchor_s: float = 0.0
+    # off; the default since session 10) [s]
+    touchdown_anchor_s: float = 0.2
     use_surfaces: bool = True  # z_com / GRF from the human surfaces during downsteps [-]
     surfaces_file: str = ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
     # How the surfaces become an episode's z_com^d and F^d, per kind (planner README,

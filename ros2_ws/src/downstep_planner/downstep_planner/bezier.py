@@ -34,11 +34,12 @@ def bernstein_matrix(n: int, s: float, order: int = 0) -> np.ndarray:
     return row
 
 
-def bezier_eval(ctrl: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(b(s), b'(s), b''(s)) for control points of shape (n+1,) or (n+1, d)."""
+def bezier_eval(ctrl: np.ndarray, s: float, orders: int = 3) -> tuple:
+    """(b(s), b'(s), b''(s), ...): the first `orders` derivatives in s (from the 0th) for
+    control points of shape (n+1,) or (n+1, d)."""
     P = np.asarray(ctrl, dtype=float)
     n = P.shape[0] - 1
-    return tuple(bernstein_matrix(n, s, k) @ P for k in range(3))
+    return tuple(bernstein_matrix(n, s, k) @ P for k in range(orders))
 
 
 def bezier_power_coefficients(ctrl: np.ndarray) -> np.ndarray:
@@ -167,6 +168,25 @@ def descent_ctrl(
             (0.0, 2, 0.0),
             (1.0, 0, z_end),
             (1.0, 1, v_end * T),
+            (1.0, 2, 0.0),
+        ],
+    )
+
+
+def anchor_ctrl(dz_m: float, dvz_mps: float, daz_mps2: float, t_window_s: float) -> np.ndarray:
+    """Quintic offset of the touchdown re-anchoring (planner README, "Session 10") over a window
+    T: (e, de/dt, d2e/dt2) = (dz, dvz, daz) at s = 0 and (0, 0, 0) at s = 1, s = tau / T."""
+    T = t_window_s
+    if not T > 0.0:
+        raise ValueError(f't_window_s must be > 0, got {T}')
+    return bezier_fit(
+        5,
+        [
+            (0.0, 0, dz_m),
+            (0.0, 1, dvz_mps * T),
+            (0.0, 2, daz_mps2 * T * T),
+            (1.0, 0, 0.0),
+            (1.0, 1, 0.0),
             (1.0, 2, 0.0),
         ],
     )

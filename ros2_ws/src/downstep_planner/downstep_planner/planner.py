@@ -26,6 +26,8 @@ import numpy as np
 
 from downstep_planner.bezier import (
     SwingProfile,
+    anchor_ctrl,
+    bezier_eval,
     chase_ctrl,
     descent_ctrl,
     swing_horizontal_ctrl,
@@ -151,7 +153,7 @@ class _Episode:
     t_detect: float = math.nan  # unplanned: detection time (blend start) [s]
     t_td1_pred: float = math.nan  # unplanned, before touchdown: the extension end [s]
     blend: np.ndarray | None = None  # unplanned: nominal - surface at t_detect (6 channels)
-    anchor: np.ndarray | None = None  # unplanned: (dz, dvz, daz): measured CoM - surface at t_td1
+    anchor: np.ndarray | None = None  # unplanned: bezier.anchor_ctrl from t_td1 (6 control points)
     section: Section | None = None  # planned: the announced section
 
     def bounds(self, t_now: float = -math.inf) -> np.ndarray:
@@ -168,35 +170,6 @@ class _Episode:
         b3 = self.t_td2 if math.isfinite(self.t_td2) else b2 + D[2]
         b4 = b3 + D[3]
         return np.array([b0, b1, b2, b3, b4, b4 + D[4]])
-
-
-def anchor_offset(anchor, s: float, T: float) -> tuple[float, float, float, float]:
-    """The quintic e(t) of the touchdown re-anchoring and its first three time derivatives at
-    s = (t - t_td) / T in [0, 1]: e, de/dt, d2e/dt2 = anchor (the offsets at s = 0), and e and
-    its first two derivatives zero at s = 1 (quintic Hermite basis)."""
-    p0, v0, a0 = float(anchor[0]), float(anchor[1]) * T, float(anchor[2]) * T * T
-    s = min(max(s, 0.0), 1.0)
-    s2, s3 = s * s, s * s * s
-    s4, s5 = s3 * s, s3 * s2
-    h0 = (
-        1 - 10 * s3 + 15 * s4 - 6 * s5,
-        -30 * s2 + 60 * s3 - 30 * s4,
-        -60 * s + 180 * s2 - 120 * s3,
-        -60 + 360 * s - 360 * s2,
-    )
-    h1 = (
-        s - 6 * s3 + 8 * s4 - 3 * s5,
-        1 - 18 * s2 + 32 * s3 - 15 * s4,
-        -36 * s + 96 * s2 - 60 * s3,
-        -36 + 192 * s - 180 * s2,
-    )
-    h2 = (
-        0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5,
-        s - 4.5 * s2 + 6 * s3 - 2.5 * s4,
-        1 - 9 * s + 18 * s2 - 10 * s3,
-        -9 + 36 * s - 30 * s2,
-    )
-    return tuple((p0 * h0[k] + v0 * h1[k] + a0 * h2[k]) / T**k for k in range(4))
 
 
 def _rot(heading: float) -> np.ndarray:
@@ -523,21 +496,14 @@ class Planner:
         (F^d_total - W) / m)."""
         ep.anchor = None
         p = self.p
-        if ep.planned or p.touchdown_anchor_s <= 0.0 or self.surfaces is None:
-            return
-        if not self._in_window(cur, obs.t_s):
+        if ep.planned or p.touchdown_anchor_s <= 0.0 or not self._in_window(cur, obs.t_s):
             return
         z, dz, fs, _dfs, fw, _dfw = self._surface_vertical(cur, obs.t_s, ep)
         a = (fs + fw - self._weight) / p.mass_kg
-        ep.anchor = np.array(
-            [float(obs.p_com_in_world[2]) - z, float(obs.v_com_in_world[2]) - dz, -a]
-        )
+        de, dv = float(obs.p_com_in_world[2]) - z, float(obs.v_com_in_world[2]) - dz
+        ep.anchor = anchor_ctrl(de, dv, -a, p.touchdown_anchor_s)
         self.log.append(
-            (
-                obs.t_s,
-                f'touchdown anchor: CoM {100 * ep.anchor[0]:+.1f} cm, '
-                f'{ep.anchor[1]:+.2f} m/s from z_com^d',
-            )
+            (obs.t_s, f'touchdown anchor: CoM {100 * de:+.1f} cm, {dv:+.2f} m/s from z_com^d')
         )
 
     def _advance(self, obs: PlannerObservation) -> None:
@@ -1036,7 +1002,9 @@ class Planner:
             out[1::2] += ep.blend[1::2] * w + ep.blend[0::2] * dw
         Ta = self.p.touchdown_anchor_s
         if ep.anchor is not None and ep.t_td1 <= t < ep.t_td1 + Ta:
-            e, de, dde, ddde = anchor_offset(ep.anchor, (t - ep.t_td1) / Ta, Ta)
+            e, de, dde, ddde = (
+                d / Ta**k for k, d in enumerate(bezier_eval(ep.anchor, (t - ep.t_td1) / Ta, 4))
+            )
             out[0] += e
             out[1] += de
             f = np.maximum(out[2::2], 0.0)  # the stance and swing legs' F^d

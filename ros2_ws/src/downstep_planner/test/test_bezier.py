@@ -154,3 +154,21 @@ def test_apex_is_measured_from_the_ground_not_from_a_risen_foot(profile):
     assert bezier.bezier_eval(risen, 0.0)[0] == pytest.approx(0.09)
     assert apex(risen) == pytest.approx(apex(ground), abs=0.01)
     assert apex(unbased) > apex(ground) + 0.05  # what the planner did before z_base_m
+
+
+def test_anchor_ctrl_is_the_quintic_with_the_given_start_and_a_zero_end():
+    anchor, T = (0.04, 0.35, -3.0), 0.2
+    P = bezier.anchor_ctrl(*anchor, T)
+
+    def at(s):  # time derivatives 0..3 of the offset
+        return [d / T**k for k, d in enumerate(bezier.bezier_eval(P, s, 4))]
+
+    assert at(0.0)[:3] == pytest.approx(anchor, abs=1e-12)
+    assert at(1.0)[:3] == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
+    h = 1e-6
+    for s in (0.1, 0.37, 0.8):
+        a, b = at(s - h), at(s + h)
+        for k in range(3):  # each output is the time derivative of the one before
+            assert at(s)[k + 1] == pytest.approx((b[k] - a[k]) / (2 * h * T), rel=1e-5, abs=1e-6)
+    with pytest.raises(ValueError, match='t_window_s'):
+        bezier.anchor_ctrl(*anchor, 0.0)

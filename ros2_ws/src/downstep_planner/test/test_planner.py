@@ -280,19 +280,3 @@ def test_held_robot_stands_and_walks_after_release():
         1.5 + pl.p.t_stand_after_release_s, abs=0.006
     )
     assert all(t >= 1.5 for t, r in sim.published if r.stamp > 0.0)
-
-
-def test_anchor_offset_is_the_quintic_with_the_given_start_and_a_zero_end():
-    from downstep_planner.planner import anchor_offset
-
-    anchor, T = (0.04, 0.35, -3.0), 0.2
-    assert anchor_offset(anchor, 0.0, T)[:3] == pytest.approx(anchor, abs=1e-12)
-    assert anchor_offset(anchor, 1.0, T)[:3] == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
-    assert anchor_offset(anchor, 1.5, T) == anchor_offset(anchor, 1.0, T)  # clipped
-    h = 1e-6
-    for s in (0.1, 0.37, 0.8):
-        a, b = anchor_offset(anchor, s - h, T), anchor_offset(anchor, s + h, T)
-        for k in range(3):  # each output is the time derivative of the one before
-            assert anchor_offset(anchor, s, T)[k + 1] == pytest.approx(
-                (b[k] - a[k]) / (2 * h * T), rel=1e-5, abs=1e-6
-            )

@@ -182,7 +182,7 @@ def test_bad_embedding_parameters_are_refused(kw):
 
 
 def test_touchdown_anchor_restarts_z_com_from_the_measured_com_with_a_consistent_f():
-    """`touchdown_anchor_s` (README "Touchdown re-anchoring"): at the late touchdown of an
+    """`touchdown_anchor_s` (planner README, "Session 10"): at the late touchdown of an
     unplanned episode z_com^d takes the measured CoM height and vertical velocity with zero
     acceleration (total F^d = W); F^d - F^d(unanchored) = m d2/dt2 (z^d - z^d(unanchored));
     from t_td1 + touchdown_anchor_s on it is the surfaces' reference again; a planned episode

@@ -507,6 +507,9 @@ def main(argv=None) -> int:
             st_t=s.st_t,
             st_zd=s.st_zd,
             st_za=s.st_za,
+            st_grf=s.st_grf,
+            st_lo=s.st_lo,
+            st_hi=s.st_hi,
         )
     return 3 if r['fell'] else 0
 

@@ -11,20 +11,18 @@ Claims (the bridge's ground truth in the bag, never the controller's belief):
   threshold, and a final depth estimate within 2 cm of h; the pelvis goes down; no fall;
   >= 2 m past the section.
 One run per scenario and depth (~10.5 s of sim each, --pipelined; shared by its tests), about
-30 s of wall time each on this 2-core machine. 10 cm for both kinds (the paper's case), and the
-planned traversal also at 7.5, 5 and 2.5 cm (`test_planned_downstep_traversed_at_depth`, the same
-placement: event at 5.0 s), the unplanned traversal also at 5 and 2.5 cm
-(`test_unplanned_downstep_traversed_at_depth`).
-Since session 9 unplanned 10, 5 and 2.5 cm are traversed in the sim at 8 of 9 placements each
-(all three at this section offset; planner README, "Session 9"): 2.5 cm is a plain test, 10 and
-5 cm non-strict xfails (KNOWN_FLAKY_UNPLANNED: 10 cm 12 of 14 graph runs with these defaults,
-5 cm 4 of 4, and 4 of 4 with the session-8 DSP row). Planned 7.5 cm stays a non-strict xfail
-(KNOWN_FLAKY_PLANNED_7CM5: 3 of 4 graph runs with these defaults, sim 9/9), planned 10 cm is a
-plain test throughout (sim 9/9). Known open, non-strict xfails: planned 5 and 2.5 cm
-(KNOWN_SHALLOW_PLANNED; sim 7 of 9 each), the pelvis over an unplanned drop, which stays nearly
-level (KNOWN_LEVEL_PELVIS_UNPLANNED; since session 10 it goes down by more than half the depth
-at 2.5-7.5 cm in the sim, not yet reliably through the graph), and the unplanned depth estimate
-(a foot that first meets the far riser corner).
+30 s of wall time each on this 2-core machine. 10 cm for both kinds (the paper's case), and
+both traversals also at 7.5, 5 and 2.5 cm (`test_planned_downstep_traversed_at_depth`,
+`test_unplanned_downstep_traversed_at_depth`; the same placement: event at 5.0 s).
+Unplanned 10, 7.5, 5 and 2.5 cm are traversed in the sim at 8 / 8 / 7 / 8 of 9 placements with
+the session-11 defaults (planner README, "Session 11"): 2.5 cm is a plain test, 10, 7.5 and 5 cm
+non-strict xfails (KNOWN_FLAKY_UNPLANNED). Since session 11 the pelvis goes down by more than
+half the depth over the unplanned drops: 10, 5 and 2.5 cm are plain tests (sim margins 0.8-1.9
+cm), 7.5 cm a non-strict xfail (KNOWN_THIN_PELVIS_UNPLANNED_7CM5, margin 0.25-0.35 cm). Planned
+7.5 cm stays a non-strict xfail (KNOWN_FLAKY_PLANNED_7CM5: 3 of 4 graph runs with the session-9
+defaults, sim 9/9), planned 10 cm is a plain test throughout (sim 9/9). Known open, non-strict
+xfails: planned 5 and 2.5 cm (KNOWN_SHALLOW_PLANNED) and the unplanned depth estimate (a foot
+that first meets the far riser corner).
 """
 
 from __future__ import annotations
@@ -150,12 +148,13 @@ def _scenario(kind: str, ros_env, ros_domain, tmp_path, depth_m: float = DEPTH_M
 
 KNOWN_FLAKY_UNPLANNED = pytest.mark.xfail(
     strict=False,
-    reason='known open problem (session 9, 2026-12-14): unplanned 10 and 5 cm are traversed in '
-    'most graph runs but not all: 10 cm walked on in 12 of 14 runs with the session-9 defaults '
-    '(one fell after the section had been placed one step earlier than usual, one fell sideways '
-    '2 s after the downstep, 1.5 m past it, once the speed had recovered), 5 cm in 4 '
-    'of 4 with these defaults, 4 of 4 with the session-8 controller DSP row still on and 8 of 9 '
-    'in session 8; sim 8 of 9 placements each (planner README, "Session 9"); not strict (XPASS)',
+    reason='known open problem (sessions 9-11): unplanned 10, 7.5 and 5 cm are traversed in most '
+    'graph runs but not all: 10 cm walked on in 12 of 14 runs with the session-9 defaults (one '
+    'fell after the section had been placed one step earlier than usual, one fell sideways 2 s '
+    'after the downstep, 1.5 m past it), 5 cm in 4 of 4; with the session-11 defaults (the '
+    'stance leg yields from the detection, `detect_yield_mps2`) the sim traverses 8 of 9 '
+    'placements at 10 and 7.5 cm and 7 of 9 at 5 cm (one fell 3.4 s after the drop), the ninth '
+    'foot lands off the floor (planner README, "Session 11"); not strict (XPASS)',
 )
 
 
@@ -291,33 +290,39 @@ def _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path):
 
 @pytest.mark.parametrize(
     'depth_m',
-    [pytest.param(0.05, marks=KNOWN_FLAKY_UNPLANNED), 0.025],
-    ids=['5cm', '2.5cm'],
+    [
+        pytest.param(0.075, marks=KNOWN_FLAKY_UNPLANNED),
+        pytest.param(0.05, marks=KNOWN_FLAKY_UNPLANNED),
+        0.025,
+    ],
+    ids=['7.5cm', '5cm', '2.5cm'],
 )
 def test_unplanned_downstep_traversed_at_depth(depth_m, ros_env, ros_domain, tmp_path):
-    """Unplanned 5 and 2.5 cm (planner README "Session 8" and "Session 9"; sim 8 of 9
-    placements each): detected, the foot on the floor, no fall, >= 2 m past."""
+    """Unplanned 7.5, 5 and 2.5 cm (planner README "Session 8" to "Session 11"): detected,
+    the foot on the floor, no fall, >= 2 m past."""
     run, _f, brief = _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path)
     _traversed(run, brief)
 
 
-KNOWN_LEVEL_PELVIS_UNPLANNED = pytest.mark.xfail(
+KNOWN_THIN_PELVIS_UNPLANNED_7CM5 = pytest.mark.xfail(
     strict=False,
-    reason='known open problem (sessions 8-9): over an unplanned drop the pelvis stays nearly '
-    'level (sim with the session-9 defaults: 0.2-0.6 cm down at 2.5-7.5 cm, 2.0-2.7 cm at 10 '
-    'cm): the late foot lands, its springs rebound and lift the CoM while z_com^d '
-    'asks for a 4-6 cm dip (the CoM 6-8 cm above z_com^d in the pit); the pit leg stays '
-    'extended (planner README, "Session 8", "Session 9"). Session 10 defaults (the touchdown '
-    're-anchoring of z_com^d, `touchdown_anchor_s` 0.2): the sim pelvis goes down 1.5 / 2.8 / '
-    '4.3 / 4.3 cm at 2.5 / 5 / 7.5 / 10 cm (planner README, "Session 10"), 10 cm short of half '
-    'the depth; in the first graph run 5 cm passed, 2.5 and 10 cm did not; not strict (XPASS)',
+    reason='known open margin (session 11): over an unplanned 7.5 cm drop the pelvis goes down '
+    '4.0-4.1 cm in the sim at every placement that reaches the floor (planner README, "Session '
+    '11"), 0.25-0.35 cm above half the depth; the 10, 5 and 2.5 cm drops go down 5.8, 4.4-4.7 '
+    'and 2.8 cm (margins 0.8-1.9 cm) and are plain tests; not strict (XPASS)',
 )
 
 
-@KNOWN_LEVEL_PELVIS_UNPLANNED
-@pytest.mark.parametrize('depth_m', [0.1, 0.05, 0.025], ids=['10cm', '5cm', '2.5cm'])
+@pytest.mark.parametrize(
+    'depth_m',
+    [0.1, pytest.param(0.075, marks=KNOWN_THIN_PELVIS_UNPLANNED_7CM5), 0.05, 0.025],
+    ids=['10cm', '7.5cm', '5cm', '2.5cm'],
+)
 def test_unplanned_pelvis_goes_down_at_depth(depth_m, ros_env, ros_domain, tmp_path):
     """The issue's "the pelvis really goes down with the foot" for the unplanned drops: at
-    least half the depth within 0.6 s of the foot meeting the section."""
+    least half the depth within 0.6 s of the foot meeting the section. Since session 11 the
+    stance leg yields from the detection to the touchdown (`detect_yield_mps2`) and z_com^d
+    restarts from the measured CoM there (`touchdown_anchor_s`; planner README, "Session 10"
+    and "Session 11")."""
     _run, f, brief = _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path)
     _pelvis_went_down(f, depth_m, brief)

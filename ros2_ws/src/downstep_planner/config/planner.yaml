@@ -56,7 +56,8 @@ planner_node:
     section_margin_m: 0.12  # foot point this far inside a planned section and beyond its far edge for later steps (foot half extent 0.10 + 0.02) [m]
     detect_blend_s: 0.08  # unplanned: blend from the nominal to the surfaces [s]
     knot_spacing_s: 0.02  # Hermite knot spacing of the surface parts [s]
-    touchdown_anchor_s: 0.2  # unplanned: z_com^d restarts from the measured CoM at the late touchdown and rejoins the surfaces over this time (README "Session 10"; 0: off) [s]
+    touchdown_anchor_s: 0.15  # unplanned: z_com^d restarts from the measured CoM at the late touchdown and rejoins the surfaces over this time (README "Session 10", "Session 11"; 0: off) [s]
+    detect_yield_mps2: 6.0  # unplanned: between the detection and the touchdown z_com^d falls at this rate, F^d = m (g - a), down to the human drop at the touchdown (README "Session 11"; 0: off) [m/s^2]
     use_surfaces: true  # z_com / GRF from the human surfaces during downsteps [-]
     surfaces_file: ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
     episode_embedding_planned: relative  # 'human' | 'relative' (README: embedding the surfaces at 0.6 m/s) [-]

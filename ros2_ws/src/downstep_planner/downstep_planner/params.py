@@ -105,8 +105,14 @@ class PlannerParams:
     # unplanned: at the late touchdown z_com^d restarts from the measured CoM height and
     # vertical velocity with zero acceleration and rejoins the surfaces by a quintic over this
     # time; F^d gets m times the quintic's acceleration (README "Session 10"; 0:
-    # off; the default since session 10) [s]
-    touchdown_anchor_s: float = 0.2
+    # off; the default since session 10, 0.15 since session 11) [s]
+    touchdown_anchor_s: float = 0.15
+    # unplanned: from the detection to the touchdown the stance leg yields, z_com^d falls
+    # from the nominal height with this downward acceleration and F^d = m (g - a) on the
+    # stance leg, until the fall reaches the human's drop at the touchdown for the current
+    # depth estimate (planner README, "Session 11"; 0: off, z_com^d follows the surfaces at
+    # the growing depth estimate; the default since session 11) [m/s^2]
+    detect_yield_mps2: float = 6.0
     use_surfaces: bool = True  # z_com / GRF from the human surfaces during downsteps [-]
     surfaces_file: str = ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
     # How the surfaces become an episode's z_com^d and F^d, per kind (planner README,
@@ -178,6 +184,7 @@ class PlannerParams:
             't_dsp_saturated_s',
             't_dsp_late_s',
             'touchdown_anchor_s',
+            'detect_yield_mps2',
         )
         for name in non_negative:
             v = getattr(self, name)
@@ -195,6 +202,11 @@ class PlannerParams:
             v = getattr(self, name)
             if not 0.0 < v <= 1.0:
                 raise ValueError(f'{name} must be in (0, 1], got {v!r}')
+        if not (self.detect_yield_mps2 < self.g_mps2):
+            raise ValueError(
+                'detect_yield_mps2 must be below g_mps2 (F^d = m (g - a) >= 0), got '
+                f'{self.detect_yield_mps2!r}'
+            )
         if not (0.0 < self.velocity_gain_scale_fast <= 1.0):
             raise ValueError(
                 'velocity_gain_scale_fast must be in (0, 1] (1: deadbeat at every speed), got '

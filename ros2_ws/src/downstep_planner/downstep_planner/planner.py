@@ -1083,8 +1083,51 @@ class Planner:
 
     def _vertical(self, step: _Step, t: float):
         if self._in_window(step, t):
-            return self._surface_vertical(step, t, self.episode)
+            ep = self.episode
+            if self._yielding(step, t, ep):
+                return self._yield_vertical(step, t, ep)
+            return self._surface_vertical(step, t, ep)
         return self._nominal_vertical(step, t)
+
+    def _yielding(self, step: _Step, t: float, ep: _Episode) -> bool:
+        """`detect_yield_mps2` > 0: the downstep step of an unplanned episode between the
+        detection and the touchdown."""
+        return (
+            self.p.detect_yield_mps2 > 0.0
+            and not ep.planned
+            and step.index == ep.k0
+            and ep.t_detect <= t
+            and not (math.isfinite(ep.t_td1) and t >= ep.t_td1)
+        )
+
+    def _yield_vertical(self, step: _Step, t: float, ep: _Episode):
+        """The stance leg yields (planner README, "Session 11"): from the detection z_com^d
+        falls from the nominal height with the constant acceleration a = `detect_yield_mps2`,
+        z_com^d = z_nom - a tau^2 / 2, and F^d = m (g - a) on the stance leg (the swing leg's
+        is 0), consistent with it; the fall stops at the drop D(h) of the human surfaces at the
+        touchdown (DSP1 start) for the current depth estimate h, where z_com^d holds with
+        F^d = W. The paper: "the change in vertical CoM height during [an unplanned] downstep
+        is predominantly caused by the passive pendulum properties of the stance leg"."""
+        p, W = self.p, self._weight
+        z_nom = step.z_ground_stance + p.z_com_m
+        tau, a = t - ep.t_detect, p.detect_yield_mps2
+        fall = 0.5 * a * tau * tau
+        cap = self._touchdown_drop(ep)
+        if fall >= cap:
+            return z_nom - cap, 0.0, W, 0.0, 0.0, 0.0
+        return z_nom - fall, -a * tau, p.mass_kg * (p.g_mps2 - a), 0.0, 0.0, 0.0
+
+    def _touchdown_drop(self, ep: _Episode) -> float:
+        """D(h) >= 0: how far z_com^d of the episode's embedding is below the flat height at
+        the start of DSP1 (the human's touchdown on the lowered ground) at depth h."""
+        kind = 0 if ep.planned else 1
+        dz = self.surfaces.sample_phase(kind, 1, 0.0, ep.depth_m)['dz_offset']
+        embedding = (
+            self.p.episode_embedding_planned if ep.planned else self.p.episode_embedding_unplanned
+        )
+        if embedding == 'relative':
+            dz -= self.surfaces.sample_phase(kind, 1, 0.0, 0.0)['dz_offset']
+        return max(0.0, -float(dz))
 
     # ---- references --------------------------------------------------------------------------
 

@@ -174,6 +174,9 @@ def test_embedding_is_chosen_per_kind():
         {'episode_dsp_split_fraction': 1.5},
         {'episode_end_blend': -0.1},
         {'episode_end_blend': 1.2},
+        {'detect_yield_mps2': -1.0},
+        {'detect_yield_mps2': 9.81},
+        {'detect_yield_mps2': float('nan')},
     ],
 )
 def test_bad_embedding_parameters_are_refused(kw):
@@ -241,3 +244,54 @@ def test_touchdown_anchor_restarts_z_com_from_the_measured_com_with_a_consistent
     off.episode, off._t_now = ep2, t_td
     off._anchor_at_touchdown(step_on(Leg.LEFT, 0, ep2.t_vlo, off), obs, ep2)
     assert ep2.anchor is None
+
+
+def test_detect_yield_falls_with_a_consistent_f_until_the_human_drop_at_the_touchdown():
+    """`detect_yield_mps2` a (planner README, "Session 11"): on the downstep step of an
+    unplanned episode, from the detection to the touchdown, z_com^d = z_nom - a tau^2 / 2 with
+    its rate, F^d = m (g + z_com^d'') on the stance leg and 0 on the swing leg, down to the drop
+    D(h) of the surfaces at the start of DSP1, where it holds with F^d = W; from the touchdown
+    on, and for a planned episode or a = 0, the surfaces as before."""
+    a = 4.0
+    pl = planner(detect_yield_mps2=a)
+    ep = episode(pl, planned=False)
+    t_det = ep.t_vlo + 0.05
+    ep.t_detect, ep.t_td1_pred = t_det, t_det + 0.25
+    pl.episode, pl._t_now = ep, t_det
+    W, m, g = pl._weight, pl.p.mass_kg, pl.p.g_mps2
+    st = step_on(Leg.LEFT, 0, ep.t_vlo - 0.5 * pl.p.t_ssp_s, pl)
+    z_nom = pl.p.z_com_m  # the stance ground is at 0
+
+    def ref(t):
+        return np.array(pl._vertical(st, t))
+
+    assert ref(t_det) == pytest.approx([z_nom, 0.0, m * (g - a), 0.0, 0.0, 0.0], abs=1e-9)
+    # D(h): the relative surface at the start of DSP1, the human touchdown (about 4.8 cm)
+    b = ep.bounds(t_det)
+    D = z_nom - sample(pl, ep, b[1])[0][0]
+    assert 0.03 < D < H
+    t_cap = t_det + np.sqrt(2 * D / a)
+    h = 1e-4
+    for t in np.linspace(t_det + 0.005, t_cap - 0.005, 7):
+        r = ref(t)
+        assert r[0] == pytest.approx(z_nom - 0.5 * a * (t - t_det) ** 2, abs=1e-12)
+        assert r[1] == pytest.approx((ref(t + h)[0] - ref(t - h)[0]) / (2 * h), abs=1e-6)
+        dd = (ref(t + h)[0] - 2 * r[0] + ref(t - h)[0]) / h**2
+        assert r[2] == pytest.approx(m * (g + dd), rel=1e-4)
+        assert r[4] == 0.0
+    for t in (t_cap + 0.005, t_det + 0.2):
+        assert ref(t) == pytest.approx([z_nom - D, 0.0, W, 0.0, 0.0, 0.0], abs=1e-9)
+    # the touchdown ends it: the surfaces (here without blend and anchor) from t_td1 on
+    ep.t_td1 = t_det + 0.06
+    for t in (ep.t_td1, ep.t_td1 + 0.03):
+        np.testing.assert_array_equal(ref(t), sample(pl, ep, t)[0])
+    assert ref(t_det + 0.03)[0] == pytest.approx(z_nom - 0.5 * a * 0.03**2, abs=1e-12)
+
+    for pl2, planned in ((planner(detect_yield_mps2=0.0), False), (pl, True)):
+        ep2 = episode(pl2, planned=planned)
+        ep2.t_detect = t_det
+        pl2.episode, pl2._t_now = ep2, t_det
+        t = t_det + 0.03
+        np.testing.assert_array_equal(
+            pl2._vertical(step_on(Leg.LEFT, 0, st.t_start, pl2), t), sample(pl2, ep2, t)[0]
+        )

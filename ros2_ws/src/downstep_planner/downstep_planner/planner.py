@@ -48,7 +48,12 @@ from downstep_planner.reference import (
     hermite,
 )
 from downstep_planner.reference_sample import Leg
-from downstep_planner.surfaces import CassieSurfaces, HumanSurfaces, default_surfaces_path
+from downstep_planner.surfaces import (
+    CassieSurfaces,
+    HumanSurfaces,
+    default_surfaces_path,
+    kind_index,
+)
 
 
 @dataclass
@@ -581,7 +586,7 @@ class Planner:
         p = self.p
         if self.surfaces is None:  # no surfaces: nominal timing
             return np.array([0.5 * p.t_ssp_s, p.t_dsp_s, p.t_ssp_s, p.t_dsp_s, 0.5 * p.t_ssp_s])
-        D = self.surfaces.phase_durations(0 if planned else 1, depth)
+        D = self.surfaces.phase_durations(kind_index(planned), depth)
         D[2] *= self.ssp2_scale(planned, depth)
         return D
 
@@ -971,14 +976,7 @@ class Planner:
         i = int(np.clip(np.searchsorted(b, t, side='right') - 1, 0, 4))
         T = max(1e-3, b[i + 1] - b[i])
         phi = float(np.clip((t - b[i]) / T, 0.0, 1.0))
-        kind = 0 if ep.planned else 1
-        v = self.surfaces.sample_phase(kind, i, phi, ep.depth_m, T)
-        embedding = (
-            self.p.episode_embedding_planned if ep.planned else self.p.episode_embedding_unplanned
-        )
-        if embedding == 'relative':
-            v0 = self.surfaces.sample_phase(kind, i, phi, 0.0, T)  # the human 0 cm walk
-            v = self._relative_sample(v, v0, i, phi, T)
+        v = self._episode_sample(ep, i, phi, T)
         z = self._z_ground0 + self.p.z_com_m + v['dz_offset']
         if step.stance == ep.leg_a:
             fs, dfs, fw, dfw = v['fa'], v['dfa'], v['fb'], v['dfb']
@@ -1012,6 +1010,19 @@ class Planner:
             out[2::2] += self.p.mass_kg * dde * share
             out[3::2] += self.p.mass_kg * ddde * share  # (the share's own rate left out)
         return tuple(out)
+
+    def _episode_sample(self, ep: _Episode, i: int, phi: float, T: float) -> dict:
+        """The surfaces at (phase i, phi) of the episode's kind and depth, in its embedding
+        (`episode_embedding_*`), with rates for the phase duration T."""
+        kind = kind_index(ep.planned)
+        v = self.surfaces.sample_phase(kind, i, phi, ep.depth_m, T)
+        embedding = (
+            self.p.episode_embedding_planned if ep.planned else self.p.episode_embedding_unplanned
+        )
+        if embedding == 'relative':
+            v0 = self.surfaces.sample_phase(kind, i, phi, 0.0, T)  # the human 0 cm walk
+            v = self._relative_sample(v, v0, i, phi, T)
+        return v
 
     def _relative_sample(self, v: dict, v0: dict, i: int, phi: float, T: float) -> dict:
         """`episode_embedding_*` 'relative': the downstep surface minus the 0 cm walk at the same
@@ -1120,14 +1131,8 @@ class Planner:
     def _touchdown_drop(self, ep: _Episode) -> float:
         """D(h) >= 0: how far z_com^d of the episode's embedding is below the flat height at
         the start of DSP1 (the human's touchdown on the lowered ground) at depth h."""
-        kind = 0 if ep.planned else 1
-        dz = self.surfaces.sample_phase(kind, 1, 0.0, ep.depth_m)['dz_offset']
-        embedding = (
-            self.p.episode_embedding_planned if ep.planned else self.p.episode_embedding_unplanned
-        )
-        if embedding == 'relative':
-            dz -= self.surfaces.sample_phase(kind, 1, 0.0, 0.0)['dz_offset']
-        return max(0.0, -float(dz))
+        v = self._episode_sample(ep, 1, 0.0, max(1e-3, float(ep.durations[1])))
+        return max(0.0, -float(v['dz_offset']))
 
     # ---- references --------------------------------------------------------------------------
 

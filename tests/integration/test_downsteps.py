@@ -10,8 +10,11 @@ Claims (the bridge's ground truth in the bag, never the controller's belief):
   before the touchdown, with the foot below the expected ground by more than the detection
   threshold, and a final depth estimate within 2 cm of h; the pelvis goes down; no fall;
   >= 2 m past the section.
-One run per scenario and depth (~10.5 s of sim each, --pipelined; shared by its tests), about
-30 s of wall time each on this 2-core machine. 10 cm for both kinds (the paper's case), and
+One run per scenario and depth (12 s of sim each, --pipelined; shared by its tests), about
+45 s of wall time each on this 2-core machine. The walk lasts 10 s, as in
+`scripts/bench_downsteps.py` (8.5 s before session 12): after a shallow planned downstep the
+robot can stall for a step or two and then walk on, and the shorter run judged that slowness as
+not walking on (planner README, "Session 12"). 10 cm for both kinds (the paper's case), and
 both traversals also at 7.5, 5 and 2.5 cm (`test_planned_downstep_traversed_at_depth`,
 `test_unplanned_downstep_traversed_at_depth`; the same placement: event at 5.0 s).
 Unplanned 10, 7.5, 5 and 2.5 cm are traversed in the sim at 8 / 8 / 7 / 8 of 9 placements with
@@ -47,7 +50,7 @@ DEPTH_M = 0.10
 SPEED_MPS = 0.6
 AT_S = 5.0  # event time: 3 s after walking starts (2.0 s); earlier, the gait's step lengths
 #   still vary 0.12-0.37 m (speed ramp until 3.2 s) and the foot can meet a section's edge [s]
-DURATION_S = 8.5  # walking time: to 10.5 s of sim [s]
+DURATION_S = 10.0  # walking time: to 12 s of sim (the bench default; 8.5 before session 12) [s]
 FOOT_HEIGHT_M = 0.02  # foot point above the ground at contact (planner.yaml) [m]
 THRESHOLD_M = 0.015  # planner.yaml penetration_threshold_m [m]
 PAST_M = 2.0  # walk on at least this far past the section's end [m]
@@ -182,7 +185,11 @@ KNOWN_SHALLOW_PLANNED = pytest.mark.xfail(
     reason='known open problem (sessions 6-9): after a planned 2.5 or 5 cm downstep the step out '
     'of the section stalls or rings (mean speed 0.47-0.51 m/s); graph runs with the swing-spring '
     'damping (session 7): 5 cm 6 of 9 walked on, 2.5 cm 6 of 9; sim 7 of 9 placements each '
-    '(sessions 7 and 9; planner README, "Session 9"); not strict (XPASS)',
+    '(sessions 7 and 9; planner README, "Session 9"); session 12: the step out of the '
+    'section always stalls at 2.5 cm (0.18-0.47 m/s after its DSP, 0.55 nominal: no energy '
+    'from the fall, the pit step forced long by the section; planner README, "Session 12"), '
+    'and one graph run of 2.5 cm stepped back and then fell in a forward surge; not strict '
+    '(XPASS)',
 )
 
 

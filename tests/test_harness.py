@@ -79,8 +79,17 @@ def test_clean_stale_shm_removes_only_unlocked_old_files(tmp_path):
 
 def test_process_group_stops_with_sigint_then_escalates(tmp_path):
     group = harness.ProcessGroup(tmp_path, dict(os.environ))
+    # polite even when pytest was started with SIGINT ignored (a background job of a
+    # non-interactive shell: its children inherit SIG_IGN, and Python then keeps it)
     polite = group.start(
-        [sys.executable, '-c', 'import time\nprint("up", flush=True)\ntime.sleep(60)'],
+        [
+            sys.executable,
+            '-c',
+            'import signal, time\n'
+            'signal.signal(signal.SIGINT, signal.default_int_handler)\n'
+            'print("up", flush=True)\n'
+            'time.sleep(60)',
+        ],
         'polite',
         through_env_sh=False,
     )

@@ -160,6 +160,7 @@ class _Episode:
     blend: np.ndarray | None = None  # unplanned: nominal - surface at t_detect (6 channels)
     anchor: np.ndarray | None = None  # unplanned: bezier.anchor_ctrl from t_td1 (6 control points)
     section: Section | None = None  # planned: the announced section
+    drop_memo: tuple | None = None  # unplanned: (depth, T_DSP1, D) of `Planner._touchdown_drop`
 
     def bounds(self, t_now: float = -math.inf) -> np.ndarray:
         """The 6 phase boundary times [s]; an unknown touchdown is predicted (>= t_now)."""
@@ -1130,9 +1131,15 @@ class Planner:
 
     def _touchdown_drop(self, ep: _Episode) -> float:
         """D(h) >= 0: how far z_com^d of the episode's embedding is below the flat height at
-        the start of DSP1 (the human's touchdown on the lowered ground) at depth h."""
-        v = self._episode_sample(ep, 1, 0.0, max(1e-3, float(ep.durations[1])))
-        return max(0.0, -float(v['dz_offset']))
+        the start of DSP1 (the human's touchdown on the lowered ground) at depth h. Memoized
+        per (depth, T_DSP1): `_yield_vertical` asks for it at every knot of every re-publish
+        (up to 36 times in a 5 ms planner tick), while the depth estimate changes per tick."""
+        T1 = max(1e-3, float(ep.durations[1]))
+        memo = ep.drop_memo
+        if memo is None or memo[0] != ep.depth_m or memo[1] != T1:
+            v = self._episode_sample(ep, 1, 0.0, T1)
+            memo = ep.drop_memo = (ep.depth_m, T1, max(0.0, -float(v['dz_offset'])))
+        return memo[2]
 
     # ---- references --------------------------------------------------------------------------
 

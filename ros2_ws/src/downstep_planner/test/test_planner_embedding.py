@@ -281,6 +281,14 @@ def test_detect_yield_falls_with_a_consistent_f_until_the_human_drop_at_the_touc
         assert r[4] == 0.0
     for t in (t_cap + 0.005, t_det + 0.2):
         assert ref(t) == pytest.approx([z_nom - D, 0.0, W, 0.0, 0.0, 0.0], abs=1e-9)
+    # D follows the growing depth estimate (the planner memoizes it per depth)
+    depth0 = ep.depth_m
+    ep.depth_m, ep.durations = 0.5 * depth0, pl._durations(False, 0.5 * depth0)
+    D_half = z_nom - sample(pl, ep, ep.bounds(t_det)[1])[0][0]
+    assert 0.0 <= D_half < D - 0.005
+    assert ref(t_det + 0.2) == pytest.approx([z_nom - D_half, 0.0, W, 0.0, 0.0, 0.0], abs=1e-9)
+    ep.depth_m, ep.durations = depth0, pl._durations(False, depth0)
+    assert ref(t_det + 0.2)[0] == pytest.approx(z_nom - D, abs=1e-9)
     # the touchdown ends it: the surfaces (here without blend and anchor) from t_td1 on
     ep.t_td1 = t_det + 0.06
     for t in (ep.t_td1, ep.t_td1 + 0.03):

@@ -11,6 +11,7 @@ controller:
   kp_swing_rot: 50.0  # swing foot pitch and yaw [1/s^2]
   kd_swing_rot: 10.0  # [1/s]
   kd_swing_spring: 10.0  # swing knee torque += this x shin-spring rate: damps the spring ringing after lift-off (0: off) [N m s/rad]
+  kd_stance_spring: 10.0  # stance knee torque += this x shin-spring rate: the GRF follows the rigid-spring QP's (0: off) [N m s/rad]
   w_pelvis_rot: 10.0  # [-]
   w_com_z: 10.0  # [-]
   w_com_xy: 10.0  # [-]

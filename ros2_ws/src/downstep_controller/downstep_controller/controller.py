@@ -165,6 +165,7 @@ class TaskSpaceController:
 
         tau = None
         swing = None  # swing side of the plan that answered
+        stance: tuple = ()  # its stance sides
         self.last_qp = None
         for plan in self._plans(obs, ref):
             ta = time.perf_counter()
@@ -191,7 +192,7 @@ class TaskSpaceController:
             status.qp_solve_time_s += res.solve_time_s
             if res.ok:
                 tau = res.x
-                swing = plan.swing
+                swing, stance = plan.swing, tuple(plan.stance)
                 status.domain, status.backup_in_use = plan.domain, plan.backup
                 self._report_grf(status, qp, tau)
                 break
@@ -199,26 +200,35 @@ class TaskSpaceController:
             tau = self._fallback(obs)
             status.fallback_in_use = True
             status.domain = ref.domain
-        elif swing is not None and p.kd_swing_spring > 0.0:
-            tau = tau + self._spring_damping(obs, swing)
+        else:
+            tau = tau + self._spring_damping(obs, swing, stance)
         tau = np.clip(tau, -dyn.idx.torque_limit, dyn.idx.torque_limit)
         self._tau_last = tau.copy()
         status.z_com_actual = float(dyn.data.subtree_com[dyn.idx.pelvis_body, 2])
         status.tick_time_s = time.perf_counter() - t0
         return tau, status
 
-    def _spring_damping(self, obs: Observation, swing: str) -> np.ndarray:
-        """Active damping of the swing leg's shin spring: tau_knee = kd_swing_spring * rate.
+    def _spring_damping(self, obs: Observation, swing: str | None, stance: tuple) -> np.ndarray:
+        """Active damping of the shin springs: tau_knee = kd * shin-spring rate, per leg.
 
-        The QP's model holds the springs rigid, so it neither sees nor damps the shin/heel mode
-        (about 22 Hz, model damping 0.1 N m s/rad) that rings after lift-off; its swing-foot
-        feedback, measured across the springs, even pumped it (README, "Swing springs"). The knee
-        motor drives the knee-spring link; a torque along the shin's rate relative to it takes
-        energy out of the mode. Zero when the spring is at rest; added after the QP.
+        The QP's model holds the springs rigid (the paper's "rigid model"), so it neither sees nor
+        damps their modes; the knee motor drives the link the shin spring hangs on, so a knee
+        torque along the spring's rate takes energy out of them (zero with a spring at rest; added
+        after the QP). Swing leg (`kd_swing_spring`): the shin/heel mode (about 22 Hz, model
+        damping 0.1 N m s/rad) that rings after lift-off and that the swing-foot feedback,
+        measured across the springs, even pumped (README, "Swing springs"). Stance legs
+        (`kd_stance_spring`): with the spring in series between motor and load, this is the
+        force-rate feedback of a series-elastic actuator (tau_s = -k q_s, so the term is
+        -(kd / k) d tau_s / dt); without it the body bounced on the springs and the measured
+        GRF overshot the QP's (README, "Stance springs").
         """
+        p = self.params
         out = np.zeros(len(self.dyn.idx.actuated_dof))
-        rate = obs.qvel[self._shin_dof[swing]]
-        out[self._knee_actuator[swing]] = self.params.kd_swing_spring * rate
+        gains = {side: p.kd_stance_spring for side in stance}
+        if swing is not None:
+            gains[swing] = p.kd_swing_spring
+        for side, kd in gains.items():
+            out[self._knee_actuator[side]] = kd * obs.qvel[self._shin_dof[side]]
         return out
 
     def _update_targets(self, ref: ReferenceSample, dt: float) -> None:

@@ -24,8 +24,10 @@ class ControllerParams:
     kd_swing_pos: float = 20.0  # [1/s]
     kp_swing_rot: float = 50.0  # swing foot pitch and yaw [1/s^2]
     kd_swing_rot: float = 10.0  # [1/s]
-    # Swing knee torque += kd_swing_spring * shin-spring rate (README "Swing springs"; 0: off)
+    # Knee torque += kd * shin-spring rate, after the QP (README "Swing springs", "Stance
+    # springs"; 0: off): on the swing leg, and on each stance leg
     kd_swing_spring: float = 10.0  # [N m s/rad]
+    kd_stance_spring: float = 10.0  # [N m s/rad]
 
     # Output weights in ||ydd_a - ydd_d - ydd_t||^2_W
     w_pelvis_rot: float = 10.0  # [-]

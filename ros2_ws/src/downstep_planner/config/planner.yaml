@@ -23,6 +23,7 @@ planner_node:
     speed_correction_max_mps: 0.15  # |outer speed correction| bound [m/s]
     deadbeat_gain_model: 'nominal'  # K: 'nominal' (nominal H-LIP) or 'expected' [-]
     velocity_gain_scale_fast: 0.6  # K = K_db diag(1, s), s at and above the fast speed (1: deadbeat) [-]
+    coronal_gain_scale: 0.8  # K_y = s_y K_db, the coronal (P2) step gain (1: deadbeat; README "Coronal gain") [-]
     gain_schedule_slow_mps: 0.3  # |speed command| up to which s = 1 [m/s]
     gain_schedule_fast_mps: 0.9  # |speed command| from which s = velocity_gain_scale_fast [m/s]
     t_dsp_saturated_s: 0.05  # DSP of a nominal step whose H-LIP step exceeds max_step_x_m (push / speed surge); >= t_dsp_s: off [s]

@@ -54,6 +54,8 @@ class PlannerParams:
     velocity_gain_scale_fast: float = 0.6  # K = K_db diag(1, s): s of the velocity gain at and
     #   above gain_schedule_fast_mps, 1 at and below gain_schedule_slow_mps, linear between (1:
     #   the paper's deadbeat gain at every speed) [-]
+    coronal_gain_scale: float = 0.8  # K_y = s_y K_db: the coronal (P2) feedback gain, both
+    #   components, scaled (1: the paper's deadbeat gain; README "Coronal gain", session 13) [-]
     gain_schedule_slow_mps: float = 0.3  # |commanded speed| up to which s = 1 [m/s]
     gain_schedule_fast_mps: float = 0.9  # |commanded speed| from which s is the fast value [m/s]
     t_dsp_saturated_s: float = 0.05  # DSP of a nominal step whose H-LIP step exceeds
@@ -211,6 +213,11 @@ class PlannerParams:
             raise ValueError(
                 'velocity_gain_scale_fast must be in (0, 1] (1: deadbeat at every speed), got '
                 f'{self.velocity_gain_scale_fast!r}'
+            )
+        if not (0.0 < self.coronal_gain_scale <= 1.0):
+            raise ValueError(
+                'coronal_gain_scale must be in (0, 1] (1: the deadbeat gain), got '
+                f'{self.coronal_gain_scale!r}'
             )
         if not (0.0 <= self.gain_schedule_slow_mps < self.gain_schedule_fast_mps):
             raise ValueError(

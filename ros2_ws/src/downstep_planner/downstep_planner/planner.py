@@ -711,10 +711,13 @@ class Planner:
 
         The sagittal K is then scaled by the speed schedule `velocity_gain_scale` (README: the
         H-LIP's deadbeat velocity gain over-corrects the full robot at speed); the coronal K
-        (P2) stays the deadbeat one.
+        (P2) by `coronal_gain_scale`, both components (README, "Coronal gain": the deadbeat
+        coronal step over-corrected the lateral velocity after the short SSP of a pit step).
         """
-        s = self.velocity_gain_scale(self._v_cmd(step.t_ssp_end)[0]) if sagittal else 1.0
-        scale = np.array([1.0, s])
+        if sagittal:
+            scale = np.array([1.0, self.velocity_gain_scale(self._v_cmd(step.t_ssp_end)[0])])
+        else:
+            scale = np.full(2, self.p.coronal_gain_scale)
         if self.p.deadbeat_gain_model == 'expected' or not self._nominal(step):
             return hl.K_db * scale
         dt = self.p.t_ssp_s - hl.t_ssp_s

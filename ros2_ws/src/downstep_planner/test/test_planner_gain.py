@@ -84,8 +84,30 @@ def test_bad_schedule_is_refused(kw):
         PlannerParams(**kw)
 
 
-def test_coronal_gain_stays_deadbeat():
-    """The schedule damps the sagittal velocity gain only; P2 (coronal) keeps K_db."""
-    p = planner(vx_mps=0.9, t_walk_start_s=0.0)
-    K_y = p._gain_for(nominal_step(10.0), p.hlip, sagittal=False)
-    assert np.allclose(K_y, p.hlip.K_db)
+def test_coronal_gain_is_the_scaled_deadbeat_gain_at_every_speed():
+    """The speed schedule damps the sagittal velocity gain only; the coronal (P2) K is
+    coronal_gain_scale K_db (both components), and K_db itself with the scale 1."""
+    for v_mps in (0.3, 0.9):
+        p = planner(vx_mps=v_mps, t_walk_start_s=0.0, coronal_gain_scale=0.7)
+        K_y = p._gain_for(nominal_step(10.0), p.hlip, sagittal=False)
+        assert np.allclose(K_y, 0.7 * p.hlip.K_db)
+        p = planner(vx_mps=v_mps, t_walk_start_s=0.0, coronal_gain_scale=1.0)
+        K_y = p._gain_for(nominal_step(10.0), p.hlip, sagittal=False)
+        assert np.allclose(K_y, p.hlip.K_db)
+
+
+def test_scaled_coronal_gain_keeps_the_hlip_step_to_step_loop_stable():
+    """On the H-LIP the scaled coronal gain converges (spectral radius 0.45 at s = 0.8), slower
+    than the deadbeat one (which is exact there). Scaling both components loses that margin
+    fast: 0.89 at s = 0.7, unstable below s = 0.66 (README, "Coronal gain")."""
+    pp = PlannerParams(use_surfaces=False)
+    hl = Hlip(pp.z_com_m, pp.t_ssp_s, pp.t_dsp_s, pp.g_mps2)
+    M = hl.A + np.outer(hl.B, pp.coronal_gain_scale * hl.K_db)
+    rho = max(abs(np.linalg.eigvals(M)))
+    assert 1e-3 < rho < 0.6
+
+
+@pytest.mark.parametrize('s', [0.0, -0.5, 1.01, float('nan')])
+def test_bad_coronal_gain_scale_is_refused(s):
+    with pytest.raises(ValueError, match='coronal_gain_scale'):
+        PlannerParams(coronal_gain_scale=s)

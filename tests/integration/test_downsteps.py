@@ -17,15 +17,14 @@ robot can stall for a step or two and then walk on, and the shorter run judged t
 not walking on (planner README, "Session 12"). 10 cm for both kinds (the paper's case), and
 both traversals also at 7.5, 5 and 2.5 cm (`test_planned_downstep_traversed_at_depth`,
 `test_unplanned_downstep_traversed_at_depth`; the same placement: event at 5.0 s).
-Unplanned 10, 7.5, 5 and 2.5 cm are traversed in the sim at 8 / 8 / 7 / 8 of 9 placements with
-the session-11 defaults (planner README, "Session 11"): 2.5 cm is a plain test, 10, 7.5 and 5 cm
-non-strict xfails (KNOWN_FLAKY_UNPLANNED). Since session 11 the pelvis goes down by more than
-half the depth over the unplanned drops: 10, 5 and 2.5 cm are plain tests (sim margins 0.8-1.9
-cm), 7.5 cm a non-strict xfail (KNOWN_THIN_PELVIS_UNPLANNED_7CM5, margin 0.25-0.35 cm). Planned
-7.5 cm stays a non-strict xfail (KNOWN_FLAKY_PLANNED_7CM5: 3 of 4 graph runs with the session-9
-defaults, sim 9/9), planned 10 cm is a plain test throughout (sim 9/9). Known open, non-strict
-xfails: planned 5 and 2.5 cm (KNOWN_SHALLOW_PLANNED) and the unplanned depth estimate (a foot
-that first meets the far riser corner).
+Since session 13 (the stance springs damped in the controller, the coronal step gain scaled in
+the planner; planner README, "Session 13") the sim traverses 71 of the bench's 72 placements
+(unplanned 9/9 at every depth; planned 9/9, 8/9, 9/9, 9/9 at 2.5, 5, 7.5, 10 cm), and two full
+graph runs of this file walked on at every depth and kind, 3.65-4.12 m past the section. The
+traversals and the pelvis drops are plain tests at every depth. Over the unplanned drops the
+pelvis went down 2.8 / 4.8 / 5.8 / 7.2-7.7 cm at 2.5 / 5 / 7.5 / 10 cm (margins over half the
+depth 1.5-2.7 cm). Known open, non-strict xfail: the unplanned depth estimate (a foot that
+first meets the far riser corner).
 """
 
 from __future__ import annotations
@@ -149,18 +148,6 @@ def _scenario(kind: str, ros_env, ros_domain, tmp_path, depth_m: float = DEPTH_M
     return _RUNS[key]
 
 
-KNOWN_FLAKY_UNPLANNED = pytest.mark.xfail(
-    strict=False,
-    reason='known open problem (sessions 9-11): unplanned 10, 7.5 and 5 cm are traversed in most '
-    'graph runs but not all: 10 cm walked on in 12 of 14 runs with the session-9 defaults (one '
-    'fell after the section had been placed one step earlier than usual, one fell sideways 2 s '
-    'after the downstep, 1.5 m past it), 5 cm in 4 of 4; with the session-11 defaults (the '
-    'stance leg yields from the detection, `detect_yield_mps2`) the sim traverses 8 of 9 '
-    'placements at 10 and 7.5 cm and 7 of 9 at 5 cm (one fell 3.4 s after the drop), the ninth '
-    'foot lands off the floor (planner README, "Session 11"); not strict (XPASS)',
-)
-
-
 def test_planned_downstep_announced_and_met(ros_env, ros_domain, tmp_path):
     run = _scenario('planned', ros_env, ros_domain, tmp_path)
     f, s, brief = _common(run, 'planned')
@@ -180,36 +167,9 @@ def test_planned_downstep_traversed(ros_env, ros_domain, tmp_path):
     _traversed(run, json.dumps(run[4], indent=1, default=str) + '\n' + run[1])
 
 
-KNOWN_SHALLOW_PLANNED = pytest.mark.xfail(
-    strict=False,
-    reason='known open problem (sessions 6-9): after a planned 2.5 or 5 cm downstep the step out '
-    'of the section stalls or rings (mean speed 0.47-0.51 m/s); graph runs with the swing-spring '
-    'damping (session 7): 5 cm 6 of 9 walked on, 2.5 cm 6 of 9; sim 7 of 9 placements each '
-    '(sessions 7 and 9; planner README, "Session 9"); session 12: the step out of the '
-    'section always stalls at 2.5 cm (0.18-0.47 m/s after its DSP, 0.55 nominal: no energy '
-    'from the fall, the pit step forced long by the section; planner README, "Session 12"), '
-    'and one graph run of 2.5 cm stepped back and then fell in a forward surge; not strict '
-    '(XPASS)',
-)
-
-
-KNOWN_FLAKY_PLANNED_7CM5 = pytest.mark.xfail(
-    strict=False,
-    reason='known open problem (sessions 8-9): planned 7.5 cm through the graph walked on in 10 '
-    'of 10 runs in sessions 5-7, 5 of 7 in session 8 (the controller DSP row, off again), and 3 '
-    'of 4 with the session-9 defaults (the other, in a CI rehearsal, fell 1.9 m past the '
-    'section, mean speed 0.49 m/s); the deterministic sim traverses 9 of 9 placements (planner '
-    'README, "Session 9"); not strict (XPASS)',
-)
-
-
 @pytest.mark.parametrize(
     'depth_m',
-    [
-        pytest.param(0.075, marks=KNOWN_FLAKY_PLANNED_7CM5),
-        pytest.param(0.05, marks=KNOWN_SHALLOW_PLANNED),
-        pytest.param(0.025, marks=KNOWN_SHALLOW_PLANNED),
-    ],
+    [0.075, 0.05, 0.025],
     ids=['7.5cm', '5cm', '2.5cm'],
 )
 def test_planned_downstep_traversed_at_depth(depth_m, ros_env, ros_domain, tmp_path):
@@ -260,7 +220,6 @@ def test_unplanned_depth_estimated(ros_env, ros_domain, tmp_path):
     assert abs(det['depth_estimate_final_m'] - DEPTH_M) < 0.02, brief
 
 
-@KNOWN_FLAKY_UNPLANNED
 def test_unplanned_downstep_traversed(ros_env, ros_domain, tmp_path):
     run = _scenario('unplanned', ros_env, ros_domain, tmp_path)
     _traversed(run, json.dumps(run[4], indent=1, default=str) + '\n' + run[1])
@@ -297,11 +256,7 @@ def _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path):
 
 @pytest.mark.parametrize(
     'depth_m',
-    [
-        pytest.param(0.075, marks=KNOWN_FLAKY_UNPLANNED),
-        pytest.param(0.05, marks=KNOWN_FLAKY_UNPLANNED),
-        0.025,
-    ],
+    [0.075, 0.05, 0.025],
     ids=['7.5cm', '5cm', '2.5cm'],
 )
 def test_unplanned_downstep_traversed_at_depth(depth_m, ros_env, ros_domain, tmp_path):
@@ -311,18 +266,9 @@ def test_unplanned_downstep_traversed_at_depth(depth_m, ros_env, ros_domain, tmp
     _traversed(run, brief)
 
 
-KNOWN_THIN_PELVIS_UNPLANNED_7CM5 = pytest.mark.xfail(
-    strict=False,
-    reason='known open margin (session 11): over an unplanned 7.5 cm drop the pelvis goes down '
-    '4.0-4.1 cm in the sim at every placement that reaches the floor (planner README, "Session '
-    '11"), 0.25-0.35 cm above half the depth; the 10, 5 and 2.5 cm drops go down 5.8, 4.4-4.7 '
-    'and 2.8 cm (margins 0.8-1.9 cm) and are plain tests; not strict (XPASS)',
-)
-
-
 @pytest.mark.parametrize(
     'depth_m',
-    [0.1, pytest.param(0.075, marks=KNOWN_THIN_PELVIS_UNPLANNED_7CM5), 0.05, 0.025],
+    [0.1, 0.075, 0.05, 0.025],
     ids=['10cm', '7.5cm', '5cm', '2.5cm'],
 )
 def test_unplanned_pelvis_goes_down_at_depth(depth_m, ros_env, ros_domain, tmp_path):

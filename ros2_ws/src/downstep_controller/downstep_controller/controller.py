@@ -71,7 +71,7 @@ class TaskSpaceController:
         )
         # one workspace per number of stance feet (fixed dense sparsity each)
         self._solvers = {n: DenseQPSolver(nu, nu + tsc.ROWS_PER_FOOT * n, **kw) for n in (1, 2)}
-        self._tau_last = np.zeros(nu)
+        self._x_warm = np.zeros(nu)  # OSQP warm start: the last solution of a QP [N m]
         # actuator index of each foot motor (ACTUATOR_NAMES order)
         self._foot_actuator = {side: ACTUATOR_NAMES.index(f'{side}-foot') for side in SIDES}
         self._knee_actuator = {side: ACTUATOR_NAMES.index(f'{side}-knee') for side in SIDES}
@@ -185,13 +185,14 @@ class TaskSpaceController:
             status.t_assembly_s += time.perf_counter() - ta
             self.last_qp = qp
             res: QPResult = self._solvers[len(plan.stance)].solve(
-                qp.P, qp.q, qp.A, qp.lb, qp.ub, x_warm=self._tau_last
+                qp.P, qp.q, qp.A, qp.lb, qp.ub, x_warm=self._x_warm
             )
             status.attempts += 1
             status.qp_status, status.qp_iterations = res.status, res.iterations
             status.qp_solve_time_s += res.solve_time_s
             if res.ok:
                 tau = res.x
+                self._x_warm = res.x.copy()  # the QP's own solution, without the spring damping
                 swing, stance = plan.swing, tuple(plan.stance)
                 status.domain, status.backup_in_use = plan.domain, plan.backup
                 self._report_grf(status, qp, tau)
@@ -203,7 +204,6 @@ class TaskSpaceController:
         else:
             tau = tau + self._spring_damping(obs, swing, stance)
         tau = np.clip(tau, -dyn.idx.torque_limit, dyn.idx.torque_limit)
-        self._tau_last = tau.copy()
         status.z_com_actual = float(dyn.data.subtree_com[dyn.idx.pelvis_body, 2])
         status.tick_time_s = time.perf_counter() - t0
         return tau, status

@@ -9,7 +9,13 @@ at +-5 m/s and touched down early. `kd_swing_spring` adds kd * shin rate to the 
 from dataclasses import replace
 
 from cassie_mujoco_bridge.constants import ACTUATOR_NAMES, SIDES
-from downstep_controller.closed_loop import CassieSim, HoldParams, PlannerReference, run
+from downstep_controller.closed_loop import (
+    CassieSim,
+    HoldParams,
+    PlannerReference,
+    StandingReference,
+    run,
+)
 from downstep_controller.controller import TaskSpaceController
 from downstep_controller.params import ControllerParams
 from downstep_planner.params import PlannerParams
@@ -42,6 +48,22 @@ def test_damping_torque_is_on_the_knees_with_their_gains(model_path):
         assert tau[knee[st]] == pytest.approx(3.0 * 1.5)
         obs.qvel[dofs[swing]] = obs.qvel[dofs[st]] = 0.0
         assert not np.any(ctl._spring_damping(obs, swing, (st,)))  # springs at rest: no torque
+
+
+def test_warm_start_is_the_qp_solution_without_the_damping(model_path):
+    """OSQP is warm-started from the QP's own last solution; the damping added after the QP
+    (which the QP does not know) would start it off its solution (README, "Stance springs")."""
+    ctl = TaskSpaceController(ControllerParams(), model_path)
+    dofs = shin_dofs(ctl.dyn.model)
+    obs = CassieSim(model_path).observation()
+    obs.qvel[dofs['left']], obs.qvel[dofs['right']] = 1.5, -2.0
+    tau, status = ctl.step(obs, StandingReference()(obs))
+    assert not status.fallback_in_use
+    damping = ctl._spring_damping(obs, None, SIDES)  # STAND: both legs are stance legs
+    assert np.count_nonzero(damping) == 2
+    limit = ctl.dyn.idx.torque_limit
+    np.testing.assert_allclose(tau, np.clip(ctl._x_warm + damping, -limit, limit))
+    assert not np.allclose(ctl._x_warm, tau)
 
 
 def swing_shin_rates(model_path, kd: float, t_dsp_s: float) -> np.ndarray:

@@ -19,12 +19,12 @@ both traversals also at 7.5, 5 and 2.5 cm (`test_planned_downstep_traversed_at_d
 `test_unplanned_downstep_traversed_at_depth`; the same placement: event at 5.0 s).
 Since session 13 (the stance springs damped in the controller, the coronal step gain scaled in
 the planner; planner README, "Session 13") the sim traverses all 72 of the bench's placements
-(9/9 at every depth and kind), and two full
-graph runs of this file walked on at every depth and kind, 3.65-4.12 m past the section. The
-traversals and the pelvis drops are plain tests at every depth. Over the unplanned drops the
-pelvis went down 2.8 / 4.8 / 5.8 / 7.2-7.7 cm at 2.5 / 5 / 7.5 / 10 cm (margins over half the
-depth 1.5-2.7 cm). Known open, non-strict xfail: the unplanned depth estimate (a foot that
-first meets the far riser corner).
+(9/9 at every depth and kind), and four full graph runs of this file (two alone, one in
+`scripts/test.sh`, one in a CI rehearsal) walked on at every depth and kind, 3.65-4.17 m past
+the section. The traversals and the pelvis drops are plain tests at every depth. Over the
+unplanned drops the pelvis went down 2.8 / 4.8 / 5.8 / 7.2-7.7 cm at 2.5 / 5 / 7.5 / 10 cm
+(margins over half the depth 1.5-2.7 cm). Known open, non-strict xfail: the unplanned depth
+estimate (a foot that first meets the far riser corner).
 """
 
 from __future__ import annotations

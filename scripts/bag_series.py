@@ -24,7 +24,15 @@ KIND_PLANNED, KIND_UNPLANNED = 0, 1  # downstep_msgs/DownstepEvent.KIND_*
 DOWNSTEP_DETECTED = 2  # downstep_msgs/PlannerReference.DOWNSTEP_DETECTED
 FOOT_HEIGHT_M = 0.02  # foot point above the ground at contact (planner.yaml) [m]
 LEVEL_Z_M = 0.0  # the level ground's surface in the world (cassie_mujoco_bridge.terrain) [m]
-IMPACT_WINDOW_S = 0.2  # impact peak: this long after the foot meets the downstep [s]
+# The two force peaks of the foot that meets the downstep, counted from its touchdown:
+# - the impact: the collision, the peak within 50 ms (B. M. Nigg, Biomechanics of Running
+#   Shoes, 1986, calls impact forces those that peak within 50 ms of the first contact; gait
+#   biomechanics tells this "impact peak" from the later "active" peak, e.g. Liu and Nigg,
+#   J. Biomech. 33, 2000) [s];
+# - the weight acceptance (loading) peak: within 0.2 s, when the leg takes the body's weight
+#   in the single support after the DSP; there the controller follows the human F^d [s].
+IMPACT_WINDOW_S = 0.05
+LOADING_WINDOW_S = 0.2
 FLOOR_WINDOW_S = 0.3  # the foot that met the section stood on its floor within this [s]
 FLOOR_SHARE = 0.7  # ... its foot point at least this share of the depth below the level [-]
 FOOT_HALF_EXTENT_M = 0.10  # foot capsule half-length + radius along the sole (bridge model) [m]
@@ -34,6 +42,7 @@ STATUS_DECIMATE = 10  # keep every 10th /controller/status (2 kHz -> 200 Hz), pl
 
 TOPICS = (
     '/cassie/state/low_rate',
+    '/cassie/foot_force_peak',
     '/controller/status',
     '/planner/reference',
     '/downstep/terrain',
@@ -58,6 +67,10 @@ class Series:
     fz: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # ground force z [N]
     contact: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), bool))  # flags
     mode: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # CassieState mode
+    # /cassie/foot_force_peak: per low-rate sample, the largest vertical foot force over the
+    # 2 kHz ticks since the previous one (empty in bags recorded before session 14) [s, N]
+    fz_peak_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    fz_peak: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     st_t: np.ndarray = field(default_factory=lambda: np.zeros(0))  # status time [s]
     st_grf: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # QP GRF z [N]
     st_lo: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # band lower [N]
@@ -154,6 +167,10 @@ def load(bag: Path, status_decimate: int = STATUS_DECIMATE) -> Series:
         s.st_fallback = a[:, 10].astype(bool)
         s.st_backup = a[:, 11].astype(bool)
     s.st_count = k
+    peaks = raw.get('/cassie/foot_force_peak', [])
+    if peaks:
+        s.fz_peak_t = np.array([t for t, _ in peaks])
+        s.fz_peak = np.array([[m.vector.x, m.vector.y] for _, m in peaks])
     s.refs = raw.get('/planner/reference', [])
     s.terrain = raw.get('/downstep/terrain', [])
     s.announce = raw.get('/downstep/announce', [])
@@ -215,6 +232,45 @@ def _first_index(mask: np.ndarray) -> int:
     return int(idx[0]) if idx.size else -1
 
 
+def _leg_peak(s: Series, t_met: float, leg: int, window_s: float) -> dict | None:
+    """The peak vertical GRF of `leg` in [t_met, t_met + window_s] (sim ground truth), with the
+    controller's force (QP) and band over the same window; None when no sample falls in it.
+
+    From /cassie/foot_force_peak when the bag has it (the peak over every 2 kHz tick; the
+    window's first sample also covers the 5 ms before t_met, in which the foot touched down),
+    else from the 200 Hz state samples, which can miss a 2-5 ms touchdown spike; 'source' says
+    which.
+    """
+    if s.fz_peak_t.size:
+        t_src, f_src, source = s.fz_peak_t, s.fz_peak, 'foot_force_peak'
+    else:
+        t_src, f_src, source = s.t, s.fz, 'state samples'
+    wi = (t_src >= t_met) & (t_src <= t_met + window_s)
+    if not wi.any():
+        return None
+    k = int(np.argmax(f_src[wi, leg]))
+    t_k = float(t_src[wi][k])
+    fz = float(f_src[wi][k, leg])
+    out = {
+        'fz_n': fz,
+        't_s': t_k,
+        'body_weights': fz / WEIGHT_N,
+        'window_s': window_s,
+        'source': source,
+    }
+    wsi = (s.st_t >= t_met) & (s.st_t <= t_met + window_s)
+    if wsi.any():
+        lo, hi = s.st_lo[wsi, leg], s.st_hi[wsi, leg]
+        out.update(
+            band_upper_max_n=float(np.nanmax(hi)) if np.isfinite(hi).any() else math.nan,
+            band_lower_min_n=float(np.nanmin(lo)) if np.isfinite(lo).any() else math.nan,
+            qp_fz_max_n=float(np.max(s.st_grf[wsi, leg])),
+        )
+        j = int(np.argmin(np.abs(s.st_t - t_k)))
+        out['band_at_peak_n'] = [float(s.st_lo[j, leg]), float(s.st_hi[j, leg])]
+    return out
+
+
 def downstep_facts(s: Series, speed_cmd_mps: float, z_com_nominal_m: float = math.nan) -> dict:
     """What happened at the downstep, from the bag.
 
@@ -222,8 +278,10 @@ def downstep_facts(s: Series, speed_cmd_mps: float, z_com_nominal_m: float = mat
     - detection (unplanned): the first /planner/reference with downstep_status DETECTED, and the
       penetration then: the expected foot height (ground_height of the step's last reference
       before the detection + FOOT_HEIGHT_M) minus the swing foot's height in the state then;
-    - impact peak: the downstep leg's vertical GRF (state) within IMPACT_WINDOW_S of meeting,
-      with the controller's band there;
+    - impact peak (the collision): the downstep leg's vertical GRF within IMPACT_WINDOW_S
+      (50 ms) of meeting (peak hold, else state samples: `_leg_peak`), with the controller's
+      force and band there;
+    - loading peak (weight acceptance): the same within LOADING_WINDOW_S (0.2 s);
     - peak vertical GRF from the state (foot wrench, all feet) from 0.1 s before the meeting to
       the end of the second step after it; and the controller's band at the peak;
     - recovery: steps after the meeting until the mean CoM height over a step (above the stance
@@ -341,28 +399,14 @@ def downstep_facts(s: Series, speed_cmd_mps: float, z_com_nominal_m: float = mat
         }
     else:
         out['detection'] = None
-    # impact: peak vertical GRF of the downstep leg within IMPACT_WINDOW_S of meeting it
-    wi = (s.t >= t_met) & (s.t <= t_met + IMPACT_WINDOW_S)
-    if wi.any():
-        k = int(np.argmax(s.fz[wi, leg_met]))
-        t_k = float(s.t[wi][k])
-        out['grf_impact_peak'] = {
-            'fz_n': float(s.fz[wi][k, leg_met]),
-            't_s': t_k,
-            'body_weights': float(s.fz[wi][k, leg_met]) / WEIGHT_N,
-        }
-        wsi = (s.st_t >= t_met) & (s.st_t <= t_met + IMPACT_WINDOW_S)
-        if wsi.any():
-            lo, hi = s.st_lo[wsi, leg_met], s.st_hi[wsi, leg_met]
-            out['grf_impact_peak'].update(
-                band_upper_max_n=float(np.nanmax(hi)) if np.isfinite(hi).any() else math.nan,
-                band_lower_min_n=float(np.nanmin(lo)) if np.isfinite(lo).any() else math.nan,
-                qp_fz_max_n=float(np.max(s.st_grf[wsi, leg_met])),
-            )
-            j = int(np.argmin(np.abs(s.st_t - t_k)))
-            out['grf_impact_peak'].update(
-                band_at_peak_n=[float(s.st_lo[j, leg_met]), float(s.st_hi[j, leg_met])]
-            )
+    # impact (collision) and weight-acceptance peaks of the downstep leg after meeting it
+    for key, window in (
+        ('grf_impact_peak', IMPACT_WINDOW_S),
+        ('grf_loading_peak', LOADING_WINDOW_S),
+    ):
+        pk = _leg_peak(s, t_met, leg_met, window)
+        if pk is not None:
+            out[key] = pk
     # peak vertical GRF around the downstep (ground truth) and the controller's band
     tds_after = [r for r in tds if r[0] > t_met]
     t_win_end = tds_after[1][0] if len(tds_after) >= 2 else s.t[-1]

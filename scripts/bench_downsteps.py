@@ -36,6 +36,8 @@ import sys
 import tempfile
 import time
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parent.parent
 SIM = ROOT / 'scripts' / 'sim_downstep.py'
 
@@ -142,6 +144,9 @@ def run_one(
     )
     met = ds.get('met') or {}
     r['floor_reached'] = bool(met.get('floor_reached'))
+    for key, name in (('grf_impact_peak', 'impact_n'), ('grf_loading_peak', 'loading_n')):
+        r[name] = (ds.get(key) or {}).get('fz_n')
+    r['com_lowered_m'] = ds.get('com_lowered_before_touchdown_m')
     r['traversed'] = (
         (not r['fell'])
         and r['floor_reached']
@@ -154,6 +159,30 @@ def run_one(
 def _sl(r: dict) -> str:
     sl = r.get('step_length_m')
     return '' if sl is None else f', step {sl:g} m'
+
+
+def _median(rs: list[dict], key: str, scale: float = 1.0) -> str:
+    v = [scale * r[key] for r in rs if r.get(key) is not None and math.isfinite(r[key])]
+    return f'{np.median(v):5.0f}' if v else '    -'
+
+
+def _print_behaviour(results: list[dict], a: argparse.Namespace) -> None:
+    """Medians over the placements of each kind and depth (the runs that met the section):
+    the impact (50 ms) and loading (0.2 s) peaks of the pit foot (peak hold over the 2 kHz
+    ticks) and the CoM lowering before the touchdown (bag_series.downstep_facts)."""
+    print(
+        '\nmedians over the placements (pit foot: impact 50 ms / loading 0.2 s [N]; CoM '
+        'lowered before the touchdown [mm]):'
+    )
+    for d in a.depths:
+        cells = []
+        for k in a.kinds:
+            rs = [r for r in results if r['kind'] == k and r['depth_m'] == d]
+            cells.append(
+                f'{k} {_median(rs, "impact_n")} / {_median(rs, "loading_n")} N, '
+                f'{_median(rs, "com_lowered_m", 1000.0)} mm'
+            )
+        print(f'  {100 * d:4.1f} cm  ' + '   '.join(cells))
 
 
 def main(argv=None) -> int:
@@ -201,6 +230,7 @@ def main(argv=None) -> int:
         print(f'  {k:9s} ' + '  '.join(cells))
     n_ok = sum(bool(r.get('traversed')) for r in results)
     print(f'total {n_ok}/{len(results)} traversed')
+    _print_behaviour(results, a)
     if a.json:
         a.json.write_text(json.dumps({'extra': a.extra, 'results': results}, indent=1))
     return 0 if n_ok == len(results) else 1

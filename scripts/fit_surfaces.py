@@ -15,7 +15,7 @@ import sys
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'ros2_ws' / 'src' / 'downstep_planner'))
 
-from downstep_planner import human_data, scaling, surfaces  # noqa: E402
+from downstep_planner import grf, human_data, scaling, surfaces  # noqa: E402
 from downstep_planner.params import CASSIE_MASS_KG, HUMAN_MASS_KG  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -144,6 +144,19 @@ def main(argv=None) -> int:
             f'{r["z_min_m"]:.3f} m, peak GRF {r["peak_grf_n"]:.0f} N '
             f'({r["peak_grf_n"] / (args.cassie_mass * 9.81):.2f} BW), window '
             f'{r["duration_s"]:.3f} s'
+        )
+    print(
+        'weight acceptance of the leg that meets the downstep (DSP1 and the first half of '
+        'SSP2), Cassie scale [N]:\n  F_z peak in DSP1 / in SSP2 (that leg alone) / that leg '
+        'with our split; any split puts its peak between the SSP2 value and the larger one'
+    )
+    for (kind, h), tr in sorted(trials.items()):
+        if h == 0.0:
+            continue
+        w = grf.weight_acceptance_forces(tr, args.human_mass, lam=lam)
+        print(
+            f'  {kind:9s} {h * 100:5.1f} cm: {sc.mu * w["dsp1_total_max_n"]:4.0f} / '
+            f'{sc.mu * w["ssp2_total_max_n"]:4.0f} / {sc.mu * w["leg_b_max_n"]:4.0f}'
         )
     return 0
 

@@ -144,9 +144,20 @@ def plot(s: bag_series.Series, facts: dict, t0: float, t1: float, title: str, pa
         )
         ax.plot(s.t[w], s.fz[w, leg], color=c, lw=1.2, label=f'$F_z$ {LEG_NAMES[leg]} (sim)')
     _marks(ax, facts, t0, t1)
-    pk = facts.get('grf_impact_peak')
-    if pk and t0 <= pk['t_s'] <= t1:
-        ax.plot(pk['t_s'], pk['fz_n'], 'kv', ms=7, label=f'impact peak {pk["fz_n"]:.0f} N')
+    for key, marker, name in (
+        ('grf_impact_peak', 'kv', 'impact'),
+        ('grf_loading_peak', 'k^', 'loading'),
+    ):
+        pk = facts.get(key)
+        if pk and t0 <= pk['t_s'] <= t1:
+            ax.plot(
+                pk['t_s'],
+                pk['fz_n'],
+                marker,
+                mfc='none' if name == 'loading' else 'k',
+                ms=7,
+                label=f'{name} peak {pk["fz_n"]:.0f} N ({1000 * pk["window_s"]:.0f} ms)',
+            )
     ax.set_ylabel('vertical GRF [N]')
     top = np.nanmax(s.fz[w]) if w.any() else 1.0
     cap = 4.0 * bag_series.WEIGHT_N  # falls and trips reach several kN: keep impacts readable
@@ -219,14 +230,16 @@ def write_figures(
         what = f'{facts["kind"]} downstep of {100 * facts["depth_m"]:.1f} cm'
         met = facts.get('met')
         pk = facts.get('grf_impact_peak')
+        lp = facts.get('grf_loading_peak')
         if met:
-            what += (
-                f', met at x = {met["x_m"]:.2f} m; peak $F_z$ '
-                f'{pk["fz_n"]:.0f} N ({pk["body_weights"]:.2f} BW) within '
-                f'{bag_series.IMPACT_WINDOW_S:g} s'
-                if pk
-                else ''
-            )
+            what += f', met at x = {met["x_m"]:.2f} m'
+            if pk:
+                what += (
+                    f'\nfoot on it: impact $F_z$ {pk["fz_n"]:.0f} N ({pk["body_weights"]:.2f} '
+                    f'BW) within {1000 * pk["window_s"]:.0f} ms'
+                )
+            if lp:
+                what += f', loading {lp["fz_n"]:.0f} N within {lp["window_s"]:g} s'
     else:
         what = 'no downstep'
     title = f'{stem} (cmd {speed:.2f} m/s)\n{what}'

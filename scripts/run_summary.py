@@ -186,8 +186,10 @@ def _downstep_line(d: dict | None) -> str:
             f', detected {1000 * det["dt_before_touchdown_s"]:.0f} ms before touchdown at '
             f'{100 * det["foot_below_expected_m"]:.1f} cm below expected'
         )
-    pk = d.get('grf_impact_peak')
+    pk, lp = d.get('grf_impact_peak'), d.get('grf_loading_peak')
     if pk:
-        out += f', impact GRF {pk["fz_n"]:.0f} N'
+        out += f', impact GRF {pk["fz_n"]:.0f} N ({1000 * pk["window_s"]:.0f} ms)'
+    if lp:
+        out += f', loading GRF {lp["fz_n"]:.0f} N ({lp["window_s"]:g} s)'
     out += f', {d.get("distance_past_section_m", math.nan):.2f} m past it'
     return out

@@ -237,6 +237,7 @@ class SimDownstep:
 
     def run(self):
         from bag_series import Series
+        from cassie_mujoco_bridge.peaks import WindowPeak
         from cassie_mujoco_bridge.terrain import DownstepRequest, Kind
         from downstep_planner.reference import evaluate
 
@@ -244,6 +245,7 @@ class SimDownstep:
         t_end = a.walk_start + a.duration
         n = int(round(t_end / sim.dt))
         rows, st_rows, refs, terrain, announce, inject = [], [], [], [], [], []
+        fz_peak, peak_rows = WindowPeak(2), []  # as the bridge's /cassie/foot_force_peak
         self.terrain_log = []
         peak = None
         injected = a.scenario == 'flat'
@@ -268,7 +270,9 @@ class SimDownstep:
                     )
                 )
                 self.terrain_log.append((t, f'inject: {d.reason}'))
+            fz_peak.add(o.wrench_feet_in_world[:, 2])
             if o.tick % LOW_RATE_DIVIDER == 0:
+                peak_rows.append((t, *fz_peak.take()))
                 cur = self.planner.current_step
                 for ref in self.planner.update(self._planner_obs(o)):
                     self.buffer.add(ref)
@@ -358,6 +362,8 @@ class SimDownstep:
             s.st_fallback, s.st_backup = S[:, 10].astype(bool), S[:, 11].astype(bool)
         s.st_count = len(st_rows) * LOW_RATE_DIVIDER
         s.refs, s.terrain, s.announce, s.inject = refs, terrain, announce, inject
+        P = np.array(peak_rows, dtype=float).reshape(-1, 3)
+        s.fz_peak_t, s.fz_peak = P[:, 0], P[:, 1:3]
         return s, fell_t
 
 
@@ -452,9 +458,11 @@ def one_line(r: dict) -> str:
                     f', detected {1000 * det["dt_before_touchdown_s"]:.0f} ms before '
                     f'touchdown, depth est {100 * det["depth_estimate_final_m"]:.1f} cm'
                 )
-            pk = d.get('grf_impact_peak')
+            pk, lp = d.get('grf_impact_peak'), d.get('grf_loading_peak')
             if pk:
                 txt += f', impact {pk["fz_n"]:.0f} N'
+            if lp:
+                txt += f', loading {lp["fz_n"]:.0f} N'
     return txt
 
 

@@ -120,7 +120,28 @@ def test_downstep_facts_find_the_meeting_and_the_impact():
     assert f['met']['leg'] == 'right'  # step 6: (6 - 1) % 2 = 1
     assert f['grf_impact_peak']['fz_n'] == pytest.approx(700.0)
     assert f['grf_impact_peak']['band_at_peak_n'] == [100.0, 500.0]
+    assert f['grf_impact_peak']['window_s'] == bag_series.IMPACT_WINDOW_S
+    assert f['grf_loading_peak']['fz_n'] == pytest.approx(700.0)
     assert f['detection'] is None
+
+
+def test_impact_is_the_collision_and_loading_the_weight_acceptance():
+    """The impact counts the first 50 ms after the touchdown only (Nigg's definition), the
+    loading peak the first 0.2 s: a later, larger peak (the weight acceptance) is the loading
+    peak and not the impact."""
+    s, sec = gait()
+    t_td = 6 * T_STEP
+    leg = 1  # step 6
+    s.fz[(s.t >= t_td + 0.12) & (s.t < t_td + 0.14), leg] = 900.0  # weight acceptance
+    s.fz[(s.t >= t_td + 0.25) & (s.t < t_td + 0.27), leg] = 1200.0  # beyond both windows
+    s.st_grf = s.fz.copy()
+    f = bag_series.downstep_facts(with_terrain(s, sec), 0.5)
+    assert f['grf_impact_peak']['fz_n'] == pytest.approx(700.0)
+    assert f['grf_impact_peak']['t_s'] < t_td + bag_series.IMPACT_WINDOW_S
+    assert f['grf_loading_peak']['fz_n'] == pytest.approx(900.0)
+    assert f['grf_loading_peak']['t_s'] == pytest.approx(t_td + 0.12, abs=DT)
+    assert f['grf_loading_peak']['qp_fz_max_n'] == pytest.approx(900.0)
+    assert f['grf_loading_peak']['window_s'] == bag_series.LOADING_WINDOW_S
 
 
 @pytest.mark.parametrize(
@@ -145,3 +166,22 @@ def test_floor_reached_needs_the_sole_inside_and_the_foot_down(
     assert f['met']['sole_inside'] is sole_inside
     assert f['met']['floor_reached'] is floor_reached
     assert f['met']['foot_z_min_m'] == pytest.approx(0.02 - 0.1 * sink)
+
+
+def test_impact_from_the_peak_hold_when_the_bag_has_it():
+    """A touchdown spike between two 200 Hz state samples: only /cassie/foot_force_peak holds
+    it, and the impact is taken from there ('source'); without it, from the state samples."""
+    s, sec = gait()
+    t_td = 6 * T_STEP
+    leg = 1
+    s.fz[(s.t >= t_td) & (s.t < t_td + 0.02), leg] = 300.0  # no spike in the samples
+    s.fz_peak_t = s.t.copy()
+    s.fz_peak = s.fz.copy()
+    s.fz_peak[np.argmin(np.abs(s.t - (t_td + 0.005))), leg] = 950.0  # between two samples
+    f = bag_series.downstep_facts(with_terrain(s, sec), 0.5)
+    assert f['grf_impact_peak']['fz_n'] == pytest.approx(950.0)
+    assert f['grf_impact_peak']['source'] == 'foot_force_peak'
+    s.fz_peak_t, s.fz_peak = np.zeros(0), np.zeros((0, 2))
+    f = bag_series.downstep_facts(with_terrain(s, sec), 0.5)
+    assert f['grf_impact_peak']['fz_n'] == pytest.approx(300.0)
+    assert f['grf_impact_peak']['source'] == 'state samples'

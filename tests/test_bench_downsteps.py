@@ -42,6 +42,9 @@ def test_planned_10cm_is_traversed_in_the_one_process_loop(tmp_path):
     assert r['step_length_m'] == 0.30
     assert r['traversed'] and not r['fell'] and r['past_m'] >= 2.0, r
     assert r['floor_reached'], r
+    # the force peaks of the pit foot: the touchdown (50 ms) below the weight acceptance (0.2 s)
+    assert 0.0 < r['impact_n'] < r['loading_n'], r
+    assert r['com_lowered_m'] > 0.03, r  # planned 10 cm: the CoM goes down before
     assert code == 0
 
 

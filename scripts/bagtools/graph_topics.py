@@ -78,6 +78,7 @@ GRAPH_TOPICS: dict[str, TopicSpec] = {
         TopicSpec('/cassie/joint_states', 'sensor_msgs/msg/JointState', _RELIABLE_10),
         TopicSpec('/cassie/foot_wrench/left', 'geometry_msgs/msg/WrenchStamped', _RELIABLE_10),
         TopicSpec('/cassie/foot_wrench/right', 'geometry_msgs/msg/WrenchStamped', _RELIABLE_10),
+        TopicSpec('/cassie/foot_force_peak', 'geometry_msgs/msg/Vector3Stamped', _RELIABLE_10),
         TopicSpec('/cassie/release', 'std_msgs/msg/Empty', _RELIABLE_1),
         TopicSpec('/downstep/inject', 'downstep_msgs/msg/DownstepEvent', _RELIABLE_10),
         TopicSpec(

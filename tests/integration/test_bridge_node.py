@@ -29,7 +29,7 @@ from downstep_msgs.msg import (  # noqa: E402
     TerrainState,
     TorqueCommand,
 )
-from geometry_msgs.msg import WrenchStamped  # noqa: E402
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
@@ -89,6 +89,7 @@ class FakeController:
         self.states, self.clock_ns = [], []
         self.low, self.odom, self.joints, self.terrain, self.announce = [], [], [], [], []
         self.wrench = {'left': [], 'right': []}
+        self.force_peak = []
         n = test_node.node
         self.pub_cmd = n.create_publisher(TorqueCommand, '/cassie/torque_command', qos(1))
         self.pub_inject = n.create_publisher(DownstepEvent, '/downstep/inject', qos(10))
@@ -107,6 +108,9 @@ class FakeController:
             n.create_subscription(
                 WrenchStamped, f'/cassie/foot_wrench/{side}', self.wrench[side].append, qos(10)
             )
+        n.create_subscription(
+            Vector3Stamped, '/cassie/foot_force_peak', self.force_peak.append, qos(10)
+        )
         n.create_subscription(TerrainState, '/downstep/terrain', self.terrain.append, qos(10))
         n.create_subscription(
             DownstepEvent,
@@ -196,6 +200,7 @@ def test_state_at_2khz_with_monotonic_clock_and_ground_truth(graph):
         ('joints', ctl.joints),
         ('wrench left', ctl.wrench['left']),
         ('wrench right', ctl.wrench['right']),
+        ('force peak', ctl.force_peak),
     ):
         st = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs])
         st = np.unique(st)  # discovery repeats tick 0
@@ -207,6 +212,18 @@ def test_state_at_2khz_with_monotonic_clock_and_ground_truth(graph):
     # The ground pushes up on the standing feet.
     assert ctl.wrench['left'][-1].wrench.force.z > 0.0 or ctl.states[-1][5] > 0.0
     assert len(ctl.terrain) >= 10  # 10 Hz of sim time over 1 s
+    # /cassie/foot_force_peak: the largest left-foot force of the 10 ticks up to its own (the
+    # states carry every tick's force); the release at 0.5 s drops the robot onto its feet
+    fz_left = {s[0]: s[5] for s in ctl.states}
+    checked = 0
+    for m in ctl.force_peak:
+        k = (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) // DT_NS
+        window = [fz_left[j] for j in range(k - 9, k + 1) if j in fz_left]
+        if k >= 10 and len(window) == 10:
+            assert m.vector.x == pytest.approx(max(window), abs=1e-9), k
+            checked += 1
+    assert checked >= k_last // 10 - 5, checked
+    assert max(m.vector.x for m in ctl.force_peak) > 50.0  # the feet were loaded
     # SIGINT ends the node cleanly.
     rc = bridge.stop()
     assert rc == 0, bridge.output()[-2000:]

@@ -25,6 +25,10 @@ the section. The traversals and the pelvis drops are plain tests at every depth.
 unplanned drops the pelvis went down 2.8 / 4.8 / 5.8 / 7.2-7.7 cm at 2.5 / 5 / 7.5 / 10 cm
 (margins over half the depth 1.5-2.7 cm). Known open, non-strict xfail: the unplanned depth
 estimate (a foot that first meets the far riser corner).
+The paper's comparison, at every depth from the same eight runs (session 14): the planned CoM
+is lowered before the touchdown, more than the unplanned one; the planned touchdown impact (the
+first 50 ms, from the bridge's peak hold /cassie/foot_force_peak) is smaller than the unplanned
+one; and scripts/compare_downsteps.py draws the comparison from the bags.
 """
 
 from __future__ import annotations
@@ -138,6 +142,7 @@ def _traversed(run, brief):
 
 
 _RUNS: dict = {}  # one run per (scenario, depth), shared by its tests
+_BAGS: dict = {}  # ... and its bag
 
 
 def _scenario(kind: str, ros_env, ros_domain, tmp_path, depth_m: float = DEPTH_M):
@@ -145,6 +150,7 @@ def _scenario(kind: str, ros_env, ros_domain, tmp_path, depth_m: float = DEPTH_M
     if key not in _RUNS:
         bag = tmp_path / f'{kind}_{round(1000 * depth_m)}mm.mcap'
         _RUNS[key] = _run(kind, ros_env, ros_domain, bag, depth_m)
+        _BAGS[key] = bag
     return _RUNS[key]
 
 
@@ -279,3 +285,69 @@ def test_unplanned_pelvis_goes_down_at_depth(depth_m, ros_env, ros_domain, tmp_p
     and "Session 11")."""
     _run, f, brief = _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path)
     _pelvis_went_down(f, depth_m, brief)
+
+
+DEPTHS_M = [0.1, 0.075, 0.05, 0.025]
+DEPTH_IDS = ['10cm', '7.5cm', '5cm', '2.5cm']
+
+
+def _pair(depth_m, ros_env, ros_domain, tmp_path):
+    """The facts of the planned and the unplanned run at one depth (both met the section)."""
+    p = _scenario('planned', ros_env, ros_domain, tmp_path, depth_m)[4]
+    u = _scenario('unplanned', ros_env, ros_domain, tmp_path, depth_m)[4]
+    brief = json.dumps({'planned': p, 'unplanned': u}, indent=1, default=str)
+    assert p.get('met') and u.get('met'), brief
+    return p, u, brief
+
+
+@pytest.mark.parametrize('depth_m', DEPTHS_M, ids=DEPTH_IDS)
+def test_planned_impact_smaller_than_unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path):
+    """The paper's "the impact force on the downstep platform is reduced" for planned
+    downsteps: the peak vertical GRF of the foot that meets the section within 50 ms of its
+    touchdown (bag_series.IMPACT_WINDOW_S, the collision) is below 0.8 of the unplanned one.
+    The weight-acceptance peak (0.2 s) is not compared: there the controller follows the
+    human F^d, whose single-support force after the pit touchdown is larger for planned
+    downsteps (planner README, "Session 14")."""
+    p, u, brief = _pair(depth_m, ros_env, ros_domain, tmp_path)
+    assert p['grf_impact_peak']['fz_n'] < 0.8 * u['grf_impact_peak']['fz_n'], brief
+
+
+@pytest.mark.parametrize('depth_m', DEPTHS_M, ids=DEPTH_IDS)
+def test_planned_com_lowered_before_touchdown_at_depth(depth_m, ros_env, ros_domain, tmp_path):
+    """The paper's "the vertical CoM position is significantly lowered before the swing foot
+    impacts", more for planned downsteps: at the touchdown on the section the planned CoM is
+    at least 0.3 h below its height over the step before, and 0.25 h lower than the unplanned
+    one (which goes down only from the detection, 15-90 ms before the touchdown)."""
+    p, u, brief = _pair(depth_m, ros_env, ros_domain, tmp_path)
+    lp, lu = p['com_lowered_before_touchdown_m'], u['com_lowered_before_touchdown_m']
+    assert lp > 0.3 * depth_m, brief
+    assert lp > lu + 0.25 * depth_m, brief
+
+
+def test_comparison_figure_from_the_bags(ros_env, ros_domain, tmp_path):
+    """scripts/compare_downsteps.py on the eight bags of this file: exit 0, the figure, and a
+    table that pairs the kinds per depth with the numbers of bag_series.downstep_facts."""
+    for depth_m in DEPTHS_M:
+        _pair(depth_m, ros_env, ros_domain, tmp_path)
+    keys = [(k, d) for d in DEPTHS_M for k in ('planned', 'unplanned')]
+    png, table = tmp_path / 'compare.png', tmp_path / 'compare.json'
+    cmd = [
+        sys.executable,
+        str(ROOT / 'scripts' / 'compare_downsteps.py'),
+        *[str(_BAGS[k]) for k in keys],
+        '--out',
+        str(png),
+        '--json',
+        str(table),
+    ]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and png.stat().st_size > 30_000
+    rows = {round(r['depth_m'], 3): r for r in json.loads(table.read_text())}
+    assert sorted(rows) == sorted(DEPTHS_M)
+    for kind, d in keys:
+        f = _RUNS[(kind, d)][4]
+        row = rows[d]
+        assert row[f'{kind}_runs'] == 1
+        assert row[f'{kind}_impact_n'] == pytest.approx(f['grf_impact_peak']['fz_n'])
+        assert row[f'{kind}_com_lowered_m'] == pytest.approx(f['com_lowered_before_touchdown_m'])

@@ -22,7 +22,7 @@ import sys
 import time
 
 from downstep_msgs.msg import CassieState, DownstepEvent, TerrainState, TorqueCommand
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
@@ -38,6 +38,7 @@ from std_msgs.msg import Empty
 
 from . import conversions as conv
 from .params import BridgeParams
+from .peaks import WindowPeak
 from .sim import MODE_DAMPING, CassieSim
 from .terrain import Kind
 
@@ -96,6 +97,10 @@ class BridgeNode(Node):
             CassieState, '/cassie/state', qos(1 + p.command_latency_ticks)
         )
         self.pub_low = self.create_publisher(CassieState, '/cassie/state/low_rate', qos(10))
+        self.pub_force_peak = self.create_publisher(
+            Vector3Stamped, '/cassie/foot_force_peak', qos(10)
+        )
+        self.force_peak = WindowPeak(2)  # vertical foot forces since the last low-rate state
         self.pub_odom = self.create_publisher(Odometry, '/cassie/odom', qos(10))
         self.pub_joints = self.create_publisher(JointState, '/cassie/joint_states', qos(10))
         self.pub_wrench = (
@@ -168,8 +173,10 @@ class BridgeNode(Node):
         self.pub_clock.publish(self.cdr.clock_bytes(k))
         state = self.cdr.state_bytes(obs)
         self.pub_state.publish(state)
+        self.force_peak.add(obs.wrench_feet_in_world[:, 2])
         if k % self.n_low == 0:
             self.pub_low.publish(state)
+            self.pub_force_peak.publish(fill.fill_force_peak(k, self.force_peak.take()))
         if k % self.n_truth == 0:
             self.pub_odom.publish(fill.fill_odom(obs))
             self.pub_joints.publish(fill.fill_joints(obs))

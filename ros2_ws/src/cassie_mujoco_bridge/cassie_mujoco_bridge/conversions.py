@@ -12,7 +12,7 @@ import struct
 
 from builtin_interfaces.msg import Time
 from downstep_msgs.msg import CassieState, DownstepEvent, TerrainState, TorqueCommand
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rosgraph_msgs.msg import Clock
@@ -73,6 +73,8 @@ class MessageFiller:
             w.header.frame_id = WORLD_FRAME  # force in world axes, about the foot capsule centre
         self.terrain = TerrainState()
         self.terrain.header.frame_id = WORLD_FRAME
+        self.force_peak = Vector3Stamped()
+        self.force_peak.header.frame_id = WORLD_FRAME
 
     def stamp_ns(self, tick: int) -> int:
         return tick * self.dt_ns
@@ -137,6 +139,15 @@ class MessageFiller:
             _point(m.wrench.force, w[6 * i : 6 * i + 3])
             _point(m.wrench.torque, w[6 * i + 3 : 6 * i + 6])
         return self.wrenches
+
+    def fill_force_peak(self, tick: int, peak_fz) -> Vector3Stamped:
+        """/cassie/foot_force_peak: x, y = the largest vertical ground force on the left, right
+        foot over the ticks since the previous message, up to and including `tick` [N]; z = 0."""
+        m = self.force_peak
+        set_stamp(m.header.stamp, tick * self.dt_ns)
+        m.vector.x, m.vector.y = float(peak_fz[0]), float(peak_fz[1])
+        m.vector.z = 0.0
+        return m
 
     def fill_terrain(self, s: TerrainStatus, tick: int) -> TerrainState:
         m = self.terrain

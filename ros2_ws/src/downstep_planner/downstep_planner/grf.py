@@ -86,3 +86,31 @@ def trial_grf_sampler(
         return leg_split(ts, F, dF, trial.events_s)
 
     return from_com
+
+
+def weight_acceptance_forces(
+    trial: Trial, mass_kg: float, g_mps2: float = 9.81, lam: float | None = 1e-6, n: int = 200
+) -> dict[str, float]:
+    """What the CoM data fix about the force on leg B (the leg that meets the downstep) while it
+    takes the weight: DSP1 and the first half of SSP2 (up to midstance) [N, human scale].
+
+    - dsp1_total_max_n: the peak of F_z = m (g + z'') over DSP1 (both legs);
+    - ssp2_total_max_n: its peak over the first half of SSP2, which leg B carries alone;
+    - leg_b_max_n: leg B's peak over both with `leg_split` (our smoothstep).
+    Any split with 0 <= F_B <= F_z in the DSP puts leg B's peak in
+    [ssp2_total_max_n, max(dsp1_total_max_n, ssp2_total_max_n)], whatever the split model.
+    """
+    sp = smoothing_spline(trial.t_s, trial.z_com_m, lam)
+    e = np.asarray(trial.events_s, float)
+    t1 = np.linspace(e[1], e[2], n)
+    t2 = np.linspace(e[2], 0.5 * (e[2] + e[4]), n)
+    f1, _ = total_vertical_grf(sp, t1, mass_kg, g_mps2)
+    f2, _ = total_vertical_grf(sp, t2, mass_kg, g_mps2)
+    t = np.concatenate([t1, t2])
+    f, df = total_vertical_grf(sp, t, mass_kg, g_mps2)
+    _fa, _dfa, fb, _dfb = leg_split(t, f, df, e)
+    return {
+        'dsp1_total_max_n': float(f1.max()),
+        'ssp2_total_max_n': float(f2.max()),
+        'leg_b_max_n': float(fb.max()),
+    }

@@ -65,6 +65,24 @@ def test_grf_from_known_trajectory_and_split():
     np.testing.assert_allclose(np.gradient(FA, t)[m], dFA[m], rtol=0.02, atol=20)
 
 
+def test_weight_acceptance_bounds_hold_for_any_split(trials):
+    """grf.weight_acceptance_forces: leg B's peak (our split) lies between its SSP2 peak and
+    the larger of the DSP1 and SSP2 peaks of F_z, as for any split with 0 <= F_B <= F_z. And
+    what the data fix (planner README, "Session 14"): at 2.5 cm the planned SSP2 force alone
+    exceeds the unplanned upper bound, so no leg split of these CoM data makes the planned
+    pit leg's weight-acceptance peak the smaller one there."""
+    w = {
+        key: grf.weight_acceptance_forces(tr, HUMAN_MASS_KG)
+        for key, tr in trials.items()
+        if key[1] > 0.0
+    }
+    for key, v in w.items():
+        hi = max(v['dsp1_total_max_n'], v['ssp2_total_max_n'])
+        assert v['ssp2_total_max_n'] - 1e-6 <= v['leg_b_max_n'] <= hi + 1e-6, key
+    p, u = w[('planned', 0.025)], w[('unplanned', 0.025)]
+    assert p['ssp2_total_max_n'] > max(u['dsp1_total_max_n'], u['ssp2_total_max_n'])
+
+
 def test_surfaces_reproduce_human_means(trials, hs):
     """At the measured depths: z within 3 mm (max), F within 3 % of body weight (RMS)."""
     BW = HUMAN_MASS_KG * 9.81

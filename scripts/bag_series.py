@@ -22,6 +22,7 @@ DEBOUNCE_S = 0.05  # a touchdown needs the foot unloaded this long before [s]
 RECOVERY_TOL = 0.10  # "returned to nominal": within 10 % [-]
 KIND_PLANNED, KIND_UNPLANNED = 0, 1  # downstep_msgs/DownstepEvent.KIND_*
 DOWNSTEP_DETECTED = 2  # downstep_msgs/PlannerReference.DOWNSTEP_DETECTED
+MODE_WALK = 1  # downstep_msgs/PlannerReference.MODE_WALK
 FOOT_HEIGHT_M = 0.02  # foot point above the ground at contact (planner.yaml) [m]
 LEVEL_Z_M = 0.0  # the level ground's surface in the world (cassie_mujoco_bridge.terrain) [m]
 # The two force peaks of the foot that meets the downstep, counted from its touchdown:
@@ -176,6 +177,11 @@ def load(bag: Path, status_decimate: int = STATUS_DECIMATE) -> Series:
     s.announce = raw.get('/downstep/announce', [])
     s.inject = raw.get('/downstep/inject', [])
     return s
+
+
+def commanded_speed(s: Series) -> float:
+    """The forward speed of the last walking /planner/reference [m/s]; NaN if none."""
+    return next((m.velocity_x for _, m in reversed(s.refs) if m.mode == MODE_WALK), math.nan)
 
 
 def touchdowns(t: np.ndarray, fz: np.ndarray) -> np.ndarray:

@@ -57,8 +57,7 @@ def run_record(bag: Path) -> dict:
     s = bag_series.load(bag)
     if s.t.size < 2:
         raise ValueError(f'{bag}: no /cassie/state/low_rate series')
-    speed = next((m.velocity_x for _, m in reversed(s.refs) if m.mode == 1), math.nan)
-    f = bag_series.downstep_facts(s, speed)
+    f = bag_series.downstep_facts(s, bag_series.commanded_speed(s))
     if not f.get('present'):
         raise ValueError(f'{bag}: no downstep in the bag (a flat run?)')
     met = f.get('met')

@@ -112,7 +112,9 @@ def plot(s: bag_series.Series, facts: dict, t0: float, t1: float, title: str, pa
     # (b) forward velocity
     ax = axes[1]
     ax.plot(s.t[w], s.vcom[w, 0], color='tab:blue', lw=1.2, label='CoM $\\dot x$')
-    cmd = [(t, m.velocity_x) for t, m in s.refs if t0 <= t <= t1 and m.mode == 1]
+    cmd = [
+        (t, m.velocity_x) for t, m in s.refs if t0 <= t <= t1 and m.mode == bag_series.MODE_WALK
+    ]
     if cmd:
         ax.step(
             [c[0] for c in cmd],
@@ -221,7 +223,7 @@ def write_figures(
     s = bag_series.load(bag)
     if s.t.size < 2:
         raise ValueError(f'no /cassie/state/low_rate in {bag}')
-    speed = next((m.velocity_x for _, m in reversed(s.refs) if m.mode == 1), math.nan)
+    speed = bag_series.commanded_speed(s)
     facts = bag_series.downstep_facts(s, speed)
     out_dir = out_dir or bag.parent
     out_dir.mkdir(parents=True, exist_ok=True)

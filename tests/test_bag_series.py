@@ -185,3 +185,15 @@ def test_impact_from_the_peak_hold_when_the_bag_has_it():
     f = bag_series.downstep_facts(with_terrain(s, sec), 0.5)
     assert f['grf_impact_peak']['fz_n'] == pytest.approx(300.0)
     assert f['grf_impact_peak']['source'] == 'state samples'
+
+
+def test_commanded_speed_is_the_last_walking_reference():
+    s = bag_series.Series()
+    assert np.isnan(bag_series.commanded_speed(s))
+    ref = type('R', (), {})
+    stand, walk1, walk2 = ref(), ref(), ref()
+    stand.mode, stand.velocity_x = 0, 0.0
+    walk1.mode, walk1.velocity_x = bag_series.MODE_WALK, 0.3
+    walk2.mode, walk2.velocity_x = bag_series.MODE_WALK, 0.6
+    s.refs = [(0.0, stand), (1.0, walk1), (2.0, walk2), (3.0, stand)]
+    assert bag_series.commanded_speed(s) == 0.6

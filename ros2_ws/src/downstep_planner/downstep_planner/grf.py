@@ -104,13 +104,11 @@ def weight_acceptance_forces(
     e = np.asarray(trial.events_s, float)
     t1 = np.linspace(e[1], e[2], n)
     t2 = np.linspace(e[2], 0.5 * (e[2] + e[4]), n)
-    f1, _ = total_vertical_grf(sp, t1, mass_kg, g_mps2)
-    f2, _ = total_vertical_grf(sp, t2, mass_kg, g_mps2)
     t = np.concatenate([t1, t2])
     f, df = total_vertical_grf(sp, t, mass_kg, g_mps2)
     _fa, _dfa, fb, _dfb = leg_split(t, f, df, e)
     return {
-        'dsp1_total_max_n': float(f1.max()),
-        'ssp2_total_max_n': float(f2.max()),
+        'dsp1_total_max_n': float(f[:n].max()),
+        'ssp2_total_max_n': float(f[n:].max()),
         'leg_b_max_n': float(fb.max()),
     }

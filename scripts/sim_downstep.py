@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import replace
+import hashlib
 import json
 import math
 from pathlib import Path
@@ -252,6 +253,8 @@ class SimDownstep:
         tau_prev = np.zeros(10)
         o = sim.observation()
         fell_t = math.nan
+        # sha256 over qpos and qvel (float64 bytes) at every 200 Hz sample: the trace digest
+        self.state_digest = hashlib.sha256()
         for _ in range(n):
             t = o.t_s
             if sim.held and 0.0 <= a.release_after <= t:
@@ -279,6 +282,8 @@ class SimDownstep:
                     refs.append((t, ref))
                 if a.trace and cur is not None and self.planner.current_step is not cur:
                     self._trace(cur, o)
+                self.state_digest.update(np.ascontiguousarray(o.qpos, float).tobytes())
+                self.state_digest.update(np.ascontiguousarray(o.qvel, float).tobytes())
                 f = o.flat
                 rows.append(
                     np.concatenate(
@@ -473,6 +478,7 @@ def main(argv=None) -> int:
     s, fell_t = loop.run()
     r = summarise(s, fell_t, args)
     r['wall_s'] = time.monotonic() - t0
+    r['state_sha256'] = loop.state_digest.hexdigest()
     if not args.quiet:
         for tt, txt in loop.terrain_log:
             print(f'  terrain {tt:7.3f} {txt}')
@@ -500,6 +506,7 @@ def main(argv=None) -> int:
             if 'recovery' in d:
                 print(f'  recovery: {d["recovery"]}')
         print(f'  wall {r["wall_s"]:.0f} s, controller exceptions {loop.n_exceptions}')
+        print(f'  state sha256 {r["state_sha256"]}')
     print(one_line(r), flush=True)
     if args.json:
         args.json.write_text(json.dumps(r, indent=1, default=str))

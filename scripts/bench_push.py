@@ -19,10 +19,16 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'scripts'))
-for _pkg in ('cassie_mujoco_bridge', 'downstep_planner', 'downstep_controller'):
+for _pkg in (
+    'cassie_description',
+    'downstep_common',
+    'cassie_mujoco_bridge',
+    'downstep_planner',
+    'downstep_controller',
+):
     sys.path.insert(0, str(ROOT / 'ros2_ws' / 'src' / _pkg))
 
-MODEL = ROOT / 'ros2_ws' / 'src' / 'cassie_mujoco_bridge' / 'models' / 'scene.xml'
+MODEL = ROOT / 'ros2_ws' / 'src' / 'cassie_description' / 'models' / 'scene.xml'
 WALK_START_S = 2.0  # planner t_walk_start_s [s]
 
 

@@ -11,7 +11,13 @@ import sys
 import time
 
 ROOT = Path(__file__).resolve().parents[1]
-for pkg in ('cassie_mujoco_bridge', 'downstep_planner', 'downstep_controller'):
+for pkg in (
+    'cassie_description',
+    'downstep_common',
+    'cassie_mujoco_bridge',
+    'downstep_planner',
+    'downstep_controller',
+):
     sys.path.insert(0, str(ROOT / 'ros2_ws' / 'src' / pkg))
 
 from downstep_controller.closed_loop import (  # noqa: E402

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Write (or check) the Cassie MJCF files from cassie_mujoco_bridge.model_builder."""
+"""Write (or check) the Cassie MJCF files from cassie_description.model_builder."""
 
 from __future__ import annotations
 
@@ -9,18 +9,18 @@ from pathlib import Path
 import sys
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGE_DIR = ROOT / 'ros2_ws' / 'src' / 'cassie_mujoco_bridge'
+PACKAGE_DIR = ROOT / 'ros2_ws' / 'src' / 'cassie_description'
 DEFAULT_OUT = PACKAGE_DIR / 'models'
 sys.path.insert(0, str(PACKAGE_DIR))
 
-from cassie_mujoco_bridge.model_builder import generated_files  # noqa: E402
+from cassie_description.model_builder import generated_files  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=(
             'Write models/cassie.xml (robot) and models/scene.xml (robot + floor) of the '
-            'cassie_mujoco_bridge package from the parameter table cassie_parameters.py. '
+            'cassie_description package from the parameter table cassie_parameters.py. '
             'With --check, write nothing and exit 1 if the files differ from what the builder '
             'makes.'
         )

@@ -31,7 +31,13 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'scripts'))
-for _pkg in ('cassie_mujoco_bridge', 'downstep_planner', 'downstep_controller'):
+for _pkg in (
+    'cassie_description',
+    'downstep_common',
+    'cassie_mujoco_bridge',
+    'downstep_planner',
+    'downstep_controller',
+):
     sys.path.insert(0, str(ROOT / 'ros2_ws' / 'src' / _pkg))
 
 FALL_HEIGHT_M = 0.55  # run_summary.FALL_HEIGHT_M: pelvis below this: fallen [m]
@@ -143,13 +149,13 @@ class SimDownstep:
     def __init__(self, args: argparse.Namespace):
         from cassie_mujoco_bridge.params import SimParams, TerrainParams
         from cassie_mujoco_bridge.sim import MODE_RUNNING, CassieSim
+        from downstep_common.reference import ReferenceBuffer
         from downstep_controller.blas_threads import limit_blas_threads
         from downstep_controller.closed_loop import StandingReference
         from downstep_controller.controller import TaskSpaceController
         from downstep_controller.params import ControllerParams
         from downstep_planner.params import PlannerParams
         from downstep_planner.planner import Planner
-        from downstep_planner.reference import ReferenceBuffer
 
         limit_blas_threads(1)
         self.args = args
@@ -240,7 +246,7 @@ class SimDownstep:
         from bag_series import Series
         from cassie_mujoco_bridge.peaks import WindowPeak
         from cassie_mujoco_bridge.terrain import DownstepRequest, Kind
-        from downstep_planner.reference import evaluate
+        from downstep_common.reference import evaluate
 
         a, sim = self.args, self.sim
         t_end = a.walk_start + a.duration

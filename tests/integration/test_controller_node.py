@@ -22,14 +22,14 @@ rclpy = pytest.importorskip('rclpy')
 from cassie_mujoco_bridge.conversions import CdrWriter  # noqa: E402
 from cassie_mujoco_bridge.params import SimParams  # noqa: E402
 from cassie_mujoco_bridge.sim import CassieSim  # noqa: E402
+from downstep_common.reference import StepReference  # noqa: E402
+from downstep_common.reference_msg import to_msg  # noqa: E402
 from downstep_msgs.msg import (  # noqa: E402
     CassieState,
     ControllerStatus,
     PlannerReference,
     TorqueCommand,
 )
-from downstep_planner.conversions import to_msg  # noqa: E402
-from downstep_planner.reference import StepReference  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[2]

@@ -45,9 +45,9 @@ def qos(depth, transient_local=False):
 
 
 def state_msg(sim, t_s):
+    from downstep_common.reference_msg import stamp_from_seconds
+    from downstep_common.reference_sample import Leg
     from downstep_msgs.msg import CassieState
-    from downstep_planner.conversions import stamp_from_seconds
-    from downstep_planner.reference_sample import Leg
 
     m = CassieState()
     m.header.stamp = stamp_from_seconds(t_s)
@@ -63,12 +63,12 @@ def state_msg(sim, t_s):
 
 
 def test_closed_loop_stand_then_walk_and_announce(processes, ros_node):
+    from downstep_common.reference import MODE_STAND, MODE_WALK
+    from downstep_common.reference_msg import from_msg, seconds
+    from downstep_common.reference_sample import Leg
     from downstep_msgs.msg import CassieState, DownstepEvent, PlannerReference
-    from downstep_planner.conversions import from_msg, seconds
     from downstep_planner.params import PlannerParams
     from downstep_planner.planner import Planner
-    from downstep_planner.reference import MODE_STAND, MODE_WALK
-    from downstep_planner.reference_sample import Leg
     from lip_sim import LipSim
 
     node = ros_node('planner_test')

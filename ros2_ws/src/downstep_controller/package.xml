@@ -8,6 +8,8 @@
   <license>MIT</license>
 
   <exec_depend>downstep_msgs</exec_depend>
+  <exec_depend>cassie_description</exec_depend>
+  <exec_depend>downstep_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>cassie_mujoco_bridge</exec_depend>

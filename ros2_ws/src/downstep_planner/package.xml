@@ -8,6 +8,7 @@
   <license>MIT</license>
 
   <exec_depend>downstep_msgs</exec_depend>
+  <exec_depend>downstep_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <test_depend>python3-pytest</test_depend>

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import math
 
+from cassie_description.constants import HOME_KEYFRAME, SIDES, CassieIndices
 import mujoco
 import numpy as np
 
-from .constants import HOME_KEYFRAME, SIDES, CassieIndices
 from .params import SimParams, TerrainParams
 from .terrain import Decision, DownstepRequest, FootState, Terrain, TerrainChange
 
@@ -115,7 +115,7 @@ class CassieObservation:
 
 def resolve_model_path(model_path: str) -> str:
     """'' or 'project' -> the project's scene; 'reference' -> Menagerie; else a path to an MJCF."""
-    from . import model_paths
+    from cassie_description import model_paths
 
     return str(model_paths.scene_path(model_path or 'project'))
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from cassie_mujoco_bridge.constants import CLOSED_CHAINS, SIDES, CassieIndices
+from cassie_description.constants import CLOSED_CHAINS, SIDES, CassieIndices
 import mujoco
 import numpy as np
 

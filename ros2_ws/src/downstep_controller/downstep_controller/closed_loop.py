@@ -10,8 +10,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from cassie_mujoco_bridge.constants import HOME_KEYFRAME, CassieIndices
-from downstep_planner.reference_sample import ReferenceSample
+from cassie_description.constants import HOME_KEYFRAME, CassieIndices
+from downstep_common.reference_sample import ReferenceSample
 import mujoco
 import numpy as np
 
@@ -197,8 +197,8 @@ class PlannerReference:
     """
 
     def __init__(self, planner_params=None, planner_rate_hz: float = 200.0):
+        from downstep_common.reference import ReferenceBuffer, evaluate
         from downstep_planner.planner import Planner, PlannerObservation
-        from downstep_planner.reference import ReferenceBuffer, evaluate
 
         self._obs_type = PlannerObservation
         self._evaluate = evaluate

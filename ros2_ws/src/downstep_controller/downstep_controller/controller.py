@@ -12,8 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import time
 
-from cassie_mujoco_bridge.constants import ACTUATOR_NAMES, SIDES, SPRING_LEG_JOINTS
-from downstep_planner.reference_sample import Domain, Leg, ReferenceSample
+from cassie_description.constants import ACTUATOR_NAMES, SIDES, SPRING_LEG_JOINTS
+from downstep_common.reference_sample import Domain, Leg, ReferenceSample
 import numpy as np
 
 from downstep_controller import tsc

@@ -1,7 +1,7 @@
 """controller_node: answers every /cassie/state tick with a TorqueCommand from the TSC (thin).
 
 Subscribes /cassie/state (raw CDR, decoded with np.frombuffer: conversions.StateDecoder) and
-/planner/reference (kept in a downstep_planner.reference.ReferenceBuffer, the active one
+/planner/reference (kept in a downstep_common.reference.ReferenceBuffer, the active one
 evaluated every tick); publishes /cassie/torque_command (the tick of the state it answers) and
 /controller/status, both as CDR bytes. Before the first reference it stands (CoM over the middle
 of the feet at its start height); when the core raises or returns a non-finite torque, the
@@ -20,10 +20,10 @@ import signal
 import sys
 import time
 
+from downstep_common import reference_msg
+from downstep_common.reference import ReferenceBuffer, evaluate
 from downstep_msgs.msg import CassieState, PlannerReference, TorqueCommand
 from downstep_msgs.msg import ControllerStatus as StatusMsg
-from downstep_planner import conversions as planner_conv
-from downstep_planner.reference import ReferenceBuffer, evaluate
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
@@ -70,7 +70,7 @@ def default_params_file() -> Path:
 
 def resolve_model_path(model_path: str) -> str:
     """'' or 'project' -> the project's scene; 'reference' -> Menagerie; else a path."""
-    from cassie_mujoco_bridge import model_paths
+    from cassie_description import model_paths
 
     return str(model_paths.scene_path(model_path or 'project'))
 
@@ -152,7 +152,7 @@ class ControllerNode(Node):
 
     def on_reference(self, msg: PlannerReference) -> None:
         try:
-            ref = planner_conv.from_msg(msg)
+            ref = reference_msg.from_msg(msg)
             ref.validate()
         except ValueError as e:
             self.log.error(f'reference of step {msg.step_index} ignored: {e}')

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import struct
 
-from downstep_planner.reference_sample import Domain, Leg
+from downstep_common.reference_sample import Domain, Leg
 import numpy as np
 
 from downstep_controller.observation import Observation

@@ -6,9 +6,7 @@ from downstep_controller.cassie_dynamics import CassieDynamics
 import pytest
 
 REFERENCE_MODEL = Path('/work/shared/models/agility_cassie/scene.xml')
-PROJECT_MODEL = (
-    Path(__file__).resolve().parents[2] / 'cassie_mujoco_bridge' / 'models' / 'scene.xml'
-)
+PROJECT_MODEL = Path(__file__).resolve().parents[2] / 'cassie_description' / 'models' / 'scene.xml'
 
 
 @pytest.fixture(scope='session')

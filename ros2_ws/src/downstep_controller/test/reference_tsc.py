@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from cassie_mujoco_bridge.constants import SIDES
+from cassie_description.constants import SIDES
 from downstep_controller import tsc
 from downstep_controller.cassie_dynamics import CassieDynamics
 from downstep_controller.params import ControllerParams

@@ -1,6 +1,6 @@
 """CassieDynamics against MuJoCo and finite differences (Jacobians, Jdot*qdot, D and C)."""
 
-from cassie_mujoco_bridge.constants import SIDES
+from cassie_description.constants import SIDES
 import mujoco
 import numpy as np
 

@@ -9,6 +9,7 @@ pytest.importorskip('downstep_msgs.msg', reason='needs the ROS environment (scri
 from cassie_mujoco_bridge.conversions import CdrWriter, MessageFiller  # noqa: E402
 from cassie_mujoco_bridge.params import SimParams  # noqa: E402
 from cassie_mujoco_bridge.sim import CassieSim  # noqa: E402
+from downstep_common.reference_sample import Domain, Leg  # noqa: E402
 from downstep_controller.controller import ControllerStatus  # noqa: E402
 from downstep_controller.conversions import (  # noqa: E402
     CommandWriter,
@@ -18,7 +19,6 @@ from downstep_controller.conversions import (  # noqa: E402
 )
 from downstep_msgs.msg import CassieState, TorqueCommand  # noqa: E402
 from downstep_msgs.msg import ControllerStatus as StatusMsg  # noqa: E402
-from downstep_planner.reference_sample import Domain, Leg  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 
 

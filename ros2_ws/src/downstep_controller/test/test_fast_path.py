@@ -1,9 +1,9 @@
 """The fast path (CassieDynamics' point table, tsc.formulate) gives the plain reference's QP."""
 
+from downstep_common.reference_sample import Domain, Leg, ReferenceSample
 from downstep_controller import tsc
 from downstep_controller.params import ControllerParams
 from downstep_controller.qp_solver import STATUS_SOLVED, DenseQPSolver
-from downstep_planner.reference_sample import Domain, Leg, ReferenceSample
 import mujoco
 import numpy as np
 import pytest

@@ -8,7 +8,8 @@ at +-5 m/s and touched down early. `kd_swing_spring` adds kd * shin rate to the 
 
 from dataclasses import replace
 
-from cassie_mujoco_bridge.constants import ACTUATOR_NAMES, SIDES
+from cassie_description.constants import ACTUATOR_NAMES, SIDES
+from downstep_common.reference_sample import Domain
 from downstep_controller.closed_loop import (
     CassieSim,
     HoldParams,
@@ -19,7 +20,6 @@ from downstep_controller.closed_loop import (
 from downstep_controller.controller import TaskSpaceController
 from downstep_controller.params import ControllerParams
 from downstep_planner.params import PlannerParams
-from downstep_planner.reference_sample import Domain
 import mujoco
 import numpy as np
 import pytest

@@ -1,10 +1,10 @@
 """The TSC QP (formulation + OSQP) on random states: EOM, holonomic, cone, limits, GRF band."""
 
-from cassie_mujoco_bridge.constants import SIDES
+from cassie_description.constants import SIDES
+from downstep_common.reference_sample import Domain, Leg, ReferenceSample
 from downstep_controller import tsc
 from downstep_controller.params import ControllerParams
 from downstep_controller.qp_solver import STATUS_SOLVED, DenseQPSolver
-from downstep_planner.reference_sample import Domain, Leg, ReferenceSample
 import mujoco
 import numpy as np
 import pytest

@@ -22,22 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 import math
 
-import numpy as np
-
-from downstep_planner.bezier import (
-    SwingProfile,
-    anchor_ctrl,
-    bezier_eval,
-    chase_ctrl,
-    descent_ctrl,
-    swing_horizontal_ctrl,
-    swing_vertical_ctrl,
-)
-from downstep_planner.detection import PenetrationDetector
-from downstep_planner.grf import smoothstep
-from downstep_planner.hlip import Hlip, slope_from_depth, ssp_transition
-from downstep_planner.params import PlannerParams
-from downstep_planner.reference import (
+from downstep_common.bezier import bezier_eval
+from downstep_common.reference import (
     DOWNSTEP_DETECTED,
     DOWNSTEP_NONE,
     DOWNSTEP_PLANNED,
@@ -47,12 +33,26 @@ from downstep_planner.reference import (
     evaluate,
     hermite,
 )
-from downstep_planner.reference_sample import Leg
+from downstep_common.reference_sample import Leg
+import numpy as np
+
+from downstep_planner.detection import PenetrationDetector
+from downstep_planner.grf import smoothstep
+from downstep_planner.hlip import Hlip, slope_from_depth, ssp_transition
+from downstep_planner.params import PlannerParams
 from downstep_planner.surfaces import (
     CassieSurfaces,
     HumanSurfaces,
     default_surfaces_path,
     kind_index,
+)
+from downstep_planner.swing import (
+    SwingProfile,
+    anchor_ctrl,
+    chase_ctrl,
+    descent_ctrl,
+    swing_horizontal_ctrl,
+    swing_vertical_ctrl,
 )
 
 

@@ -8,6 +8,7 @@ import math
 import signal
 import sys
 
+from downstep_common import reference_msg
 from downstep_msgs.msg import CassieState, DownstepEvent, PlannerReference
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
@@ -93,7 +94,7 @@ class PlannerNode(Node):
         self._t_last = obs.t_s
         self.n_states += 1
         for ref in self.planner.update(obs):
-            self.pub.publish(conv.to_msg(ref))
+            self.pub.publish(reference_msg.to_msg(ref))
             self.n_published += 1
         self._drain_log()
 

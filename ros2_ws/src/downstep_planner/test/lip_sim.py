@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+from downstep_common.reference import ReferenceBuffer, evaluate
+from downstep_common.reference_sample import Domain, Leg
 from downstep_planner.planner import Planner, PlannerObservation
-from downstep_planner.reference import ReferenceBuffer, evaluate
-from downstep_planner.reference_sample import Domain, Leg
 import numpy as np
 
 

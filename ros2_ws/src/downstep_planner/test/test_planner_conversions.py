@@ -8,9 +8,10 @@ import pytest
 
 msg = pytest.importorskip('downstep_msgs.msg', reason='downstep_msgs not built/sourced')
 
+from downstep_common import reference_msg  # noqa: E402
+from downstep_common.reference import MODE_STAND, MODE_WALK, StepReference, evaluate  # noqa: E402
+from downstep_common.reference_sample import Leg  # noqa: E402
 from downstep_planner import conversions as conv  # noqa: E402
-from downstep_planner.reference import MODE_STAND, MODE_WALK, StepReference, evaluate  # noqa: E402
-from downstep_planner.reference_sample import Leg  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -47,7 +48,7 @@ def walk_ref():
 
 def test_walk_reference_round_trip():
     ref = walk_ref()
-    back = conv.from_msg(conv.to_msg(ref))
+    back = reference_msg.from_msg(reference_msg.to_msg(ref))
     for name in (
         'step_index',
         'stance_leg',
@@ -87,9 +88,9 @@ def test_stand_reference_carries_the_com_bezier():
         dgrf_swing=np.zeros(1),
         p_com_xy_stand=np.array([[0.0, 0.0]] * 3 + [[0.01, 0.09]] * 3),
     )
-    m = conv.to_msg(ref)
+    m = reference_msg.to_msg(ref)
     assert len(m.swing_bezier_x) == 6 and len(m.swing_bezier_z) == 0
-    back = conv.from_msg(m)
+    back = reference_msg.from_msg(m)
     np.testing.assert_allclose(evaluate(back, 1.8).xy_com, [0.01, 0.09])
 
 

@@ -2,10 +2,10 @@
 
 import math
 
+from downstep_common.reference import DOWNSTEP_DETECTED, DOWNSTEP_PLANNED, MODE_WALK, evaluate
+from downstep_common.reference_sample import Leg
 from downstep_planner.params import PlannerParams
 from downstep_planner.planner import Planner
-from downstep_planner.reference import DOWNSTEP_DETECTED, DOWNSTEP_PLANNED, MODE_WALK, evaluate
-from downstep_planner.reference_sample import Leg
 from lip_sim import LipSim
 import numpy as np
 import pytest

@@ -2,9 +2,9 @@
 downstep episode (planner README, "Embedding the surfaces at 0.6 m/s"), on the planner core
 with the human surfaces."""
 
+from downstep_common.reference_sample import Leg
 from downstep_planner.params import PlannerParams
 from downstep_planner.planner import Planner, _Episode, _Step
-from downstep_planner.reference_sample import Leg
 import numpy as np
 import pytest
 

@@ -2,10 +2,10 @@
 
 from types import SimpleNamespace
 
+from downstep_common.reference import DOWNSTEP_NONE
 from downstep_planner.hlip import Hlip
 from downstep_planner.params import PlannerParams
 from downstep_planner.planner import Planner
-from downstep_planner.reference import DOWNSTEP_NONE
 import numpy as np
 import pytest
 

@@ -1,9 +1,9 @@
 """Swing profile of a step from the terrain model, not from the (possibly rising) foot height."""
 
-from downstep_planner.bezier import SwingProfile
+from downstep_common.reference_sample import Leg
 from downstep_planner.params import PlannerParams
 from downstep_planner.planner import Planner, _Step
-from downstep_planner.reference_sample import Leg
+from downstep_planner.swing import SwingProfile
 import numpy as np
 import pytest
 

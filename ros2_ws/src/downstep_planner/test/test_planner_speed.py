@@ -1,9 +1,9 @@
 """Speed tracking when the plant's SSP ends early: touchdown-time estimate and speed integral."""
 
+from downstep_common.reference import MODE_WALK, evaluate
+from downstep_common.reference_sample import Domain
 from downstep_planner.params import PlannerParams
 from downstep_planner.planner import Planner
-from downstep_planner.reference import MODE_WALK, evaluate
-from downstep_planner.reference_sample import Domain
 from lip_sim import LipSim
 import numpy as np
 import pytest
@@ -105,9 +105,9 @@ def test_invalid_speed_loop_params_rejected():
 def test_feedback_gain_models():
     """'nominal': K acting on the state at T_est equals the nominal K_db acting on that state
     carried on (H-LIP flow) to the nominal SSP end; 'expected': deadbeat of the T_est H-LIP."""
+    from downstep_common.reference_sample import Leg
     from downstep_planner.hlip import propagate_ssp
     from downstep_planner.planner import _Step
-    from downstep_planner.reference_sample import Leg
 
     for model in ('nominal', 'expected'):
         planner = Planner(PlannerParams(use_surfaces=False, deadbeat_gain_model=model))

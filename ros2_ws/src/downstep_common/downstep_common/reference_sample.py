@@ -1,7 +1,7 @@
 """The contract between planner and controller: desired outputs at one instant (pure Python).
 
 The planner publishes trajectory parameters per step (downstep_msgs/PlannerReference, mirrored
-by `downstep_planner.reference.StepReference`); the controller evaluates them every 2 kHz tick
+by `downstep_common.reference.StepReference`); the controller evaluates them every 2 kHz tick
 into a `ReferenceSample`, the desired values and derivatives of the paper's outputs y^d
 (Sec. IV-A) and the desired vertical GRFs F^d of the force embedding (Sec. IV-B).
 Frames: world. Time: float seconds of sim time.

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from cassie_mujoco_bridge.constants import IMU_SITE
+from cassie_description.constants import IMU_SITE
 
 Vec3 = tuple[float, float, float]
 FromTo = tuple[float, float, float, float, float, float]

@@ -4,7 +4,8 @@
 `conversions.py` copies it to and from the message. `evaluate(ref, t)` is called by the
 controller every 2 kHz tick:
 - domain: MODE_STAND -> STAND; otherwise tau = t - t_step_start < t_ssp -> SSP, else DSP;
-- swing foot: Bezier over s = clip(tau / t_ssp, 0, 1) (bezier.py), d/dt = (1/t_ssp) d/ds;
+- swing foot: Bezier over s = clip(tau / t_ssp, 0, 1) (downstep_common.bezier),
+  d/dt = (1/t_ssp) d/ds;
 - z_com and the vertical GRFs: cubic Hermite through (knot_tau, value, derivative), C1; at the
   knots themselves the stored derivative; before the first knot / after the last one the value
   is held with zero derivative.
@@ -24,8 +25,8 @@ import math
 
 import numpy as np
 
-from downstep_planner.bezier import bezier_power_coefficients
-from downstep_planner.reference_sample import Domain, Leg, ReferenceSample
+from downstep_common.bezier import bezier_power_coefficients
+from downstep_common.reference_sample import Domain, Leg, ReferenceSample
 
 MODE_STAND = 0
 MODE_WALK = 1

@@ -7,9 +7,9 @@ from pathlib import Path
 import subprocess
 import sys
 
-from cassie_mujoco_bridge import cassie_parameters as cp
-from cassie_mujoco_bridge import model_builder, model_paths
-from cassie_mujoco_bridge.constants import FOOT_BODIES, SIDES, CassieIndices
+from cassie_description import cassie_parameters as cp
+from cassie_description import model_builder, model_paths
+from cassie_description.constants import FOOT_BODIES, SIDES, CassieIndices
 import mujoco
 import numpy as np
 import pytest

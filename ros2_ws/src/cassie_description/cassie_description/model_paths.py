@@ -1,6 +1,6 @@
 """Where the Cassie models are: the project's (installed share or source tree), the reference.
 
-- `project_scene_path()`: share/cassie_mujoco_bridge/models/scene.xml of the installed package
+- `project_scene_path()`: share/cassie_description/models/scene.xml of the installed package
   (ament_index), else models/scene.xml of the source tree.
 - `reference_scene_path()`: <shared>/models/agility_cassie/scene.xml, where <shared> is the
   environment variable DOWNSTEP_SHARED or, by default, <repo>/../shared.
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import mujoco
 
-PACKAGE = 'cassie_mujoco_bridge'
+PACKAGE = 'cassie_description'
 SHARED_ENV = 'DOWNSTEP_SHARED'
 MODELS = ('project', 'reference')
 _REFERENCE_SCENE = Path('models', 'agility_cassie', 'scene.xml')

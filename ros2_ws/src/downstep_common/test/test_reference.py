@@ -1,14 +1,14 @@
 """StepReference evaluation: domains, C1 Hermite knots, swing derivatives, the reference buffer."""
 
-from downstep_planner.bezier import swing_horizontal_ctrl, swing_vertical_ctrl
-from downstep_planner.reference import (
+from downstep_common.reference import (
     MODE_STAND,
     MODE_WALK,
     ReferenceBuffer,
     StepReference,
     evaluate,
 )
-from downstep_planner.reference_sample import Domain, Leg
+from downstep_common.reference_sample import Domain, Leg
+from downstep_planner.swing import swing_horizontal_ctrl, swing_vertical_ctrl
 import numpy as np
 import pytest
 

@@ -1,7 +1,8 @@
 """Bezier evaluation (finite differences) and swing-foot profile boundary values."""
 
-from downstep_planner import bezier
-from downstep_planner.bezier import SwingProfile
+from downstep_common import bezier
+from downstep_planner import swing
+from downstep_planner.swing import SwingProfile
 import numpy as np
 import pytest
 
@@ -32,7 +33,7 @@ def test_power_coefficients_reproduce_curve():
 
 
 def test_horizontal_swing_boundaries():
-    P = bezier.swing_horizontal_ctrl(0.2, 0.55)
+    P = swing.swing_horizontal_ctrl(0.2, 0.55)
     for s, p in ((0.0, 0.2), (1.0, 0.55)):
         b, db, ddb = bezier.bezier_eval(P, s)
         assert b == pytest.approx(p) and db == pytest.approx(0) and ddb == pytest.approx(0)
@@ -52,7 +53,7 @@ def test_horizontal_swing_boundaries():
 @pytest.mark.parametrize('v_td', [0.0, 0.1])
 def test_vertical_swing_boundaries(profile, z0, zf, v_td):
     T, clr = 0.35, 0.1
-    P = bezier.swing_vertical_ctrl(z0, zf, T, clr, v_td, profile)
+    P = swing.swing_vertical_ctrl(z0, zf, T, clr, v_td, profile)
     b0, db0, _ = bezier.bezier_eval(P, 0.0)
     b1, db1, _ = bezier.bezier_eval(P, 1.0)
     assert b0 == pytest.approx(z0) and db0 == pytest.approx(0.0, abs=1e-12)
@@ -69,18 +70,18 @@ def test_vertical_swing_boundaries(profile, z0, zf, v_td):
 
 
 def test_downstep_profile_distinct_from_nominal_and_clears_the_edge():
-    a = bezier.swing_vertical_ctrl(0.02, -0.08, 0.35, 0.1, 0.0, SwingProfile.NOMINAL)
-    b = bezier.swing_vertical_ctrl(0.02, -0.08, 0.35, 0.1, 0.0, SwingProfile.DOWNSTEP)
+    a = swing.swing_vertical_ctrl(0.02, -0.08, 0.35, 0.1, 0.0, SwingProfile.NOMINAL)
+    b = swing.swing_vertical_ctrl(0.02, -0.08, 0.35, 0.1, 0.0, SwingProfile.DOWNSTEP)
     assert not np.allclose(a, b)
     for h in (0.025, 0.1, 0.15):
-        P = bezier.swing_vertical_ctrl(0.02, 0.02 - h, 0.4, 0.1, 0.05, SwingProfile.DOWNSTEP)
+        P = swing.swing_vertical_ctrl(0.02, 0.02 - h, 0.4, 0.1, 0.05, SwingProfile.DOWNSTEP)
         for s in np.linspace(0.0, 0.7, 30):  # above the lift-off level until s = 0.7
             assert bezier.bezier_eval(P, s)[0] >= 0.02 - 1e-9
 
 
 def test_descent_profile():
     T, v_now, v_d = 0.2, -0.05, 0.5
-    P = bezier.descent_ctrl(0.02, v_now, v_d, T, 0.05)
+    P = swing.descent_ctrl(0.02, v_now, v_d, T, 0.05)
     b0, db0, _ = bezier.bezier_eval(P, 0.0)
     b1, db1, _ = bezier.bezier_eval(P, 1.0)
     assert b0 == pytest.approx(0.02) and db0 / T == pytest.approx(v_now)
@@ -100,8 +101,8 @@ def test_step_up_horizontal_swing_starts_late():
     conditions as the quintic, monotone; it has covered less of the way early in the swing (the
     foot rises before it moves towards the riser) and all of it at the end."""
     p0, pf = 1.93, 2.53
-    P = bezier.swing_horizontal_ctrl(p0, pf, SwingProfile.STEP_UP)
-    Q = bezier.swing_horizontal_ctrl(p0, pf)
+    P = swing.swing_horizontal_ctrl(p0, pf, SwingProfile.STEP_UP)
+    Q = swing.swing_horizontal_ctrl(p0, pf)
     assert len(P) == 7 and len(Q) == 6
     b0, db0, ddb0 = bezier.bezier_eval(P, 0.0)
     assert b0 == pytest.approx(p0) and db0 == pytest.approx(0.0) and ddb0 == pytest.approx(0.0)
@@ -119,7 +120,7 @@ def test_step_up_horizontal_swing_starts_late():
     assert (x[s == 0.3][0] - p0) / (pf - p0) < 0.1
     # every other profile keeps the quintic
     for prof in (SwingProfile.NOMINAL, SwingProfile.DOWNSTEP, SwingProfile.AFTER_DOWNSTEP):
-        np.testing.assert_array_equal(bezier.swing_horizontal_ctrl(p0, pf, prof), Q)
+        np.testing.assert_array_equal(swing.swing_horizontal_ctrl(p0, pf, prof), Q)
 
 
 @pytest.mark.parametrize('v', [0.0, 1.3, -0.4])
@@ -127,7 +128,8 @@ def test_chase_passes_the_target_now_at_its_rate(v):
     """The extension's horizontal reference: at the step-clock time tau it is the target p,
     moving at the target's rate v (the swing task's velocity feed-forward), at any later time
     of the window the target extrapolated."""
-    from downstep_planner.bezier import bezier_eval, chase_ctrl
+    from downstep_common.bezier import bezier_eval
+    from downstep_planner.swing import chase_ctrl
 
     p, tau, T = 2.05, 0.04, 0.25
     c = chase_ctrl(p, v, tau, T)
@@ -143,9 +145,9 @@ def test_apex_is_measured_from_the_ground_not_from_a_risen_foot(profile):
     """A foot already 7 cm up when its step is planned (an early lift-off in the DSP) keeps
     the apex of a foot on the ground (z_base_m), and still starts where it is."""
     zf = 0.02 if profile != SwingProfile.DOWNSTEP else -0.08
-    ground = bezier.swing_vertical_ctrl(0.02, zf, 0.35, 0.1, 0.05, profile)
-    risen = bezier.swing_vertical_ctrl(0.09, zf, 0.35, 0.1, 0.05, profile, z_base_m=0.02)
-    unbased = bezier.swing_vertical_ctrl(0.09, zf, 0.35, 0.1, 0.05, profile)
+    ground = swing.swing_vertical_ctrl(0.02, zf, 0.35, 0.1, 0.05, profile)
+    risen = swing.swing_vertical_ctrl(0.09, zf, 0.35, 0.1, 0.05, profile, z_base_m=0.02)
+    unbased = swing.swing_vertical_ctrl(0.09, zf, 0.35, 0.1, 0.05, profile)
     s = np.linspace(0, 1, 401)
 
     def apex(P):
@@ -158,7 +160,7 @@ def test_apex_is_measured_from_the_ground_not_from_a_risen_foot(profile):
 
 def test_anchor_ctrl_is_the_quintic_with_the_given_start_and_a_zero_end():
     anchor, T = (0.04, 0.35, -3.0), 0.2
-    P = bezier.anchor_ctrl(*anchor, T)
+    P = swing.anchor_ctrl(*anchor, T)
 
     def at(s):  # time derivatives 0..3 of the offset
         return [d / T**k for k, d in enumerate(bezier.bezier_eval(P, s, 4))]
@@ -171,4 +173,4 @@ def test_anchor_ctrl_is_the_quintic_with_the_given_start_and_a_zero_end():
         for k in range(3):  # each output is the time derivative of the one before
             assert at(s)[k + 1] == pytest.approx((b[k] - a[k]) / (2 * h * T), rel=1e-5, abs=1e-6)
     with pytest.raises(ValueError, match='t_window_s'):
-        bezier.anchor_ctrl(*anchor, 0.0)
+        swing.anchor_ctrl(*anchor, 0.0)

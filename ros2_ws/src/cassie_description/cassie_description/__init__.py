@@ -1,0 +1,1 @@
+"""The Cassie model: MJCF, builder, names and indices."""

@@ -189,7 +189,7 @@ class SimDownstep:
         self.n_exceptions = 0
 
     def _observation(self, o):
-        from downstep_controller.observation import Observation
+        from downstep_common.state import Observation
 
         return Observation(
             t_s=o.t_s,

@@ -12,11 +12,11 @@ from dataclasses import dataclass, field
 
 from cassie_description.constants import HOME_KEYFRAME, CassieIndices
 from downstep_common.reference_sample import ReferenceSample
+from downstep_common.state import Observation
 import mujoco
 import numpy as np
 
 from downstep_controller.controller import ControllerStatus, TaskSpaceController
-from downstep_controller.observation import Observation
 
 
 @dataclass(frozen=True)

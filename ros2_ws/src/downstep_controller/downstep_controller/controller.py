@@ -14,12 +14,12 @@ import time
 
 from cassie_description.constants import ACTUATOR_NAMES, SIDES, SPRING_LEG_JOINTS
 from downstep_common.reference_sample import Domain, Leg, ReferenceSample
+from downstep_common.state import Observation
 import numpy as np
 
 from downstep_controller import tsc
 from downstep_controller.blas_threads import limit_blas_threads
 from downstep_controller.cassie_dynamics import CassieDynamics
-from downstep_controller.observation import Observation
 from downstep_controller.params import ControllerParams
 from downstep_controller.qp_solver import STATUS_EXCEPTION, DenseQPSolver, QPResult
 

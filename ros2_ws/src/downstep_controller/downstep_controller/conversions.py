@@ -15,9 +15,8 @@ from __future__ import annotations
 import struct
 
 from downstep_common.reference_sample import Domain, Leg
+from downstep_common.state import Observation
 import numpy as np
-
-from downstep_controller.observation import Observation
 
 ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR little endian, options 0
 FRAME_ID = 'world'

@@ -201,20 +201,7 @@ class SimDownstep:
             p_right_foot_in_world=o.p_feet_in_world[1].copy(),
             contact=np.array(o.contact, dtype=bool),
             tick=o.tick,
-        )
-
-    def _planner_obs(self, o):
-        from downstep_planner.planner import PlannerObservation
-
-        return PlannerObservation(
-            t_s=o.t_s,
-            p_com_in_world=o.p_com_in_world.copy(),
-            v_com_in_world=o.v_com_in_world.copy(),
-            p_left_foot_in_world=o.p_feet_in_world[0].copy(),
-            p_right_foot_in_world=o.p_feet_in_world[1].copy(),
-            left_contact=bool(o.contact[0]),
-            right_contact=bool(o.contact[1]),
-            running=o.mode == self.MODE_RUNNING,
+            mode=int(o.mode),
             l_com_in_world=o.l_com_in_world.copy(),
         )
 
@@ -283,7 +270,7 @@ class SimDownstep:
             if o.tick % LOW_RATE_DIVIDER == 0:
                 peak_rows.append((t, *fz_peak.take()))
                 cur = self.planner.current_step
-                for ref in self.planner.update(self._planner_obs(o)):
+                for ref in self.planner.update(self._observation(o)):
                     self.buffer.add(ref)
                     refs.append((t, ref))
                 if a.trace and cur is not None and self.planner.current_step is not cur:

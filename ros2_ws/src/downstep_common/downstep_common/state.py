@@ -20,8 +20,9 @@ class Observation:
     """One state tick (world frame, sim time). Mirrors CassieState."""
 
     t_s: float  # sim time [s]
-    qpos: np.ndarray  # nq generalized positions [m, rad, quaternion w x y z]
-    qvel: np.ndarray  # nv generalized velocities [m/s, rad/s]
+    # nq generalized positions [m, rad, quaternion w x y z]
+    qpos: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    qvel: np.ndarray = field(default_factory=lambda: np.zeros(0))  # nv [m/s, rad/s]
     p_com_in_world: np.ndarray = field(default_factory=lambda: np.zeros(3))  # [m]
     v_com_in_world: np.ndarray = field(default_factory=lambda: np.zeros(3))  # [m/s]
     p_left_foot_in_world: np.ndarray = field(default_factory=lambda: np.zeros(3))  # [m]

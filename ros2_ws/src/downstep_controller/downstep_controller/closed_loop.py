@@ -198,9 +198,8 @@ class PlannerReference:
 
     def __init__(self, planner_params=None, planner_rate_hz: float = 200.0):
         from downstep_common.reference import ReferenceBuffer, evaluate
-        from downstep_planner.planner import Planner, PlannerObservation
+        from downstep_planner.planner import Planner
 
-        self._obs_type = PlannerObservation
         self._evaluate = evaluate
         self.planner = Planner(planner_params)
         self.buffer = ReferenceBuffer()
@@ -211,16 +210,7 @@ class PlannerReference:
     def __call__(self, obs: Observation) -> ReferenceSample:
         if obs.t_s >= self._t_next - 1e-9:
             self._t_next = obs.t_s + self.period_s
-            pobs = self._obs_type(
-                t_s=obs.t_s,
-                p_com_in_world=obs.p_com_in_world,
-                v_com_in_world=obs.v_com_in_world,
-                p_left_foot_in_world=obs.p_left_foot_in_world,
-                p_right_foot_in_world=obs.p_right_foot_in_world,
-                left_contact=bool(obs.contact[0]),
-                right_contact=bool(obs.contact[1]),
-            )
-            for ref in self.planner.update(pobs):
+            for ref in self.planner.update(obs):
                 self.buffer.add(ref)
                 self.published.append((obs.t_s, ref))
         active = self.buffer.active(obs.t_s)

@@ -34,6 +34,7 @@ from downstep_common.reference import (
     hermite,
 )
 from downstep_common.reference_sample import Leg
+from downstep_common.state import Observation
 import numpy as np
 
 from downstep_planner.detection import PenetrationDetector
@@ -54,32 +55,6 @@ from downstep_planner.swing import (
     swing_horizontal_ctrl,
     swing_vertical_ctrl,
 )
-
-
-@dataclass
-class PlannerObservation:
-    """What the planner needs from one robot state (world frame)."""
-
-    t_s: float  # sim time [s]
-    p_com_in_world: np.ndarray  # CoM position [m]
-    v_com_in_world: np.ndarray  # CoM velocity [m/s]
-    p_left_foot_in_world: np.ndarray  # left foot point (contact-capsule centre) [m]
-    p_right_foot_in_world: np.ndarray  # right foot point [m]
-    left_contact: bool  # left foot touches the terrain [-]
-    right_contact: bool  # right foot touches the terrain [-]
-    running: bool = True  # the robot is free (bridge MODE_RUNNING), not held [-]
-    # whole-body angular momentum about the CoM [kg m^2/s] (CassieState.angular_momentum); None:
-    # unknown, the H-LIP then uses the CoM velocity (params.hlip_velocity)
-    l_com_in_world: np.ndarray | None = None
-
-    def foot(self, leg: Leg) -> np.ndarray:
-        return np.asarray(
-            self.p_left_foot_in_world if leg == Leg.LEFT else self.p_right_foot_in_world,
-            dtype=float,
-        )
-
-    def contact(self, leg: Leg) -> bool:
-        return bool(self.left_contact if leg == Leg.LEFT else self.right_contact)
 
 
 @dataclass
@@ -264,7 +239,7 @@ class Planner:
                 return s
         return None
 
-    def update(self, obs: PlannerObservation) -> list[StepReference]:
+    def update(self, obs: Observation) -> list[StepReference]:
         """Advance the plan to obs.t_s; return the references to publish now."""
         out: list[StepReference] = []
         t = obs.t_s
@@ -308,7 +283,7 @@ class Planner:
 
     # ---- step logic -------------------------------------------------------------------------
 
-    def _step_logic(self, cur: _Step, obs: PlannerObservation, out: list) -> None:
+    def _step_logic(self, cur: _Step, obs: Observation, out: list) -> None:
         p, t = self.p, obs.t_s
         if cur.touched:
             if self._next is not None:
@@ -316,7 +291,7 @@ class Planner:
                 if self._target_moved(self._next, t):
                     out.append(self._publish(self._next, t))
             return
-        swing_contact = obs.contact(cur.swing)
+        swing_contact = obs.in_contact(cur.swing)
         if self._detect(cur, obs, out):
             return
         if not cur.extending:
@@ -395,7 +370,7 @@ class Planner:
             self._next.t_start = max(self._next.t_start, t + self.p.max_extension_s + cur.t_dsp)
             out.append(self._publish(self._next, t))
 
-    def _detect(self, cur: _Step, obs: PlannerObservation, out: list) -> bool:
+    def _detect(self, cur: _Step, obs: Observation, out: list) -> bool:
         """Unplanned-downstep detection on the swing foot (detection.py); True if handled."""
         p, t = self.p, obs.t_s
         if cur.downstep_status == DOWNSTEP_PLANNED:
@@ -410,7 +385,7 @@ class Planner:
             self._z_expected0 = min(cur.p_target[2], cur.p_liftoff[2])
         u = float(np.hypot(*(cur.p_target[:2] - cur.p_stance[:2])))
         z_foot = float(obs.foot(cur.swing)[2])
-        contact = obs.contact(cur.swing)
+        contact = obs.in_contact(cur.swing)
         st = self.detector.update(t, z_foot, self._z_expected0, contact, u)
         if not st.detected:
             return False
@@ -471,7 +446,7 @@ class Planner:
             self.episode.depth_m = depth
             self.episode.durations = self._durations(False, depth)
 
-    def _touchdown(self, cur: _Step, obs: PlannerObservation, out: list) -> None:
+    def _touchdown(self, cur: _Step, obs: Observation, out: list) -> None:
         cur.touched = True
         cur.t_touch = obs.t_s
         self._measure_step(cur, obs)
@@ -495,7 +470,7 @@ class Planner:
         self._next = self._plan_next(cur, obs, preliminary=False)
         out.append(self._publish(self._next, obs.t_s))
 
-    def _anchor_at_touchdown(self, cur: _Step, obs: PlannerObservation, ep: _Episode) -> None:
+    def _anchor_at_touchdown(self, cur: _Step, obs: Observation, ep: _Episode) -> None:
         """Touchdown re-anchoring (planner README, "Session 10"): the offsets of the measured CoM
         height and vertical velocity from the surfaces' z_com^d at the late touchdown, and the
         offset that makes the reference's acceleration zero there (the surfaces' own is
@@ -512,7 +487,7 @@ class Planner:
             (obs.t_s, f'touchdown anchor: CoM {100 * de:+.1f} cm, {dv:+.2f} m/s from z_com^d')
         )
 
-    def _advance(self, obs: PlannerObservation) -> None:
+    def _advance(self, obs: Observation) -> None:
         cur = self._cur
         self._prev_step_size = float(abs((self._R.T @ (cur.p_target[:2] - cur.p_stance[:2]))[0]))
         nxt = self._next if self._next is not None else self._plan_next(cur, obs, False)
@@ -531,7 +506,7 @@ class Planner:
             self.log.append((obs.t_s, f'downstep episode of step {self.episode.k0} done'))
             self.episode = None
 
-    def _first_step(self, obs: PlannerObservation) -> _Step:
+    def _first_step(self, obs: Observation) -> _Step:
         p = self.p
         stance = Leg.LEFT if p.first_stance_leg == 'left' else Leg.RIGHT
         t0 = max(self._t_walk, obs.t_s)
@@ -551,7 +526,7 @@ class Planner:
         self.log.append((obs.t_s, f'walking starts at {t0:.3f} s on the {stance.side} leg'))
         return step
 
-    def _plan_next(self, cur: _Step, obs: PlannerObservation, preliminary: bool) -> _Step:
+    def _plan_next(self, cur: _Step, obs: Observation, preliminary: bool) -> _Step:
         p = self.p
         stance = cur.swing
         p_stance = cur.p_target.copy() if preliminary else obs.foot(stance)
@@ -737,7 +712,7 @@ class Planner:
             )
         )
 
-    def _measure_step(self, cur: _Step, obs: PlannerObservation) -> None:
+    def _measure_step(self, cur: _Step, obs: Observation) -> None:
         """At a touchdown: update the SSP estimate and the bounded outer speed integral.
 
         SSP estimate: T_est += g (T_measured - T_est) over nominal steps (index >= 1), T_measured
@@ -784,7 +759,7 @@ class Planner:
         vy = math.copysign(min(abs(p.vy_mps), ramp), p.vy_mps)
         return vx, vy
 
-    def hlip_velocity(self, step: _Step, obs: PlannerObservation) -> np.ndarray:
+    def hlip_velocity(self, step: _Step, obs: Observation) -> np.ndarray:
         """The velocity (world x, y) of the H-LIP state in the SSP of `step` [m/s].
 
         'angular_momentum' (`hlip_velocity`): v = (L_y, -L_x) / (m z0), with L = L_com + m (c -
@@ -814,7 +789,7 @@ class Planner:
         Lc = np.asarray(L, dtype=float) + m * np.cross(r, v)
         return np.array([Lc[1], -Lc[0]]) / (m * z0)
 
-    def predicted_pre_impact(self, step: _Step, obs: PlannerObservation) -> np.ndarray:
+    def predicted_pre_impact(self, step: _Step, obs: Observation) -> np.ndarray:
         """H-LIP prediction of [[p_x, v_x], [p_y, v_y]] (heading frame) at the SSP end (in the
         SSP the velocity is `hlip_velocity`; before it, in the DSP, the CoM velocity)."""
         R = self._R
@@ -830,7 +805,7 @@ class Planner:
         hl = self._hlip_for(step)
         return np.array([hl.predict_pre_impact([rel[i], vel[i]], t_rem) for i in (0, 1)])
 
-    def _replan_target(self, step: _Step, obs: PlannerObservation) -> None:
+    def _replan_target(self, step: _Step, obs: Observation) -> None:
         """u = u^H-LIP + K_db (x - x^H-LIP) per axis (P1 sagittal, P2 coronal)."""
         p = self.p
         # (while extending, the SSP end has passed: the prediction is "impact now")
@@ -943,7 +918,7 @@ class Planner:
 
     # ---- late touchdown ----------------------------------------------------------------------
 
-    def _start_extension(self, cur: _Step, obs: PlannerObservation) -> None:
+    def _start_extension(self, cur: _Step, obs: Observation) -> None:
         ref = cur.ref
         z_end = cur.p_target[2]
         vz_end = -self.p.v_touchdown_mps
@@ -1146,7 +1121,7 @@ class Planner:
 
     # ---- references --------------------------------------------------------------------------
 
-    def _make_stand_ref(self, obs: PlannerObservation, shift: bool) -> StepReference:
+    def _make_stand_ref(self, obs: Observation, shift: bool) -> StepReference:
         """STAND references (both feet down, C1 knots).
 
         hold (shift=False): z_com ramps from its measured value to the walking height over
@@ -1279,4 +1254,4 @@ class Planner:
         return ref
 
 
-__all__ = ['Planner', 'PlannerObservation', 'Section', 'hermite']
+__all__ = ['Planner', 'Section', 'hermite']

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from downstep_common.reference import ReferenceBuffer, evaluate
 from downstep_common.reference_sample import Domain, Leg
-from downstep_planner.planner import Planner, PlannerObservation
+from downstep_common.state import Observation
+from downstep_planner.planner import Planner
 import numpy as np
 
 
@@ -36,14 +37,13 @@ class LipSim:
         return bool(f[2] <= self.ground(f[0], self.t) + self.foot_h + 1e-4)
 
     def obs(self):
-        return PlannerObservation(
+        return Observation(
             t_s=self.t,
             p_com_in_world=self.com.copy(),
             v_com_in_world=self.vcom.copy(),
             p_left_foot_in_world=self.feet[Leg.LEFT].copy(),
             p_right_foot_in_world=self.feet[Leg.RIGHT].copy(),
-            left_contact=self.contact(Leg.LEFT),
-            right_contact=self.contact(Leg.RIGHT),
+            contact=np.array([self.contact(Leg.LEFT), self.contact(Leg.RIGHT)]),
         )
 
     def run(self, t_end, planner_dt=0.005, on_tick=None):

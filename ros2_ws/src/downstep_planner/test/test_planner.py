@@ -4,6 +4,7 @@ import math
 
 from downstep_common.reference import MODE_STAND, MODE_WALK, evaluate
 from downstep_common.reference_sample import Domain, Leg
+from downstep_common.state import MODE_HELD, MODE_RUNNING
 from downstep_planner.params import PlannerParams
 from downstep_planner.planner import Planner
 from lip_sim import LipSim
@@ -152,7 +153,8 @@ def test_hlip_velocity_from_the_angular_momentum():
     """v = (L_y, -L_x) / (m z0), L about the stance contact point: the CoM velocity for a point
     mass at z0 over the contact, plus (L_com,y, -L_com,x) / (m z0) for a spinning body (a swing
     leg moving forward); the CoM velocity in 'com' mode or without L."""
-    from downstep_planner.planner import PlannerObservation, _Step
+    from downstep_common.state import Observation
+    from downstep_planner.planner import _Step
 
     pl = make(hlip_velocity='angular_momentum')
     p = pl.p
@@ -163,7 +165,15 @@ def test_hlip_velocity_from_the_angular_momentum():
     z = np.zeros(3)
 
     def obs(L):
-        return PlannerObservation(0.1, com, v, z, z, True, False, l_com_in_world=L)
+        return Observation(
+            t_s=0.1,
+            p_com_in_world=com,
+            v_com_in_world=v,
+            p_left_foot_in_world=z,
+            p_right_foot_in_world=z,
+            contact=np.array([True, False]),
+            l_com_in_world=L,
+        )
 
     np.testing.assert_allclose(pl.hlip_velocity(step, obs(np.zeros(3))), v[:2], atol=1e-12)
     L = np.array([0.8, 2.5, 0.0])
@@ -184,7 +194,8 @@ def test_hlip_velocity_in_a_detected_unplanned_episode():
     for the steps k0..k0+2 of an unplanned episode once it is detected, and nowhere else: not
     before the detection, not in a planned episode, not after the window's steps, not with
     'same'."""
-    from downstep_planner.planner import PlannerObservation, _Episode, _Step
+    from downstep_common.state import Observation
+    from downstep_planner.planner import _Episode, _Step
 
     pl = make(hlip_velocity='com')
     assert pl.p.hlip_velocity_unplanned == 'angular_momentum'
@@ -194,7 +205,13 @@ def test_hlip_velocity_in_a_detected_unplanned_episode():
     com = np.array([0.35, 0.05, p.z_com_m])
     L = np.array([0.8, 2.5, 0.0])
     alip = v[:2] + np.array([L[1], -L[0]]) / (p.mass_kg * p.z_com_m)
-    obs = PlannerObservation(0.1, com, v, np.zeros(3), np.zeros(3), True, False, l_com_in_world=L)
+    obs = Observation(
+        t_s=0.1,
+        p_com_in_world=com,
+        v_com_in_world=v,
+        contact=np.array([True, False]),
+        l_com_in_world=L,
+    )
 
     def step(k):
         return _Step(k, Leg.LEFT, 0.0, p.t_ssp_s, p.t_dsp_s, stance, stance, stance, 0.0, 0.0)
@@ -270,7 +287,7 @@ def test_held_robot_stands_and_walks_after_release():
 
     def obs():
         o = orig()
-        o.running = sim.t >= released['t']
+        o.mode = MODE_RUNNING if sim.t >= released['t'] else MODE_HELD
         return o
 
     sim.obs = obs

@@ -1,4 +1,4 @@
-"""StepReference <-> PlannerReference and CassieState -> PlannerObservation (needs the built
+"""StepReference <-> PlannerReference and CassieState -> Observation (needs the built
 messages: run under scripts/env.sh; skipped, and reported as skipped, without them)."""
 
 import math
@@ -104,7 +104,7 @@ def test_state_to_observation_and_announce():
     o = conv.obs_from_state(s)
     assert o.t_s == pytest.approx(3.5) and o.p_com_in_world[2] == pytest.approx(0.87)
     assert o.p_left_foot_in_world[1] == pytest.approx(0.13)
-    assert o.right_contact and not o.left_contact and not o.running
+    assert o.in_contact(1) and not o.in_contact(0) and not o.running
     ev = msg.DownstepEvent(
         kind=msg.DownstepEvent.KIND_PLANNED, depth=0.1, x_start=2.0, length=math.inf
     )

@@ -161,7 +161,7 @@ def test_unplanned_downstep_detected_measured_and_recovered():
         for leg in (Leg.LEFT, Leg.RIGHT):
             if (
                 o.foot(leg)[2] < 0.02 - pl.p.penetration_threshold_m
-                and not o.contact(leg)
+                and not o.in_contact(leg)
                 and first is None
             ):
                 first = o.t_s

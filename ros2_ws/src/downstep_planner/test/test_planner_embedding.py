@@ -190,7 +190,7 @@ def test_touchdown_anchor_restarts_z_com_from_the_measured_com_with_a_consistent
     acceleration (total F^d = W); F^d - F^d(unanchored) = m d2/dt2 (z^d - z^d(unanchored));
     from t_td1 + touchdown_anchor_s on it is the surfaces' reference again; a planned episode
     and touchdown_anchor_s = 0 are not anchored."""
-    from downstep_planner.planner import PlannerObservation
+    from downstep_common.state import Observation
 
     Ta = 0.2
     pl = planner(touchdown_anchor_s=Ta)
@@ -210,8 +210,13 @@ def test_touchdown_anchor_restarts_z_com_from_the_measured_com_with_a_consistent
     s0 = unanchored(t_td)
     z_meas, vz_meas = s0[0] + 0.04, s0[1] + 0.35  # the CoM 4 cm above, falling slower
     z = np.zeros(3)
-    obs = PlannerObservation(
-        t_td, np.array([0.0, 0.0, z_meas]), np.array([0.5, 0.0, vz_meas]), z, z, True, True
+    obs = Observation(
+        t_s=t_td,
+        p_com_in_world=np.array([0.0, 0.0, z_meas]),
+        v_com_in_world=np.array([0.5, 0.0, vz_meas]),
+        p_left_foot_in_world=z,
+        p_right_foot_in_world=z,
+        contact=np.array([True, True]),
     )
     pl._anchor_at_touchdown(step_on(Leg.LEFT, 0, ep.t_vlo, pl), obs, ep)
     assert ep.anchor is not None

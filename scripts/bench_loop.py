@@ -25,7 +25,7 @@ import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from graph_launch import REPO_ROOT, ProcessGroup, node_executable, ros_args, share_file  # noqa: E402
+from downstep_tools.launch import REPO_ROOT, ProcessGroup, node_executable, ros_args, share_file  # noqa: E402
 
 CONFIGS = {
     'separate-strict': (False, 0),

@@ -24,10 +24,10 @@ from downstep_controller.closed_loop import (  # noqa: E402
     CassieSim,
     HoldParams,
     PlannerReference,
-    StandingReference,
 )
 from downstep_controller.controller import TaskSpaceController  # noqa: E402
 from downstep_controller.params import ControllerParams  # noqa: E402
+from downstep_controller.standing import StandingReference  # noqa: E402
 import numpy as np  # noqa: E402
 
 DEFAULT_MODEL = '/work/shared/models/agility_cassie/scene.xml'

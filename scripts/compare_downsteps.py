@@ -26,7 +26,7 @@ import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import bag_series  # noqa: E402
+from downstep_tools import series as bag_series
 import numpy as np  # noqa: E402
 
 DEPTH_COLOURS = {0.025: 'tab:green', 0.05: 'tab:blue', 0.075: 'tab:orange', 0.1: 'tab:red'}

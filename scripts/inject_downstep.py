@@ -8,7 +8,7 @@ import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bagtools.downstep_request import (  # noqa: E402
+from downstep_tools.bags.downstep_request import (  # noqa: E402
     KINDS,
     MAX_HEIGHT_M,
     DownstepRequest,
@@ -72,7 +72,7 @@ def parse_args(argv):
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from bagtools.conversions import downstep_event_message
+    from downstep_tools.bags.conversions import downstep_event_message
     import rclpy
     from rclpy.duration import Duration
     from rclpy.qos import QoSProfile, ReliabilityPolicy

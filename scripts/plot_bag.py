@@ -18,7 +18,7 @@ import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import bag_series  # noqa: E402
+from downstep_tools import series as bag_series
 import matplotlib  # noqa: E402
 
 matplotlib.use('Agg')

@@ -6,7 +6,7 @@ import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bagtools.recorder_node import main  # noqa: E402
+from downstep_tools.bags.recorder_node import main  # noqa: E402
 
 if __name__ == '__main__':
     sys.exit(main())

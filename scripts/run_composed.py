@@ -30,7 +30,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from graph_launch import share_file  # noqa: E402
+from downstep_tools.launch import share_file  # noqa: E402
 
 NODES = ('bridge_node', 'planner_node', 'controller_node')
 

@@ -19,8 +19,8 @@ import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from graph_launch import REPO_ROOT, ProcessGroup, node_executable, ros_args, share_file  # noqa: E402
-import run_summary  # noqa: E402
+from downstep_tools import summary as run_summary
+from downstep_tools.launch import REPO_ROOT, ProcessGroup, node_executable, ros_args, share_file  # noqa: E402
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_FELL, EXIT_STALLED = 0, 1, 2, 3, 4
 MAX_DEPTH_M = 0.3

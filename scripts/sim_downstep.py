@@ -151,9 +151,9 @@ class SimDownstep:
         from cassie_mujoco_bridge.sim import MODE_RUNNING, CassieSim
         from downstep_common.reference import ReferenceBuffer
         from downstep_controller.blas_threads import limit_blas_threads
-        from downstep_controller.closed_loop import StandingReference
         from downstep_controller.controller import TaskSpaceController
         from downstep_controller.params import ControllerParams
+        from downstep_controller.standing import StandingReference
         from downstep_planner.params import PlannerParams
         from downstep_planner.planner import Planner
 
@@ -230,10 +230,10 @@ class SimDownstep:
         )
 
     def run(self):
-        from bag_series import Series
         from cassie_mujoco_bridge.peaks import WindowPeak
         from cassie_mujoco_bridge.terrain import DownstepRequest, Kind
         from downstep_common.reference import evaluate
+        from downstep_tools.series import Series
 
         a, sim = self.args, self.sim
         t_end = a.walk_start + a.duration
@@ -395,7 +395,7 @@ def force_line(o, status=None, ref=None) -> str:
 
 
 def summarise(s, fell_t: float, args) -> dict:
-    import bag_series
+    from downstep_tools import series as bag_series
 
     t = s.t
     fell = math.isfinite(fell_t)

@@ -8,7 +8,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'scripts'))
 
-import bag_series  # noqa: E402
+from downstep_tools import series as bag_series
 
 DT = 0.005  # 200 Hz [s]
 T_STEP = 0.45  # [s]

@@ -6,13 +6,17 @@ import os
 from pathlib import Path
 import struct
 
-from bagtools.bag_writer import BagWriter, counts_path, resolve_compression
-from bagtools.cdr import leading_stamp_ns
-from bagtools.downstep_request import MAX_HEIGHT_M, DownstepRequest, DownstepRequestError
-from bagtools.graph_topics import GRAPH_TOPICS, TopicQos, adapt_qos
-from bagtools.recorder import TopicSelection, compatible, subscription_qos
-from bagtools.replay import Pacer, bag_channels, iter_bag_messages
-from bagtools.schema import (
+from downstep_tools.bags.bag_writer import BagWriter, counts_path, resolve_compression
+from downstep_tools.bags.cdr import leading_stamp_ns
+from downstep_tools.bags.downstep_request import (
+    MAX_HEIGHT_M,
+    DownstepRequest,
+    DownstepRequestError,
+)
+from downstep_tools.bags.graph_topics import GRAPH_TOPICS, TopicQos, adapt_qos
+from downstep_tools.bags.recorder import TopicSelection, compatible, subscription_qos
+from downstep_tools.bags.replay import Pacer, bag_channels, iter_bag_messages
+from downstep_tools.bags.schema import (
     SEPARATOR,
     MessageDefinitionSource,
     SchemaError,
@@ -352,7 +356,7 @@ def test_downstep_request_bounds(kind, height, length, x_start, accepted):
 
 
 def test_recorder_and_replayer_argument_errors_exit_2(tmp_path, capsys):
-    from bagtools import recorder_node, replay_node
+    from downstep_tools.bags import recorder_node, replay_node
 
     for argv in (
         [],
@@ -385,8 +389,8 @@ def test_recorder_and_replayer_argument_errors_exit_2(tmp_path, capsys):
 def test_fastdds_profile_is_valid_xml_with_a_deep_shm_queue(tmp_path, monkeypatch):
     import xml.etree.ElementTree as ET
 
-    from bagtools.recorder import fastdds_profile_xml
-    from bagtools.recorder_node import configure_fastdds
+    from downstep_tools.bags.recorder import fastdds_profile_xml
+    from downstep_tools.bags.recorder_node import configure_fastdds
 
     ns = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
     for localhost in (True, False):

@@ -47,7 +47,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / 'scripts'))
 
-import bag_series  # noqa: E402
+from downstep_tools import series as bag_series  # noqa: E402
 
 DEPTH_M = 0.10
 SPEED_MPS = 0.6

@@ -24,7 +24,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / 'scripts'))
 
-import run_summary  # noqa: E402
+from downstep_tools import summary as run_summary  # noqa: E402
 
 RELEASE_S = 1.0  # run_downstep's default --release-after [s]
 WALK_START_S = 2.0  # run_downstep's default --walk-start [s]

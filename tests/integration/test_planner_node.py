@@ -67,9 +67,9 @@ def test_closed_loop_stand_then_walk_and_announce(processes, ros_node):
     from downstep_common.reference_msg import from_msg, seconds
     from downstep_common.reference_sample import Leg
     from downstep_msgs.msg import CassieState, DownstepEvent, PlannerReference
+    from downstep_planner.lip_sim import LipSim
     from downstep_planner.params import PlannerParams
     from downstep_planner.planner import Planner
-    from lip_sim import LipSim
 
     node = ros_node('planner_test')
     received = []

@@ -27,9 +27,9 @@ def aligned(messages: list[bytes]) -> list[bytes]:
 def make_bag(path, ticks: int = TICKS) -> dict[str, list[bytes]]:
     """A bag of graph traffic (per-tick topics at 2 kHz, low rate, a latched announce), written
     with the project's BagWriter; returns the CDR bytes per topic in log-time order."""
-    from bagtools.bag_writer import BagWriter
-    from bagtools.graph_topics import GRAPH_TOPICS
     from downstep_msgs.msg import CassieState, DownstepEvent, TorqueCommand
+    from downstep_tools.bags.bag_writer import BagWriter
+    from downstep_tools.bags.graph_topics import GRAPH_TOPICS
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
 
@@ -72,8 +72,8 @@ class RawCollector:
     """Raw subscriptions (bytes as received) on the given topics of a RosTestNode."""
 
     def __init__(self, test_node, topics: list[str]):
-        from bagtools.conversions import message_class, qos_profile
-        from bagtools.graph_topics import GRAPH_TOPICS
+        from downstep_tools.bags.conversions import message_class, qos_profile
+        from downstep_tools.bags.graph_topics import GRAPH_TOPICS
 
         self.received = {t: [] for t in topics}
         self.first_wall, self.last_wall = None, None

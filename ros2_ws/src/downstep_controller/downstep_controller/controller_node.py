@@ -34,9 +34,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from downstep_controller import conversions as conv
-from downstep_controller.closed_loop import StandingReference
 from downstep_controller.controller import ControllerStatus, TaskSpaceController
 from downstep_controller.params import ControllerParams
+from downstep_controller.standing import StandingReference
 
 NODE_NAME = 'controller_node'
 PACKAGE = 'downstep_controller'

@@ -3,11 +3,11 @@
 from downstep_controller.closed_loop import (
     CassieSim,
     HoldParams,
-    StandingReference,
     run,
 )
 from downstep_controller.controller import TaskSpaceController
 from downstep_controller.params import ControllerParams
+from downstep_controller.standing import StandingReference
 import numpy as np
 import pytest
 

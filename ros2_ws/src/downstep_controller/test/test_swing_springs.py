@@ -14,11 +14,11 @@ from downstep_controller.closed_loop import (
     CassieSim,
     HoldParams,
     PlannerReference,
-    StandingReference,
     run,
 )
 from downstep_controller.controller import TaskSpaceController
 from downstep_controller.params import ControllerParams
+from downstep_controller.standing import StandingReference
 from downstep_planner.params import PlannerParams
 import mujoco
 import numpy as np

@@ -5,9 +5,9 @@ import math
 from downstep_common.reference import MODE_STAND, MODE_WALK, evaluate
 from downstep_common.reference_sample import Domain, Leg
 from downstep_common.state import MODE_HELD, MODE_RUNNING
+from downstep_planner.lip_sim import LipSim
 from downstep_planner.params import PlannerParams
 from downstep_planner.planner import Planner
-from lip_sim import LipSim
 import numpy as np
 import pytest
 

@@ -4,9 +4,9 @@ import math
 
 from downstep_common.reference import DOWNSTEP_DETECTED, DOWNSTEP_PLANNED, MODE_WALK, evaluate
 from downstep_common.reference_sample import Leg
+from downstep_planner.lip_sim import LipSim
 from downstep_planner.params import PlannerParams
 from downstep_planner.planner import Planner
-from lip_sim import LipSim
 import numpy as np
 import pytest
 

@@ -2,9 +2,9 @@
 
 from downstep_common.reference import MODE_WALK, evaluate
 from downstep_common.reference_sample import Domain
+from downstep_planner.lip_sim import LipSim
 from downstep_planner.params import PlannerParams
 from downstep_planner.planner import Planner
-from lip_sim import LipSim
 import numpy as np
 import pytest
 

@@ -241,9 +241,10 @@ class SubscriptionDrainer:
 
 
 def default_bag_path() -> Path:
-    root = Path(os.environ.get('DOWNSTEP_ROOT', Path(__file__).resolve().parents[2]))
+    from downstep_tools.paths import REPO_ROOT
+
     stamp = datetime.datetime.now().strftime('%Y%m%d_%H%M%S')
-    return root / 'bags' / f'recording_{stamp}.mcap'
+    return REPO_ROOT / 'bags' / f'recording_{stamp}.mcap'
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -20,7 +20,8 @@ import sys
 import tempfile
 import time
 
-ROOT = Path(__file__).resolve().parents[2]
+from downstep_tools.paths import REPO_ROOT as ROOT
+
 RECORD = ROOT / 'scripts' / 'record_bag.py'
 PUBLISHER = ROOT / 'tests' / 'integration' / 'nodes' / 'graph_publisher.py'
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 from downstep_common.reference import ReferenceBuffer, evaluate
 from downstep_common.reference_sample import Domain, Leg
 from downstep_common.state import Observation
-from downstep_planner.planner import Planner
 import numpy as np
+
+from downstep_planner.planner import Planner
 
 
 class LipSim:

@@ -11,10 +11,11 @@ import json
 import math
 from pathlib import Path
 
-import bag_series
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
+
+from downstep_tools import series as bag_series
 
 FALL_HEIGHT_M = 0.55  # pelvis below this height: fallen [m]
 CONTACT_FZ_N = 30.0  # vertical foot force above which a foot is in contact [N]

@@ -14,7 +14,8 @@ import signal
 import subprocess
 import time
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+from downstep_tools.paths import REPO_ROOT
+
 INSTALL = REPO_ROOT / 'ros2_ws' / 'install'
 
 

@@ -1,0 +1,1 @@
+"""The tools around the graph: bags, analysis and summaries, the graph launcher."""

@@ -1,1 +1,0 @@
-"""Tools around the graph: MCAP recording and replay, downstep injection (see scripts/*.py)."""

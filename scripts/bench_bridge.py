@@ -18,14 +18,10 @@ from pathlib import Path
 import sys
 import time
 
+from cassie_mujoco_bridge.params import SimParams
+from cassie_mujoco_bridge.sim import CassieSim
+import mujoco
 import numpy as np
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / 'ros2_ws/src/cassie_mujoco_bridge'))
-
-from cassie_mujoco_bridge.params import SimParams  # noqa: E402
-from cassie_mujoco_bridge.sim import CassieSim  # noqa: E402
-import mujoco  # noqa: E402
 
 
 def stats(us: np.ndarray) -> dict:

@@ -8,12 +8,11 @@ import difflib
 from pathlib import Path
 import sys
 
+from cassie_description.model_builder import generated_files
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_DIR = ROOT / 'ros2_ws' / 'src' / 'cassie_description'
 DEFAULT_OUT = PACKAGE_DIR / 'models'
-sys.path.insert(0, str(PACKAGE_DIR))
-
-from cassie_description.model_builder import generated_files  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

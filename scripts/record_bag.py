@@ -1,12 +1,9 @@
 #!/usr/bin/env python3
-"""Record the graph's topics into an MCAP bag (see --help); needs `source scripts/env.sh`."""
+"""Record the graph's topics into an MCAP bag (downstep_tools.bags.recorder_node)."""
 
-from pathlib import Path
 import sys
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from downstep_tools.bags.recorder_node import main  # noqa: E402
+from downstep_tools.bags.recorder_node import main
 
 if __name__ == '__main__':
     sys.exit(main())

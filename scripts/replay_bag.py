@@ -1,12 +1,9 @@
 #!/usr/bin/env python3
-"""Republish an MCAP bag through rclpy (see --help); needs `source scripts/env.sh`."""
+"""Republish an MCAP bag through rclpy (downstep_tools.bags.replay_node)."""
 
-from pathlib import Path
 import sys
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from downstep_tools.bags.replay_node import main  # noqa: E402
+from downstep_tools.bags.replay_node import main
 
 if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""Fixtures for the integration tests (see harness.py): domain, environment, processes, nodes.
+"""Fixtures for the integration tests (downstep_tools.testing): domain, environment, processes,
+nodes.
 
     @pytest.mark.ros
     def test_something(processes, ros_node, tmp_path):
@@ -14,16 +15,10 @@ the test failed; `ros_env` is the environment the processes get (for subprocess.
 
 import atexit
 import os
-from pathlib import Path
 import signal
-import sys
 
+from downstep_tools import testing as harness
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'scripts'))
-
-import harness  # noqa: E402
 
 atexit.register(harness.kill_leftover_processes)
 

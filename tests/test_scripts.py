@@ -76,12 +76,11 @@ def test_setup_is_idempotent_and_fast():
 def test_run_downstep_survives_a_plotting_failure(tmp_path, capsys):
     """The figures come after the bag and the summary: a bag the plotter cannot read is reported
     (stderr, and the 'figures:' line says how to retry), not raised."""
-    sys.path.insert(0, str(SCRIPTS))
-    import run_downstep
+    from downstep_tools.run import figures_line
 
     bag = tmp_path / 'broken.mcap'
     bag.write_bytes(b'not an mcap file')
-    line = run_downstep._figures(bag)
+    line = figures_line(bag)
     assert line.startswith('none (plotting failed') and str(bag) in line
     assert 'the figures failed' in capsys.readouterr().err
     assert not list(tmp_path.glob('*.png'))

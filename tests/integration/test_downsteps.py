@@ -39,15 +39,12 @@ from pathlib import Path
 import subprocess
 import sys
 
+from downstep_tools import series as bag_series
+from downstep_tools.paths import REPO_ROOT as ROOT
 import numpy as np
 import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / 'scripts'))
-
-from downstep_tools import series as bag_series  # noqa: E402
 
 DEPTH_M = 0.10
 SPEED_MPS = 0.6

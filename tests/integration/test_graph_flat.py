@@ -14,21 +14,19 @@ from __future__ import annotations
 import json
 from pathlib import Path
 import subprocess
-import sys
 
+from downstep_planner.params import PlannerParams
+from downstep_tools import gait, series
+from downstep_tools import summary as run_summary
+from downstep_tools.paths import REPO_ROOT as ROOT
 import numpy as np
 import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / 'scripts'))
-
-from downstep_tools import summary as run_summary  # noqa: E402
-
 RELEASE_S = 1.0  # run_downstep's default --release-after [s]
 WALK_START_S = 2.0  # run_downstep's default --walk-start [s]
-T_STEP_S = 0.45  # planner.yaml: t_ssp_s + t_dsp_s [s]
+T_STEP_S = gait.step_period_s(PlannerParams())  # the planner's step: t_ssp_s + t_dsp_s [s]
 
 
 def run_downstep(ros_env: dict, domain: int, bag: Path, *args: str, timeout: float = 900.0):
@@ -71,19 +69,19 @@ def read_bag(bag: Path) -> dict:
     odom = d['/cassie/odom']
     low = d['/cassie/state/low_rate']
     out = dict(
-        t_odom=np.array([run_summary._stamp(m) for _, m in odom]),
+        t_odom=np.array([series.stamp_s(m) for _, m in odom]),
         p_pelvis=np.array(
             [
                 [m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z]
                 for _, m in odom
             ]
         ),
-        t_low=np.array([run_summary._stamp(m) for _, m in low]),
+        t_low=np.array([series.stamp_s(m) for _, m in low]),
         contact=np.array([[m.left_contact, m.right_contact] for _, m in low]),
     )
     for side in ('left', 'right'):
         w = d[f'/cassie/foot_wrench/{side}']
-        out[f't_{side}'] = np.array([run_summary._stamp(m) for _, m in w])
+        out[f't_{side}'] = np.array([series.stamp_s(m) for _, m in w])
         out[f'fz_{side}'] = np.array([m.wrench.force.z for _, m in w])
     return out
 
@@ -104,7 +102,7 @@ def test_stands_5_s_after_release(ros_env, ros_domain, tmp_path):
     assert b['contact'][low_after].all(), 'a foot left the ground while standing'
     for side in ('left', 'right'):
         fz = b[f'fz_{side}'][b[f't_{side}'] > RELEASE_S]
-        assert fz.min() > run_summary.CONTACT_FZ_N, f'{side} foot unloaded ({fz.min():.1f} N)'
+        assert fz.min() > series.CONTACT_FZ_N, f'{side} foot unloaded ({fz.min():.1f} N)'
     # the pelvis did not drift away while standing
     xy = b['p_pelvis'][after, :2]
     assert np.abs(xy - xy[0]).max() < 0.1

@@ -4,7 +4,7 @@ import math
 import subprocess
 import sys
 
-from harness import REPO_ROOT
+from downstep_tools.paths import REPO_ROOT
 import pytest
 
 INJECT = REPO_ROOT / 'scripts' / 'inject_downstep.py'

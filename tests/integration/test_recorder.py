@@ -7,7 +7,8 @@ import signal
 import subprocess
 import sys
 
-from harness import REPO_ROOT, wait_for
+from downstep_tools.paths import REPO_ROOT
+from downstep_tools.testing import wait_for
 import pytest
 
 NODES = Path(__file__).resolve().parent / 'nodes'

@@ -4,7 +4,7 @@ import signal
 import subprocess
 import time
 
-from harness import REPO_ROOT
+from downstep_tools.paths import REPO_ROOT
 import pytest
 
 REPLAY = REPO_ROOT / 'scripts' / 'replay_bag.sh'

@@ -462,3 +462,7 @@ def main(argv: list[str] | None = None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,5 +1,8 @@
-"""The run script's own node: follows sim time on /cassie/odom, injects the downstep event at its
-time, and ends the run at the end time, on a fall, on a stall or when a process dies."""
+"""The run script's own node: follows sim time, injects the downstep event, ends the run.
+
+It follows sim time on /cassie/odom, injects the downstep event at its time, and ends the run at
+the end time, on a fall, on a stall or when a process dies.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +15,8 @@ import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-FALL_HEIGHT_M = 0.55  # pelvis below this height: fallen [m]
+from downstep_tools.gait import FALL_HEIGHT_M
+
 FALL_CONFIRM_S = 0.5  # sim seconds after a fall before the run is ended [s]
 
 

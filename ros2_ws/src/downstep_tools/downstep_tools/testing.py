@@ -1,5 +1,7 @@
 """Integration-test harness: per-test DDS domains, managed node processes, rclpy in the test.
 
+For rclpy integration tests of the graph (tests/conftest.py makes pytest fixtures of it):
+
 - `lease_domain_id()`: a ROS_DOMAIN_ID no other harness user on this machine holds (an flock'd
   lock file per id) and whose Fast DDS ports are unused, in the ranges valid for Fast DDS on
   Linux outside the ephemeral ports (1..101, 215..232; 42 is left to scripts/env.sh users).
@@ -29,7 +31,9 @@ import tempfile
 import time
 import weakref
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+from downstep_tools import graph
+from downstep_tools.paths import REPO_ROOT
+
 ENV_SH = REPO_ROOT / 'scripts' / 'env.sh'
 
 
@@ -183,7 +187,7 @@ def clean_stale_shm(shm_dir: Path = Path('/dev/shm'), min_age_s: float = 10.0) -
 # Processes
 
 _live_groups: 'weakref.WeakSet[ProcessGroup]' = weakref.WeakSet()
-_SETPRIV = shutil.which('setpriv')
+SETPRIV = shutil.which('setpriv')
 
 
 @dataclass
@@ -263,8 +267,8 @@ class ProcessGroup:
             if through_env_sh
             else cmd
         )
-        if _SETPRIV is not None:  # SIGTERM to the node if pytest dies without its teardown
-            full = [_SETPRIV, '--pdeathsig', 'TERM', *full]
+        if SETPRIV is not None:  # SIGTERM to the node if pytest dies without its teardown
+            full = [SETPRIV, '--pdeathsig', 'TERM', *full]
         log_path = self.log_dir / f'{name}.log'
         with open(log_path, 'wb') as log:
             popen = subprocess.Popen(
@@ -279,6 +283,14 @@ class ProcessGroup:
         proc = ManagedProcess(name, cmd, log_path, popen)
         self.processes.append(proc)
         return proc
+
+    def start_node(
+        self, node: str, overrides: dict | None = None, name: str | None = None
+    ) -> ManagedProcess:
+        """Start one node of the graph (`graph.NODES`: 'bridge_node', 'planner_node',
+        'controller_node') with its installed parameter file and `overrides`; the process is
+        named `name` (default: the node's name)."""
+        return self.start(graph.node_command(node, overrides), name or node)
 
     def get(self, name: str) -> ManagedProcess:
         for proc in self.processes:

@@ -6,7 +6,7 @@ from pathlib import Path
 import sys
 import time
 
-import harness
+from downstep_tools import testing as harness
 import pytest
 
 
@@ -131,13 +131,12 @@ def test_started_processes_die_with_their_parent(tmp_path):
     import subprocess
     import textwrap
 
-    if harness._SETPRIV is None:
+    if harness.SETPRIV is None:
         pytest.skip('setpriv (util-linux) not installed: no parent-death signal')
     pid_file = tmp_path / 'child.pid'
     script = textwrap.dedent(f"""
-        import sys, time
-        sys.path.insert(0, {str(harness.REPO_ROOT / 'tests')!r})
-        import harness, os
+        import os, sys, time
+        from downstep_tools import testing as harness
         group = harness.ProcessGroup({str(tmp_path)!r}, dict(os.environ))
         child = group.start([sys.executable, '-c', 'import time; time.sleep(60)'], 'orphan',
                             through_env_sh=False)

@@ -24,11 +24,12 @@ from downstep_tools.bags.schema import (
     parse_msg_dependencies,
     split_definition,
 )
+from downstep_tools.paths import REPO_ROOT
 from mcap.reader import make_reader
 from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = REPO_ROOT
 VENV_SHARE = REPO / '.venv' / 'share'
 
 

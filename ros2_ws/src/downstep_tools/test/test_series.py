@@ -1,14 +1,8 @@
-"""scripts/bag_series.py on synthetic series: touchdowns, step lengths, recovery count, impact."""
-
-from pathlib import Path
-import sys
-
-import numpy as np
-import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'scripts'))
+"""downstep_tools.series on synthetic series: touchdowns, step lengths, recovery count, impact."""
 
 from downstep_tools import series as bag_series
+import numpy as np
+import pytest
 
 DT = 0.005  # 200 Hz [s]
 T_STEP = 0.45  # [s]

@@ -1,18 +1,13 @@
-"""scripts/compare_downsteps.py without bags: the table's pairing and the refusal of bad input.
+"""downstep_tools.compare without bags: the table's pairing and the refusal of bad input.
 
 The figure from real bags is checked in tests/integration/test_downsteps.py
 (`test_comparison_figure_from_the_bags`).
 """
 
 import math
-from pathlib import Path
-import sys
 
+from downstep_tools import compare as compare_downsteps
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'scripts'))
-
-import compare_downsteps  # noqa: E402
 
 
 def record(kind, depth, impact, loading=600.0, lowered=0.01):

@@ -1,0 +1,329 @@
+"""The main job: start bridge, planner, controller and recorder, run a scenario, summarise the bag.
+
+The command line of scripts/run_downstep.sh (`parse_args`, `main`). Exit codes: 0 the robot is
+walking (or standing, with --stand) at the end; 3 it fell; 2 bad arguments; 4 the graph did not
+come up or stalled; 1 any other error.
+"""
+
+from __future__ import annotations
+
+import argparse
+from datetime import datetime
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import sys
+import time
+
+from downstep_tools import gait, graph
+from downstep_tools import summary as run_summary
+from downstep_tools.launch import REPO_ROOT, ProcessGroup
+from downstep_tools.params_cli import name_value_overrides
+
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_FELL, EXIT_STALLED = 0, 1, 2, 3, 4
+MAX_DEPTH_M = 0.3
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog='scripts/run_downstep.sh',
+        description='Run Cassie through a downstep scenario in the ROS 2 graph and record it to '
+        "MCAP. With no arguments: the paper's headline case, an unplanned 10 cm downstep at "
+        '0.6 m/s.',
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument('--scenario', choices=('flat', 'planned', 'unplanned'), default='unplanned')
+    p.add_argument(
+        '--height', type=float, default=0.10, help='downstep depth, positive = down [m]'
+    )
+    p.add_argument('--speed', type=float, default=0.6, help='commanded forward speed [m/s]')
+    p.add_argument(
+        '--duration',
+        type=float,
+        default=10.0,
+        help='sim seconds of walking after walking starts [s]',
+    )
+    p.add_argument(
+        '--at',
+        type=float,
+        default=None,
+        help='sim time of the downstep event [s] (default: 3 s after walking starts)',
+    )
+    p.add_argument(
+        '--length',
+        type=float,
+        default=float('nan'),
+        help='lowered section length [m]; default one step, "inf" for a curb',
+    )
+    p.add_argument(
+        '--bag', type=Path, default=None, help='MCAP file to write (default runs/<stamp>)'
+    )
+    p.add_argument('--realtime', action='store_true', help='bridge steps on the wall clock')
+    p.add_argument(
+        '--no-force-embedding',
+        action='store_true',
+        help='turn off the GRF band constraint in the TSC (for comparison)',
+    )
+    p.add_argument('--release-after', type=float, default=1.0, help='pelvis hold time [s]')
+    p.add_argument(
+        '--walk-start',
+        type=float,
+        default=2.0,
+        help='sim time walking starts [s]',
+    )
+    p.add_argument('--stand', action='store_true', help='stand only, no walking')
+    p.add_argument(
+        '--no-plots',
+        action='store_true',
+        help='do not write the figures (scripts/plot_bag.py: <bag stem>_downstep.png and '
+        '_overview.png beside the bag)',
+    )
+    p.add_argument(
+        '--composed',
+        action='store_true',
+        help='bridge, planner and controller in one process with one executor '
+        '(scripts/run_composed.py); the recorder stays a separate process',
+    )
+    p.add_argument(
+        '--pipelined',
+        action='store_true',
+        help='lockstep with command_latency_ticks 1: tick k is stepped with the command of '
+        'state k-1, so simulator and controller compute in parallel (deterministic)',
+    )
+    p.add_argument(
+        '--expected-step-length',
+        type=float,
+        default=None,
+        help='the step length the bridge assumes when it places the section automatically '
+        '(terrain.expected_step_length_m) [m] (default: (t_ssp + t_dsp) x |speed| = 0.45 s x '
+        '|speed|, within [0.2, 0.45] m)',
+    )
+    p.add_argument(
+        '--record-exclude',
+        default=None,
+        metavar='REGEX',
+        help='topics the recorder leaves out (record_bag.py --exclude), e.g. the 2 kHz ones for '
+        'a small bag: "^/(clock|cassie/state|cassie/torque_command|cassie/joint_states)$" '
+        '(the summary and scripts/plot_bag.py need only /cassie/state/low_rate, /cassie/odom, '
+        'the foot wrenches, /controller/status, /planner/reference and /downstep/*)',
+    )
+    p.add_argument(
+        '--planner-param',
+        action='append',
+        default=[],
+        metavar='NAME=VALUE',
+        help='override one planner_node parameter (planner.yaml), e.g. descent_speed_mps=1.2; '
+        'repeatable',
+    )
+    p.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID (default: from pid)')
+    p.add_argument(
+        '--stall-timeout',
+        type=float,
+        default=30.0,
+        help='wall seconds without sim progress before the run is declared stalled [s]',
+    )
+    args = p.parse_args(argv)
+    errors = []
+    if not (0.0 <= args.height <= MAX_DEPTH_M) or math.isnan(args.height):
+        errors.append(f'--height must be in [0, {MAX_DEPTH_M}] m, got {args.height}')
+    if not (-1.5 <= args.speed <= 1.5):
+        errors.append(f'--speed must be in [-1.5, 1.5] m/s, got {args.speed}')
+    if not (args.duration > 0):
+        errors.append(f'--duration must be > 0 s, got {args.duration}')
+    if args.expected_step_length is not None and not (0.1 <= args.expected_step_length <= 1.0):
+        errors.append(
+            f'--expected-step-length must be in [0.1, 1.0] m, got {args.expected_step_length}'
+        )
+    if not (math.isnan(args.length) or args.length > 0):
+        errors.append(f'--length must be > 0 m or inf, got {args.length}')
+    if args.scenario == 'flat' and args.at is not None:
+        errors.append('--at has no meaning with --scenario flat')
+    args.planner_overrides, bad = name_value_overrides(args.planner_param)
+    errors += [f'--planner-param {e}' for e in bad]
+    if errors:
+        p.error('; '.join(errors))
+    if args.stand:
+        args.walk_start = math.inf
+    if args.at is None:
+        args.at = (args.release_after if args.stand else args.walk_start) + 3.0
+    return args
+
+
+def bridge_step_length(args) -> float:
+    """The bridge's terrain.expected_step_length_m for this run: --expected-step-length, else
+    the planner's gait at --speed (its t_ssp_s and t_dsp_s, with the --planner-param
+    overrides of them) [m]."""
+    if args.expected_step_length is not None:
+        return args.expected_step_length
+    from downstep_planner.params import PlannerParams
+
+    timing = {
+        k: float(v) for k, v in args.planner_overrides.items() if k in ('t_ssp_s', 't_dsp_s')
+    }
+    return gait.expected_step_length(args.speed, PlannerParams(**timing))
+
+
+def default_bag(scenario: str) -> Path:
+    stamp = datetime.now().strftime('%Y%m%d-%H%M%S')
+    return REPO_ROOT / 'runs' / f'{stamp}-{scenario}' / f'{scenario}.mcap'
+
+
+def sim_end_time(args) -> float:
+    start = args.release_after if args.stand else args.walk_start
+    return start + args.duration
+
+
+def figures_line(bag: Path) -> str:
+    """The run's figures (scripts/plot_bag.py) beside the bag, as the 'figures:' line says
+    them; a failure is reported on stderr and in the line, not raised: the bag and the summary
+    are written already."""
+    try:
+        from downstep_tools import plots  # matplotlib: imported only when plotting
+
+        return ' '.join(str(p) for p in plots.write_figures(bag))
+    except Exception as exc:  # noqa: BLE001 - any plotting failure must not lose the run
+        print(f'run_downstep: the figures failed: {exc!r}', file=sys.stderr)
+        return f'none (plotting failed: {exc}); retry with scripts/plot_bag.py {bag}'
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    bag = (args.bag or default_bag(args.scenario)).resolve()
+    if bag.exists():
+        print(f'run_downstep: {bag} exists; choose another --bag', file=sys.stderr)
+        return EXIT_USAGE
+    run_dir = bag.parent
+    run_dir.mkdir(parents=True, exist_ok=True)
+    log_dir = run_dir / f'{bag.stem}-logs'
+
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(
+        args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
+    )
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_LOG_DIR'] = str(log_dir / 'ros')
+    os.environ.update(
+        {k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOG_DIR')}
+    )
+
+    group = ProcessGroup(log_dir=log_dir, env=env)
+    t_wall0 = time.monotonic()
+    interrupted = {'flag': False}
+
+    def on_signal(signum, _frame):
+        interrupted['flag'] = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+
+    from downstep_tools.monitor import RunMonitor  # rclpy import after the environment is set
+
+    monitor = None
+    outcome = 'error'
+    try:
+        group.start(
+            'recorder',
+            [
+                sys.executable,
+                '-m',
+                'downstep_tools.bags.recorder_node',
+                '--all',
+                '--output',
+                bag,
+                *(['--exclude', args.record_exclude] if args.record_exclude else []),
+            ],
+        )
+        time.sleep(1.0)  # the recorder discovers topics as they appear
+        bridge_params = {
+            'mode': 'realtime' if args.realtime else 'lockstep',
+            'release_after_s': args.release_after,
+            'command_latency_ticks': 1 if args.pipelined else 0,
+            # automatic placement centres the section on the next foothold: tell the bridge
+            # the gait's step length (planner.yaml: one step = (t_ssp + t_dsp) x speed); with
+            # the bridge's default 0.3 m the 0.6 m/s gait (steps 0.23-0.27 m) landed its foot
+            # on the near edge of an unplanned section (heel on the level ground)
+            'terrain.expected_step_length_m': bridge_step_length(args),
+        }
+        planner_params = {
+            **graph.RUN_PARAMS['planner_node'],
+            'vx_mps': args.speed,
+            't_walk_start_s': (1e9 if math.isinf(args.walk_start) else args.walk_start),
+            **args.planner_overrides,
+        }
+        controller_params = {
+            **graph.RUN_PARAMS['controller_node'],
+            'force_embedding': not args.no_force_embedding,
+        }
+        params = {
+            'bridge_node': bridge_params,
+            'planner_node': planner_params,
+            'controller_node': controller_params,
+        }
+        if args.composed:
+            group.start('composed', graph.composed_command(params))
+        else:
+            for name in graph.NODES:  # bridge, planner, controller
+                group.start(name.removesuffix('_node'), graph.node_command(name, params[name]))
+        event = None
+        if args.scenario != 'flat':
+            event = {
+                'kind': args.scenario,
+                'depth': args.height,
+                'length': args.length,
+                'at': args.at,
+            }
+        monitor = RunMonitor(event=event, t_end_s=sim_end_time(args))
+        outcome = monitor.run(
+            stop=lambda: interrupted['flag'],
+            dead=group.dead,
+            stall_timeout_s=args.stall_timeout,
+        )
+    except FileNotFoundError as exc:
+        print(f'run_downstep: {exc}', file=sys.stderr)
+        outcome = 'error'
+    finally:
+        if monitor is not None:
+            monitor.close()
+        codes = group.stop(first=('bridge', 'composed'))
+    wall_s = time.monotonic() - t_wall0
+
+    for proc in group.processes:
+        if codes.get(proc.name, 0) not in (0, -2, 130) and outcome != 'interrupted':
+            print(
+                f'--- {proc.name} exited with {codes[proc.name]}; last lines of '
+                f'{proc.log_path}:\n{proc.log_tail()}',
+                file=sys.stderr,
+            )
+    if not bag.exists():
+        print(f'run_downstep: no bag was written ({outcome}); logs in {log_dir}', file=sys.stderr)
+        return EXIT_STALLED if outcome == 'stalled' else EXIT_ERROR
+
+    summary = run_summary.summarise(
+        bag,
+        scenario=args.scenario,
+        speed=args.speed,
+        walk_start_s=args.walk_start,
+        wall_s=wall_s,
+        stand=args.stand,
+        t_end_s=sim_end_time(args),
+    )
+    summary['outcome'] = outcome
+    summary_path = bag.with_suffix('.json')
+    summary_path.write_text(json.dumps(summary, indent=2, sort_keys=True))
+    print(run_summary.one_line(summary))
+    print(f'bag: {bag}\nsummary: {summary_path}\nlogs: {log_dir}')
+    if not args.no_plots:
+        print(f'figures: {figures_line(bag)}')
+    if outcome == 'stalled':
+        return EXIT_STALLED
+    if outcome in ('error',):
+        return EXIT_ERROR
+    if summary['fell']:
+        return EXIT_FELL
+    return EXIT_OK
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -127,7 +127,8 @@ def test_walks_10_s_at_half_a_metre_per_second(ros_env, ros_domain, tmp_path):
     assert abs(p[walking, 1][-1] - p[walking, 1][0]) < 0.5, 'lateral drift'
     events = []
     for side in ('left', 'right'):
-        events += [(td, side) for td in run_summary.touchdowns(b[f't_{side}'], b[f'fz_{side}'])]
+        t_side = b[f't_{side}']
+        events += [(t_side[i], side) for i in series.touchdowns(t_side, b[f'fz_{side}'])]
     events.sort()
     n_steps = duration / T_STEP_S
     assert len(events) >= 0.8 * n_steps, f'{len(events)} touchdowns in {duration} s'

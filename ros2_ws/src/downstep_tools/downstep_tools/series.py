@@ -53,6 +53,7 @@ TOPICS = (
 
 
 def stamp_s(msg) -> float:
+    """The header stamp of a message in seconds [s]."""
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
@@ -185,7 +186,9 @@ def commanded_speed(s: Series) -> float:
 
 
 def touchdowns(t: np.ndarray, fz: np.ndarray) -> np.ndarray:
-    """Indices where fz rises above CONTACT_FZ_N after >= DEBOUNCE_S unloaded."""
+    """The touchdowns of one foot: indices where fz rises above CONTACT_FZ_N after the foot was
+    unloaded for at least DEBOUNCE_S (the one touchdown detector of the tools: the run summary,
+    the bag facts, the benches and the one-process loop count steps with it)."""
     on = fz > CONTACT_FZ_N
     out, t_off = [], None
     for i in range(1, len(on)):

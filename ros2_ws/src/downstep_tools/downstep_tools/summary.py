@@ -16,14 +16,8 @@ from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 
 from downstep_tools import series as bag_series
-
-FALL_HEIGHT_M = 0.55  # pelvis below this height: fallen [m]
-CONTACT_FZ_N = 30.0  # vertical foot force above which a foot is in contact [N]
-DEBOUNCE_S = 0.05  # a touchdown needs the foot off the ground this long before [s]
-
-
-def _stamp(msg) -> float:
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+from downstep_tools.gait import FALL_HEIGHT_M
+from downstep_tools.series import stamp_s
 
 
 def read_topics(bag: Path, topics: set[str]) -> dict:
@@ -40,19 +34,6 @@ def read_topics(bag: Path, topics: set[str]) -> dict:
 
 def yaw_of(q) -> float:
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
-def touchdowns(times: np.ndarray, fz: np.ndarray) -> np.ndarray:
-    """Times of contact onsets of one foot: fz rises above CONTACT_FZ_N after the foot was off
-    the ground for at least DEBOUNCE_S."""
-    on = fz > CONTACT_FZ_N
-    out, t_off = [], None
-    for i in range(1, len(on)):
-        if on[i - 1] and not on[i]:
-            t_off = times[i]
-        elif on[i] and not on[i - 1] and t_off is not None and times[i] - t_off >= DEBOUNCE_S:
-            out.append(times[i])
-    return np.array(out)
 
 
 def summarise(
@@ -85,8 +66,8 @@ def summarise(
     if not odom:
         summary.update(fell=True, error='no /cassie/odom in the bag', sim_time_s=0.0)
         return summary
-    odom = [(c, m) for c, m in odom if _stamp(m) <= t_end_s + 1e-6] or odom[:1]
-    t = np.array([_stamp(m) for _, m in odom])
+    odom = [(c, m) for c, m in odom if stamp_s(m) <= t_end_s + 1e-6] or odom[:1]
+    t = np.array([stamp_s(m) for _, m in odom])
     p = np.array(
         [[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for _, m in odom]
     )
@@ -116,11 +97,13 @@ def summarise(
     for side in ('left', 'right'):
         w = data.get(f'/cassie/foot_wrench/{side}', [])
         if w:
-            tt = np.array([_stamp(m) for _, m in w])
+            tt = np.array([stamp_s(m) for _, m in w])
             fz = np.array([m.wrench.force.z for _, m in w])
-            n_td += int(touchdowns(tt, fz).size)
+            n_td += int(bag_series.touchdowns(tt, fz).size)
     summary['touchdowns'] = n_td
-    status = [(c, m) for c, m in data.get('/controller/status', []) if _stamp(m) <= t_end_s + 1e-6]
+    status = [
+        (c, m) for c, m in data.get('/controller/status', []) if stamp_s(m) <= t_end_s + 1e-6
+    ]
     if status:
         solve = np.array([m.qp_solve_time for _, m in status])
         tick = np.array([m.tick_time for _, m in status])

@@ -11,24 +11,18 @@ Claims (the bridge's ground truth in the bag, never the controller's belief):
   threshold, and a final depth estimate within 2 cm of h; the pelvis goes down; no fall;
   >= 2 m past the section.
 One run per scenario and depth (12 s of sim each, --pipelined; shared by its tests), about
-45 s of wall time each on this 2-core machine. The walk lasts 10 s, as in
-`scripts/bench_downsteps.py` (8.5 s before session 12): after a shallow planned downstep the
-robot can stall for a step or two and then walk on, and the shorter run judged that slowness as
-not walking on (planner README, "Session 12"). 10 cm for both kinds (the paper's case), and
-both traversals also at 7.5, 5 and 2.5 cm (`test_planned_downstep_traversed_at_depth`,
-`test_unplanned_downstep_traversed_at_depth`; the same placement: event at 5.0 s).
-Since session 13 (the stance springs damped in the controller, the coronal step gain scaled in
-the planner; planner README, "Session 13") the sim traverses all 72 of the bench's placements
-(9/9 at every depth and kind), and four full graph runs of this file (two alone, one in
-`scripts/test.sh`, one in a CI rehearsal) walked on at every depth and kind, 3.65-4.17 m past
-the section. The traversals and the pelvis drops are plain tests at every depth. Over the
-unplanned drops the pelvis went down 2.8 / 4.8 / 5.8 / 7.2-7.7 cm at 2.5 / 5 / 7.5 / 10 cm
-(margins over half the depth 1.5-2.7 cm). Known open, non-strict xfail: the unplanned depth
-estimate (a foot that first meets the far riser corner).
-The paper's comparison, at every depth from the same eight runs (session 14): the planned CoM
-is lowered before the touchdown, more than the unplanned one; the planned touchdown impact (the
-first 50 ms, from the bridge's peak hold /cassie/foot_force_peak) is smaller than the unplanned
-one; and scripts/compare_downsteps.py draws the comparison from the bags.
+45 s of wall time each on a 2-core machine. The walk lasts 10 s, as in
+`scripts/bench_downsteps.py`: after a shallow planned downstep the robot can stall for a step or
+two and then walk on, and a shorter run would judge that slowness as not walking on. 10 cm for
+both kinds (the paper's case), and both traversals also at 7.5, 5 and 2.5 cm
+(`test_planned_downstep_traversed_at_depth`, `test_unplanned_downstep_traversed_at_depth`; the
+same placement: event at 5.0 s). The traversals and the pelvis drops are plain tests at every
+depth. Known open, non-strict xfail: the unplanned depth estimate (a foot that first meets the
+far riser corner).
+The paper's comparison, at every depth from the same eight runs: the planned CoM is lowered
+before the touchdown, more than the unplanned one; the planned touchdown impact (the first
+50 ms, from the bridge's peak hold /cassie/foot_force_peak) is smaller than the unplanned one;
+and scripts/compare_downsteps.py draws the comparison from the bags.
 """
 
 from __future__ import annotations
@@ -50,7 +44,7 @@ DEPTH_M = 0.10
 SPEED_MPS = 0.6
 AT_S = 5.0  # event time: 3 s after walking starts (2.0 s); earlier, the gait's step lengths
 #   still vary 0.12-0.37 m (speed ramp until 3.2 s) and the foot can meet a section's edge [s]
-DURATION_S = 10.0  # walking time: to 12 s of sim (the bench default; 8.5 before session 12) [s]
+DURATION_S = 10.0  # walking time: to 12 s of sim (the bench default) [s]
 FOOT_HEIGHT_M = 0.02  # foot point above the ground at contact (planner.yaml) [m]
 THRESHOLD_M = 0.015  # planner.yaml penetration_threshold_m [m]
 PAST_M = 2.0  # walk on at least this far past the section's end [m]
@@ -263,8 +257,7 @@ def _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path):
     ids=['7.5cm', '5cm', '2.5cm'],
 )
 def test_unplanned_downstep_traversed_at_depth(depth_m, ros_env, ros_domain, tmp_path):
-    """Unplanned 7.5, 5 and 2.5 cm (planner README "Session 8" to "Session 11"): detected,
-    the foot on the floor, no fall, >= 2 m past."""
+    """Unplanned 7.5, 5 and 2.5 cm: detected, the foot on the floor, no fall, >= 2 m past."""
     run, _f, brief = _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path)
     _traversed(run, brief)
 
@@ -276,10 +269,9 @@ def test_unplanned_downstep_traversed_at_depth(depth_m, ros_env, ros_domain, tmp
 )
 def test_unplanned_pelvis_goes_down_at_depth(depth_m, ros_env, ros_domain, tmp_path):
     """The issue's "the pelvis really goes down with the foot" for the unplanned drops: at
-    least half the depth within 0.6 s of the foot meeting the section. Since session 11 the
-    stance leg yields from the detection to the touchdown (`detect_yield_mps2`) and z_com^d
-    restarts from the measured CoM there (`touchdown_anchor_s`; planner README, "Session 10"
-    and "Session 11")."""
+    least half the depth within 0.6 s of the foot meeting the section. The stance leg yields
+    from the detection to the touchdown (`detect_yield_mps2`) and z_com^d restarts from the
+    measured CoM there (`touchdown_anchor_s`)."""
     _run, f, brief = _unplanned_at_depth(depth_m, ros_env, ros_domain, tmp_path)
     _pelvis_went_down(f, depth_m, brief)
 
@@ -304,7 +296,7 @@ def test_planned_impact_smaller_than_unplanned_at_depth(depth_m, ros_env, ros_do
     touchdown (bag_series.IMPACT_WINDOW_S, the collision) is below 0.8 of the unplanned one.
     The weight-acceptance peak (0.2 s) is not compared: there the controller follows the
     human F^d, whose single-support force after the pit touchdown is larger for planned
-    downsteps (planner README, "Session 14")."""
+    downsteps."""
     p, u, brief = _pair(depth_m, ros_env, ros_domain, tmp_path)
     assert p['grf_impact_peak']['fz_n'] < 0.8 * u['grf_impact_peak']['fz_n'], brief
 

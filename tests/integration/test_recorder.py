@@ -6,6 +6,7 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
+import tempfile
 
 from downstep_tools.paths import REPO_ROOT
 from downstep_tools.testing import wait_for
@@ -18,7 +19,7 @@ PER_TICK_TOPICS = ('/clock', '/cassie/state', '/cassie/torque_command', '/contro
 
 def read_bag_without_project(bag: Path) -> dict:
     """The standalone reader (mcap + mcap_ros2 only) in an environment without the workspace."""
-    env = {'PATH': '/usr/bin:/bin', 'HOME': os.environ.get('HOME', '/tmp')}
+    env = {'PATH': '/usr/bin:/bin', 'HOME': os.environ.get('HOME', tempfile.gettempdir())}
     result = subprocess.run(
         [sys.executable, NODES / 'read_bag_standalone.py', bag],
         env=env,

@@ -70,7 +70,7 @@ class Series:
     contact: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), bool))  # flags
     mode: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # CassieState mode
     # /cassie/foot_force_peak: per low-rate sample, the largest vertical foot force over the
-    # 2 kHz ticks since the previous one (empty in bags recorded before session 14) [s, N]
+    # 2 kHz ticks since the previous one (empty in bags without that topic) [s, N]
     fz_peak_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     fz_peak: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     st_t: np.ndarray = field(default_factory=lambda: np.zeros(0))  # status time [s]

@@ -1,7 +1,7 @@
 """Recorder throughput: synthetic graph traffic into record_bag.py; lost messages and CPU cost.
 
     source scripts/env.sh
-    python scripts/bagtools/bench_recorder.py --rate 2000 --ticks 20000 [--publishers 2]
+    python -m downstep_tools.bags.bench_recorder --rate 2000 --ticks 20000 [--publishers 2]
 
 Each publisher (tests/integration/nodes/graph_publisher.py) sends /clock, /cassie/state,
 /cassie/torque_command and /controller/status every tick plus the low-rate topics. Prints the

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Issue 5's acceptance run: stand, then walk 60 s at several speeds through the ROS graph.
+"""The flat-walking acceptance run: stand, then walk 60 s at several speeds through the ROS graph.
 
 Calls scripts/run_downstep.sh once per case (separate processes, as a user would), reads each
 JSON summary (computed from the bag's ground truth, never the controller's belief) and checks:

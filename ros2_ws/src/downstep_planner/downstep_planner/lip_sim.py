@@ -57,13 +57,14 @@ class LipSim:
                     self.published.append((self.t, ref))
             ref = self.buf.active(self.t)
             if ref is not None:
-                self._tick(ref)
+                self.tick(ref)
             if on_tick:
                 on_tick(self)
             self.t += self.dt
             k += 1
 
-    def _tick(self, ref):
+    def tick(self, ref):
+        """Advance the toy plant by dt under the reference `ref` active now."""
         s = evaluate(ref, self.t)
         self.samples.append(s)
         dt = self.dt
@@ -87,3 +88,5 @@ class LipSim:
                 return  # landed: the foot stays put
             p[2] = max(p[2], zg)
             self.feet[sw] = p
+
+    _tick = tick  # the former name (tests/integration/test_planner_node.py)

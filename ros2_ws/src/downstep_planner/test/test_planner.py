@@ -154,12 +154,12 @@ def test_hlip_velocity_from_the_angular_momentum():
     mass at z0 over the contact, plus (L_com,y, -L_com,x) / (m z0) for a spinning body (a swing
     leg moving forward); the CoM velocity in 'com' mode or without L."""
     from downstep_common.state import Observation
-    from downstep_planner.planner import _Step
+    from downstep_planner.stepping import Step
 
     pl = make(hlip_velocity='angular_momentum')
     p = pl.p
     stance = np.array([0.3, 0.1, p.foot_height_m])
-    step = _Step(0, Leg.LEFT, 0.0, p.t_ssp_s, p.t_dsp_s, stance, stance, stance, 0.0, 0.0)
+    step = Step(0, Leg.LEFT, 0.0, p.t_ssp_s, p.t_dsp_s, stance, stance, stance, 0.0, 0.0)
     v = np.array([0.6, -0.2, 0.0])
     com = np.array([0.35, 0.05, p.z_com_m])
     z = np.zeros(3)
@@ -195,7 +195,9 @@ def test_hlip_velocity_in_a_detected_unplanned_episode():
     before the detection, not in a planned episode, not after the window's steps, not with
     'same'."""
     from downstep_common.state import Observation
-    from downstep_planner.planner import _Episode, _Step
+    from downstep_planner import placement
+    from downstep_planner.episodes import Episode
+    from downstep_planner.stepping import Step
 
     pl = make(hlip_velocity='com')
     assert pl.p.hlip_velocity_unplanned == 'angular_momentum'
@@ -214,25 +216,24 @@ def test_hlip_velocity_in_a_detected_unplanned_episode():
     )
 
     def step(k):
-        return _Step(k, Leg.LEFT, 0.0, p.t_ssp_s, p.t_dsp_s, stance, stance, stance, 0.0, 0.0)
+        return Step(k, Leg.LEFT, 0.0, p.t_ssp_s, p.t_dsp_s, stance, stance, stance, 0.0, 0.0)
 
     def episode(planned, t_detect):
-        return _Episode(planned, 0.05, 7, Leg.RIGHT, 0.0, np.full(5, 0.1), t_detect=t_detect)
+        return Episode(planned, 0.05, 7, Leg.RIGHT, 0.0, np.full(5, 0.1), t_detect=t_detect)
 
-    pl.episode = episode(False, 0.05)
+    def hv(pl, k, ep):  # the H-LIP velocity of step k with the planner's episode ep
+        return placement.hlip_velocity(step(k), obs, ep, pl.p)
+
     for k in (7, 8, 9):
-        np.testing.assert_allclose(pl.hlip_velocity(step(k), obs), alip, atol=1e-12)
+        np.testing.assert_allclose(hv(pl, k, episode(False, 0.05)), alip, atol=1e-12)
     for k in (6, 10):
-        np.testing.assert_allclose(pl.hlip_velocity(step(k), obs), v[:2])
-    pl.episode = episode(False, math.nan)  # armed, not detected yet
-    np.testing.assert_allclose(pl.hlip_velocity(step(7), obs), v[:2])
-    pl.episode = episode(True, math.nan)
-    np.testing.assert_allclose(pl.hlip_velocity(step(7), obs), v[:2])
-    pl.episode = None
-    np.testing.assert_allclose(pl.hlip_velocity(step(7), obs), v[:2])
+        np.testing.assert_allclose(hv(pl, k, episode(False, 0.05)), v[:2])
+    np.testing.assert_allclose(hv(pl, 7, episode(False, math.nan)), v[:2])  # not detected yet
+    np.testing.assert_allclose(hv(pl, 7, episode(True, math.nan)), v[:2])
+    np.testing.assert_allclose(hv(pl, 7, None), v[:2])
+    np.testing.assert_allclose(pl.hlip_velocity(step(7), obs), v[:2])  # the planner's: none
     same = make(hlip_velocity='com', hlip_velocity_unplanned='same')
-    same.episode = episode(False, 0.05)
-    np.testing.assert_allclose(same.hlip_velocity(step(7), obs), v[:2])
+    np.testing.assert_allclose(hv(same, 7, episode(False, 0.05)), v[:2])
     with pytest.raises(ValueError, match='hlip_velocity_unplanned'):
         PlannerParams(hlip_velocity_unplanned='alip')
 

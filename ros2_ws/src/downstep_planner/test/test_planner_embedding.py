@@ -1,32 +1,60 @@
-"""`episode_embedding_*` 'relative', the SSP2 time scale and the C1 hand-over at the end of a
-downstep episode (planner README, "Embedding the surfaces at 0.6 m/s"), on the planner core
-with the human surfaces."""
+"""`episode_embedding_*` 'relative', the SSP2 time scale, the C1 hand-over at the end of a
+downstep episode, the touchdown anchor and the yield (README, "Embedding the surfaces at
+0.6 m/s"): the public functions of vertical.py and episodes.py with the human surfaces."""
 
 from downstep_common.reference_sample import Leg
+from downstep_planner import episodes, vertical
+from downstep_planner.episodes import Episode
 from downstep_planner.params import PlannerParams
-from downstep_planner.planner import Planner, _Episode, _Step
+from downstep_planner.planner import Planner
+from downstep_planner.stepping import Step
 import numpy as np
 import pytest
 
 H = 0.10
 
 
+class Embedding:
+    """Parameters, the planner's surfaces, the ground at 0 and the planner's time: the inputs
+    of the vertical embedding besides the step and the episode."""
+
+    def __init__(self, p: PlannerParams) -> None:
+        self.p = p
+        self.surfaces = Planner(p).surfaces
+        self.episode: Episode | None = None
+        self.t_now = 0.0
+        self.weight = vertical.weight(p)
+
+    def surface_vertical(self, st, t, ep):
+        return vertical.surface_vertical(st, ep, t, self.p, self.surfaces, 0.0, self.t_now)
+
+    def vertical(self, st, t):
+        return vertical.vertical(st, self.episode, t, self.p, self.surfaces, 0.0, self.t_now)
+
+    def durations(self, planned, depth_m):
+        return episodes.durations(planned, depth_m, self.p, self.surfaces)
+
+    def ssp2_scale(self, planned, depth_m):
+        return episodes.ssp2_scale(planned, depth_m, self.p)
+
+    def anchor_at_touchdown(self, st, obs, ep):
+        return episodes.anchor_at_touchdown(st, obs, ep, self.p, self.surfaces, 0.0, self.t_now)
+
+
 def planner(embedding=None, **kw):
     if embedding is not None:  # the same for both kinds
         kw.update(episode_embedding_planned=embedding, episode_embedding_unplanned=embedding)
-    pl = Planner(PlannerParams(**kw))
-    pl._z_ground0 = 0.0  # the ground before the downstep (set by the first update)
-    return pl
+    return Embedding(PlannerParams(**kw))
 
 
 def episode(pl, planned=True):
     D = pl.surfaces.phase_durations(0 if planned else 1, H)
-    return _Episode(planned=planned, depth_m=H, k0=5, leg_a=Leg.LEFT, t_vlo=10.0, durations=D)
+    return Episode(planned=planned, depth_m=H, k0=5, leg_a=Leg.LEFT, t_vlo=10.0, durations=D)
 
 
 def step_on(leg, n_ds, t0, pl):
     z = np.zeros(3)
-    s = _Step(5 + n_ds, leg, t0, pl.p.t_ssp_s, pl.p.t_dsp_s, z, z, z, 0.0, 0.0)
+    s = Step(5 + n_ds, leg, t0, pl.p.t_ssp_s, pl.p.t_dsp_s, z, z, z, 0.0, 0.0)
     s.n_ds = n_ds
     return s
 
@@ -38,7 +66,7 @@ def sample(pl, ep, t):
     leg = Leg.LEFT if i in (0, 1, 3, 4) else Leg.RIGHT
     n_ds = {0: 0, 1: 0, 2: 1, 3: 1, 4: 2}[i]
     st = step_on(leg, n_ds, b[i], pl)
-    z, dz, fs, dfs, fw, dfw = pl._surface_vertical(st, t, ep)
+    z, dz, fs, dfs, fw, dfw = pl.surface_vertical(st, t, ep)
     if leg == Leg.LEFT:
         return np.array([z, dz, fs, dfs, fw, dfw]), i
     return np.array([z, dz, fw, dfw, fs, dfs]), i
@@ -50,7 +78,7 @@ def test_relative_embedding_is_the_human_difference_to_its_own_flat_walk(planned
     ep = episode(pl, planned)
     pl.episode = ep
     cs, kind = pl.surfaces, 0 if planned else 1
-    W = pl._weight
+    W = pl.weight
     b = ep.bounds()
     for t in np.linspace(b[0], b[5] - 1e-6, 120):
         v, i = sample(pl, ep, t)
@@ -113,7 +141,7 @@ def test_end_blend_hands_over_c1_to_the_nominal(embedding):
     assert abs(ends[0.0][1]) > 0.05  # the jump the blend removes
     assert ends[0.6][0] == pytest.approx(PlannerParams().z_com_m, abs=1e-6)
     assert ends[0.6][1] == pytest.approx(0.0, abs=1e-6)
-    assert ends[0.6][2] == pytest.approx(planner()._weight, abs=1e-6)
+    assert ends[0.6][2] == pytest.approx(planner().weight, abs=1e-6)
 
 
 @pytest.mark.parametrize('planned', [True, False])
@@ -122,9 +150,9 @@ def test_ssp2_scale_shortens_the_step_out_of_the_section(planned):
     name = 'episode_ssp2_scale_planned' if planned else 'episode_ssp2_scale_unplanned'
     other = 'episode_ssp2_scale_unplanned' if planned else 'episode_ssp2_scale_planned'
     both = {name: 1.0, name + '_10cm': 1.0, other: 0.5, other + '_10cm': 0.5}
-    human = planner(**both)._durations(planned, H)
+    human = planner(**both).durations(planned, H)
     both = {name: 0.75, name + '_10cm': 0.75, other: 1.0, other + '_10cm': 1.0}
-    scaled = planner(**both)._durations(planned, H)
+    scaled = planner(**both).durations(planned, H)
     assert human == pytest.approx(planner().surfaces.phase_durations(kind, H))
     assert scaled[2] == pytest.approx(0.75 * human[2])
     assert np.delete(scaled, 2) == pytest.approx(np.delete(human, 2))  # the other phases
@@ -142,7 +170,7 @@ def test_ssp2_scale_is_linear_in_the_depth(planned):
         assert pl.ssp2_scale(planned, depth) == pytest.approx(want)
     assert pl.ssp2_scale(planned, 0.15) == pytest.approx(0.6)
     assert pl.ssp2_scale(not planned, 0.05) == pytest.approx(1.2)
-    D = pl._durations(planned, 0.05)
+    D = pl.durations(planned, 0.05)
     assert D[2] == pytest.approx(0.7 * pl.surfaces.phase_durations(kind, 0.05)[2])
 
 
@@ -157,7 +185,7 @@ def test_embedding_is_chosen_per_kind():
         cs, kind = pl.surfaces, 0 if planned else 1
         T = b[3] - b[2]
         h, h0 = cs.sample_phase(kind, 2, 0.5, H, T), cs.sample_phase(kind, 2, 0.5, 0.0, T)
-        want = pl._weight + h['fb'] - h0['fb'] if rel else h['fb']
+        want = pl.weight + h['fb'] - h0['fb'] if rel else h['fb']
         assert v[4] == pytest.approx(want, abs=1e-6)
 
 
@@ -185,11 +213,11 @@ def test_bad_embedding_parameters_are_refused(kw):
 
 
 def test_touchdown_anchor_restarts_z_com_from_the_measured_com_with_a_consistent_f():
-    """`touchdown_anchor_s` (planner README, "Session 10"): at the late touchdown of an
-    unplanned episode z_com^d takes the measured CoM height and vertical velocity with zero
-    acceleration (total F^d = W); F^d - F^d(unanchored) = m d2/dt2 (z^d - z^d(unanchored));
-    from t_td1 + touchdown_anchor_s on it is the surfaces' reference again; a planned episode
-    and touchdown_anchor_s = 0 are not anchored."""
+    """`touchdown_anchor_s` (README, "Re-anchoring at the unplanned touchdown"): at the late
+    touchdown of an unplanned episode z_com^d takes the measured CoM height and vertical
+    velocity with zero acceleration (total F^d = W); F^d - F^d(unanchored) = m d2/dt2 (z^d -
+    z^d(unanchored)); from t_td1 + touchdown_anchor_s on it is the surfaces' reference again; a
+    planned episode and touchdown_anchor_s = 0 are not anchored."""
     from downstep_common.state import Observation
 
     Ta = 0.2
@@ -197,8 +225,8 @@ def test_touchdown_anchor_restarts_z_com_from_the_measured_com_with_a_consistent
     ep = episode(pl, planned=False)
     t_td = ep.t_vlo + ep.durations[0] + 0.03  # 30 ms late
     ep.t_detect, ep.t_td1 = t_td - 0.08, t_td
-    pl.episode, pl._t_now = ep, t_td
-    W, m = pl._weight, pl.p.mass_kg
+    pl.episode, pl.t_now = ep, t_td
+    W, m = pl.weight, pl.p.mass_kg
 
     def unanchored(t):
         a, ep.anchor = ep.anchor, None
@@ -218,13 +246,13 @@ def test_touchdown_anchor_restarts_z_com_from_the_measured_com_with_a_consistent
         p_right_foot_in_world=z,
         contact=np.array([True, True]),
     )
-    pl._anchor_at_touchdown(step_on(Leg.LEFT, 0, ep.t_vlo, pl), obs, ep)
+    off = pl.anchor_at_touchdown(step_on(Leg.LEFT, 0, ep.t_vlo, pl), obs, ep)
     assert ep.anchor is not None
+    assert off == pytest.approx((0.04, 0.35), abs=1e-9)  # the offsets it anchors
     v = sample(pl, ep, t_td)[0]
     assert v[0] == pytest.approx(z_meas, abs=1e-9)
     assert v[1] == pytest.approx(vz_meas, abs=1e-9)
     assert v[2] + v[4] == pytest.approx(W, abs=1e-6)
-    assert any('touchdown anchor' in e[1] for e in pl.log)
 
     def offset(t):
         return sample(pl, ep, t)[0] - unanchored(t)
@@ -241,34 +269,34 @@ def test_touchdown_anchor_restarts_z_com_from_the_measured_com_with_a_consistent
     planned = episode(pl, planned=True)
     planned.t_td1 = t_td
     pl.episode = planned
-    pl._anchor_at_touchdown(step_on(Leg.LEFT, 0, planned.t_vlo, pl), obs, planned)
+    assert pl.anchor_at_touchdown(step_on(Leg.LEFT, 0, planned.t_vlo, pl), obs, planned) is None
     assert planned.anchor is None
     off = planner(touchdown_anchor_s=0.0)
     ep2 = episode(off, planned=False)
     ep2.t_detect, ep2.t_td1 = ep.t_detect, t_td
-    off.episode, off._t_now = ep2, t_td
-    off._anchor_at_touchdown(step_on(Leg.LEFT, 0, ep2.t_vlo, off), obs, ep2)
+    off.episode, off.t_now = ep2, t_td
+    assert off.anchor_at_touchdown(step_on(Leg.LEFT, 0, ep2.t_vlo, off), obs, ep2) is None
     assert ep2.anchor is None
 
 
 def test_detect_yield_falls_with_a_consistent_f_until_the_human_drop_at_the_touchdown():
-    """`detect_yield_mps2` a (planner README, "Session 11"): on the downstep step of an
-    unplanned episode, from the detection to the touchdown, z_com^d = z_nom - a tau^2 / 2 with
-    its rate, F^d = m (g + z_com^d'') on the stance leg and 0 on the swing leg, down to the drop
-    D(h) of the surfaces at the start of DSP1, where it holds with F^d = W; from the touchdown
-    on, and for a planned episode or a = 0, the surfaces as before."""
+    """`detect_yield_mps2` a (README, "The stance leg yields after a detection"): on the
+    downstep step of an unplanned episode, from the detection to the touchdown, z_com^d = z_nom
+    - a tau^2 / 2 with its rate, F^d = m (g + z_com^d'') on the stance leg and 0 on the swing
+    leg, down to the drop D(h) of the surfaces at the start of DSP1, where it holds with F^d =
+    W; from the touchdown on, and for a planned episode or a = 0, the surfaces as before."""
     a = 4.0
     pl = planner(detect_yield_mps2=a)
     ep = episode(pl, planned=False)
     t_det = ep.t_vlo + 0.05
     ep.t_detect, ep.t_td1_pred = t_det, t_det + 0.25
-    pl.episode, pl._t_now = ep, t_det
-    W, m, g = pl._weight, pl.p.mass_kg, pl.p.g_mps2
+    pl.episode, pl.t_now = ep, t_det
+    W, m, g = pl.weight, pl.p.mass_kg, pl.p.g_mps2
     st = step_on(Leg.LEFT, 0, ep.t_vlo - 0.5 * pl.p.t_ssp_s, pl)
     z_nom = pl.p.z_com_m  # the stance ground is at 0
 
     def ref(t):
-        return np.array(pl._vertical(st, t))
+        return np.array(pl.vertical(st, t))
 
     assert ref(t_det) == pytest.approx([z_nom, 0.0, m * (g - a), 0.0, 0.0, 0.0], abs=1e-9)
     # D(h): the relative surface at the start of DSP1, the human touchdown (about 4.8 cm)
@@ -288,11 +316,11 @@ def test_detect_yield_falls_with_a_consistent_f_until_the_human_drop_at_the_touc
         assert ref(t) == pytest.approx([z_nom - D, 0.0, W, 0.0, 0.0, 0.0], abs=1e-9)
     # D follows the growing depth estimate (the planner memoizes it per depth)
     depth0 = ep.depth_m
-    ep.depth_m, ep.durations = 0.5 * depth0, pl._durations(False, 0.5 * depth0)
+    ep.depth_m, ep.durations = 0.5 * depth0, pl.durations(False, 0.5 * depth0)
     D_half = z_nom - sample(pl, ep, ep.bounds(t_det)[1])[0][0]
     assert 0.0 <= D_half < D - 0.005
     assert ref(t_det + 0.2) == pytest.approx([z_nom - D_half, 0.0, W, 0.0, 0.0, 0.0], abs=1e-9)
-    ep.depth_m, ep.durations = depth0, pl._durations(False, depth0)
+    ep.depth_m, ep.durations = depth0, pl.durations(False, depth0)
     assert ref(t_det + 0.2)[0] == pytest.approx(z_nom - D, abs=1e-9)
     # the touchdown ends it: the surfaces (here without blend and anchor) from t_td1 on
     ep.t_td1 = t_det + 0.06
@@ -303,8 +331,8 @@ def test_detect_yield_falls_with_a_consistent_f_until_the_human_drop_at_the_touc
     for pl2, planned in ((planner(detect_yield_mps2=0.0), False), (pl, True)):
         ep2 = episode(pl2, planned=planned)
         ep2.t_detect = t_det
-        pl2.episode, pl2._t_now = ep2, t_det
+        pl2.episode, pl2.t_now = ep2, t_det
         t = t_det + 0.03
         np.testing.assert_array_equal(
-            pl2._vertical(step_on(Leg.LEFT, 0, st.t_start, pl2), t), sample(pl2, ep2, t)[0]
+            pl2.vertical(step_on(Leg.LEFT, 0, st.t_start, pl2), t), sample(pl2, ep2, t)[0]
         )

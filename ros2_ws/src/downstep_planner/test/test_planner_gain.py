@@ -3,6 +3,7 @@
 from types import SimpleNamespace
 
 from downstep_common.reference import DOWNSTEP_NONE
+from downstep_planner import placement
 from downstep_planner.hlip import Hlip
 from downstep_planner.params import PlannerParams
 from downstep_planner.planner import Planner
@@ -28,15 +29,22 @@ def test_schedule_is_one_when_slow_the_fast_value_when_fast_and_monotone():
 
 
 def nominal_step(t_ssp_end_s: float) -> SimpleNamespace:
-    """What _gain_for reads of a flat-ground step (no downstep role)."""
+    """What placement.feedback_gain reads of a flat-ground step (no downstep role)."""
     return SimpleNamespace(t_ssp_end=t_ssp_end_s, n_ds=-1, downstep_status=DOWNSTEP_NONE)
+
+
+def gain(p: Planner, t_ssp_end_s: float, sagittal: bool = True) -> np.ndarray:
+    """The planner's K for a nominal step of the nominal timing ending at t_ssp_end_s, with
+    the commanded speed then."""
+    vx = placement.command_velocity(t_ssp_end_s, p.t_walk_s, p.p)[0]
+    return placement.feedback_gain(nominal_step(t_ssp_end_s), p.hlip, p.hlip, p.p, vx, sagittal)
 
 
 @pytest.mark.parametrize('v_mps', [0.3, 0.9])
 def test_scale_one_is_the_papers_deadbeat_gain(v_mps):
     """velocity_gain_scale_fast = 1: the planner's K is K_db, (A + B K)^2 = 0."""
     p = planner(velocity_gain_scale_fast=1.0, vx_mps=v_mps, t_walk_start_s=0.0)
-    K = p._gain_for(nominal_step(10.0), p.hlip)
+    K = gain(p, 10.0)
     M = p.hlip.A + np.outer(p.hlip.B, K)
     assert np.allclose(M @ M, 0.0, atol=1e-9)
 
@@ -45,8 +53,8 @@ def test_planner_gain_follows_the_schedule_of_the_commanded_speed():
     """At 0.9 m/s only the velocity component of K is scaled; during the speed ramp (t just
     after the walking start, small command) K is still the deadbeat one."""
     p = planner(vx_mps=0.9, t_walk_start_s=0.0, accel_mps2=0.5)
-    K_fast = p._gain_for(nominal_step(10.0), p.hlip)
-    K_ramp = p._gain_for(nominal_step(0.2), p.hlip)  # commanded 0.1 m/s then
+    K_fast = gain(p, 10.0)
+    K_ramp = gain(p, 0.2)  # commanded 0.1 m/s then
     assert K_fast[0] == pytest.approx(p.hlip.K_db[0])
     assert K_fast[1] == pytest.approx(p.p.velocity_gain_scale_fast * p.hlip.K_db[1])
     assert np.allclose(K_ramp, p.hlip.K_db)
@@ -89,10 +97,10 @@ def test_coronal_gain_is_the_scaled_deadbeat_gain_at_every_speed():
     coronal_gain_scale K_db (both components), and K_db itself with the scale 1."""
     for v_mps in (0.3, 0.9):
         p = planner(vx_mps=v_mps, t_walk_start_s=0.0, coronal_gain_scale=0.7)
-        K_y = p._gain_for(nominal_step(10.0), p.hlip, sagittal=False)
+        K_y = gain(p, 10.0, sagittal=False)
         assert np.allclose(K_y, 0.7 * p.hlip.K_db)
         p = planner(vx_mps=v_mps, t_walk_start_s=0.0, coronal_gain_scale=1.0)
-        K_y = p._gain_for(nominal_step(10.0), p.hlip, sagittal=False)
+        K_y = gain(p, 10.0, sagittal=False)
         assert np.allclose(K_y, p.hlip.K_db)
 
 

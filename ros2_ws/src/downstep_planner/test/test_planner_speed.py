@@ -18,8 +18,8 @@ class EarlySim(LipSim):
     ends the SSP there (early touchdown), the CoM then follows the DSP / next SSP.
     """
 
-    def _tick(self, ref):
-        super()._tick(ref)
+    def tick(self, ref):
+        super().tick(ref)
         s = evaluate(ref, self.t)
         if ref.mode != MODE_WALK or s.domain != Domain.SSP:
             return
@@ -70,7 +70,7 @@ def test_touchdown_time_estimate_removes_the_bias(v_mps):
     """The H-LIP with the estimated actual T_SSP: the speed is the command (no integral)."""
     v, planner = mean_speed(v_mps, speed_integral_gain=0.0)
     # the estimate converged to the plant's SSP (+ up to one 5 ms planner period of detection)
-    assert T_EARLY <= planner._t_ssp_est <= T_EARLY + 0.006
+    assert T_EARLY <= planner.placement.t_ssp_est_s <= T_EARLY + 0.006
     assert v == pytest.approx(v_mps, rel=0.03)
 
 
@@ -80,14 +80,14 @@ def test_speed_integral_alone_removes_the_bias():
     v, planner = mean_speed(
         0.9, t_end=16.0, t_from=11.0, t_ssp_estimate_gain=0.0, speed_correction_max_mps=0.25
     )
-    assert planner._t_ssp_est == T_SSP
-    assert 0.1 < planner._dvx_mps < 0.25
+    assert planner.placement.t_ssp_est_s == T_SSP
+    assert 0.1 < planner.placement.dvx_mps < 0.25
     assert v == pytest.approx(0.9, rel=0.03)
 
 
 def test_speed_correction_is_bounded():
     v, planner = mean_speed(0.9, t_ssp_estimate_gain=0.0, speed_correction_max_mps=0.02)
-    assert planner._dvx_mps == pytest.approx(0.02)
+    assert planner.placement.dvx_mps == pytest.approx(0.02)
     assert v < 0.9 * 0.95  # the bound limits what the integral can do
 
 
@@ -106,14 +106,15 @@ def test_feedback_gain_models():
     """'nominal': K acting on the state at T_est equals the nominal K_db acting on that state
     carried on (H-LIP flow) to the nominal SSP end; 'expected': deadbeat of the T_est H-LIP."""
     from downstep_common.reference_sample import Leg
+    from downstep_planner import placement
     from downstep_planner.hlip import propagate_ssp
-    from downstep_planner.planner import _Step
+    from downstep_planner.stepping import Step
 
     for model in ('nominal', 'expected'):
         planner = Planner(PlannerParams(use_surfaces=False, deadbeat_gain_model=model))
-        planner._t_ssp_est = T_EARLY
+        planner.placement.t_ssp_est_s = T_EARLY
         z = np.zeros(3)
-        step = _Step(
+        step = Step(
             index=3,
             stance=Leg.LEFT,
             t_start=0.0,
@@ -125,9 +126,10 @@ def test_feedback_gain_models():
             z_ground_stance=0.0,
             z_ground_target=0.0,
         )
-        hl = planner._hlip_for(step)
+        hl = placement.hlip_for(step, planner.p, planner.placement)
         assert hl.t_ssp_s == pytest.approx(T_EARLY)
-        K = planner._gain_for(step, hl)
+        vx = placement.command_velocity(step.t_ssp_end, planner.t_walk_s, planner.p)[0]
+        K = placement.feedback_gain(step, hl, planner.hlip, planner.p, vx)
         if model == 'expected':
             M = hl.A + np.outer(hl.B, K)
             np.testing.assert_allclose(M @ M, 0.0, atol=1e-9)
@@ -138,4 +140,6 @@ def test_feedback_gain_models():
                     nom.K_db @ propagate_ssp(x, nom.lam, T_SSP - T_EARLY), rel=1e-12
                 )
         step.touched = True  # a touched step: its own duration, the unmodified H-LIP gain
-        assert planner._hlip_for(step).t_ssp_s == pytest.approx(T_SSP)
+        assert placement.hlip_for(step, planner.p, planner.placement).t_ssp_s == pytest.approx(
+            T_SSP
+        )

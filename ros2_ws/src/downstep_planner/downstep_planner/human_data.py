@@ -66,7 +66,10 @@ def default_data_dir() -> Path:
     for parent in here.parents:
         if (parent / 'ros2_ws').is_dir():
             return parent.parent / 'shared' / 'data' / 'human-downstep'
-    return Path('/work/shared/data/human-downstep')
+    raise FileNotFoundError(
+        'no human data directory: set DOWNSTEP_SHARED (scripts/env.sh sets it; default '
+        '<repo>/../shared) or pass the data path'
+    )
 
 
 def _loadmat(path: Path, name: str):

@@ -27,11 +27,11 @@ class PlannerParams:
     # The velocity of the H-LIP state in single support: 'angular_momentum' = L / (m z0) with L
     # the angular momentum about the stance contact point (the ALIP of Gong and Grizzle; needs
     # PlannerObservation.l_com_in_world, else the CoM velocity is used); 'com' = the CoM
-    # velocity (the paper; the default: with the controller's constant DSP velocity the ALIP
-    # state lost planned 2.5 / 5 cm downsteps, README "Session 8") [-]
+    # velocity (the paper; the default: the ALIP state everywhere loses planned 2.5 / 5 cm
+    # downsteps, README "Unplanned downstep") [-]
     hlip_velocity: str = 'com'
     # ... in the steps of a detected unplanned episode (the late step and the two after it):
-    # 'same' = hlip_velocity, or 'com' / 'angular_momentum' (README "Session 9") [-]
+    # 'same' = hlip_velocity, or 'com' / 'angular_momentum' (README "Unplanned downstep") [-]
     hlip_velocity_unplanned: str = 'angular_momentum'
     z_com_m: float = 0.85  # nominal walking CoM height above the stance ground, H-LIP z0 [m]
     t_ssp_s: float = 0.35  # single-support duration [s]
@@ -42,7 +42,7 @@ class PlannerParams:
     heading_rad: float = 0.0  # walking heading, world yaw [rad]
     accel_mps2: float = 0.5  # ramp of the commanded speed from 0 after walking starts [m/s^2]
     max_step_x_m: float = 0.6  # |sagittal step size| limit [m]
-    min_width_m: float = 0.04  # lateral foot distance limits (0.12 before session 10) [m]
+    min_width_m: float = 0.04  # lateral foot distance limits (README "Coronal gain") [m]
     max_width_m: float = 0.45  # [m]
     t_ssp_estimate_gain: float = 0.3  # weight of each measured nominal SSP in the running
     #   estimate of the touchdown time that the H-LIP predicts with (0: nominal t_ssp_s) [-]
@@ -55,7 +55,7 @@ class PlannerParams:
     #   above gain_schedule_fast_mps, 1 at and below gain_schedule_slow_mps, linear between (1:
     #   the paper's deadbeat gain at every speed) [-]
     coronal_gain_scale: float = 0.8  # K_y = s_y K_db: the coronal (P2) feedback gain, both
-    #   components, scaled (1: the paper's deadbeat gain; README "Coronal gain", session 13) [-]
+    #   components, scaled (1: the paper's deadbeat gain; README "Coronal gain") [-]
     gain_schedule_slow_mps: float = 0.3  # |commanded speed| up to which s = 1 [m/s]
     gain_schedule_fast_mps: float = 0.9  # |commanded speed| from which s is the fast value [m/s]
     t_dsp_saturated_s: float = 0.05  # DSP of a nominal step whose H-LIP step exceeds
@@ -85,12 +85,12 @@ class PlannerParams:
     max_extension_s: float = 0.25  # late touchdown: SSP extended at most this long [s]
     extension_max_advance_m: float = 0.03  # late touchdown: the H-LIP target moves at most
     # this far FORWARD (along the heading) from its position at the extension start; the
-    # lateral target is free (README "Session 8": a one-step section leaves a late foot a few
-    # cm before its toe meets the far riser) [m]
+    # lateral target is free (README "Late touchdown": a one-step section leaves a late foot
+    # a few cm before its toe meets the far riser) [m]
     extension_chase_max_speed_mps: float = 2.0  # late touchdown: the horizontal swing
     # reference is the re-planned target moving at its own rate, clipped to this [m/s]
     t_dsp_late_s: float = 0.05  # DSP after a late touchdown (the CoM is over the late foot;
-    # a nominal DSP lets it run ahead, README "Session 8"); >= t_dsp_s: off [s]
+    # a nominal DSP lets it run ahead, README "Late touchdown"); >= t_dsp_s: off [s]
     descent_speed_mps: float = 0.8  # swing foot keeps descending at this speed when late [m/s]
     descent_blend_s: float = 0.03  # blend from the swing velocity to the descent [s]
 
@@ -106,14 +106,14 @@ class PlannerParams:
     knot_spacing_s: float = 0.02  # Hermite knot spacing of the surface parts [s]
     # unplanned: at the late touchdown z_com^d restarts from the measured CoM height and
     # vertical velocity with zero acceleration and rejoins the surfaces by a quintic over this
-    # time; F^d gets m times the quintic's acceleration (README "Session 10"; 0:
-    # off; the default since session 10, 0.15 since session 11) [s]
+    # time; F^d gets m times the quintic's acceleration (README "Re-anchoring at the
+    # unplanned touchdown"; 0: off) [s]
     touchdown_anchor_s: float = 0.15
     # unplanned: from the detection to the touchdown the stance leg yields, z_com^d falls
     # from the nominal height with this downward acceleration and F^d = m (g - a) on the
     # stance leg, until the fall reaches the human's drop at the touchdown for the current
-    # depth estimate (planner README, "Session 11"; 0: off, z_com^d follows the surfaces at
-    # the growing depth estimate; the default since session 11) [m/s^2]
+    # depth estimate (README "The stance leg yields after a detection"; 0: off, z_com^d
+    # follows the surfaces at the growing depth estimate) [m/s^2]
     detect_yield_mps2: float = 6.0
     use_surfaces: bool = True  # z_com / GRF from the human surfaces during downsteps [-]
     surfaces_file: str = ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
@@ -125,7 +125,7 @@ class PlannerParams:
     # (stance leg in SSP, moving to the landing leg over the first
     # `episode_dsp_split_fraction` of each episode DSP) [-]
     episode_embedding_planned: str = 'relative'
-    episode_embedding_unplanned: str = 'relative'  # README "Session 8"
+    episode_embedding_unplanned: str = 'relative'  # [-]
     episode_dsp_split_fraction: float = 1.0  # 'relative': DSP share of the load transfer [-]
     episode_ssp2_scale_planned: float = 0.8  # SSP2 (the step out of the lowered section)
     # lasts this times the scaled human SSP2 at 0 cm depth, linear in the depth to
@@ -134,8 +134,9 @@ class PlannerParams:
     episode_ssp2_scale_planned_10cm: float = 0.6  # [-]
     episode_ssp2_scale_unplanned: float = 1.0  # the same for unplanned episodes (0.75 halves
     # the pelvis drop into an unplanned section: 14 -> 3-7 cm at 10 cm) [-]
-    episode_ssp2_scale_unplanned_10cm: float = 0.7  # (README "Session 9": 0.7 traverses 10 cm
-    # with the ALIP state of `hlip_velocity_unplanned`, 1.0 runs away) [-]
+    episode_ssp2_scale_unplanned_10cm: float = 0.7  # (README "Embedding the surfaces at
+    # 0.6 m/s": 0.7 traverses 10 cm with the ALIP state of `hlip_velocity_unplanned`, 1.0
+    # runs away) [-]
     episode_end_blend: float = 0.6  # share of the last episode phase (SSP3) over which z_com^d
     # and F^d blend C1 into the nominal reference (0: switch at the window end) [-]
 

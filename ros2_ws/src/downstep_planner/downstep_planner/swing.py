@@ -121,8 +121,9 @@ def descent_ctrl(
 
 
 def anchor_ctrl(dz_m: float, dvz_mps: float, daz_mps2: float, t_window_s: float) -> np.ndarray:
-    """Quintic offset of the touchdown re-anchoring (planner README, "Session 10") over a window
-    T: (e, de/dt, d2e/dt2) = (dz, dvz, daz) at s = 0 and (0, 0, 0) at s = 1, s = tau / T."""
+    """Quintic offset of the touchdown re-anchoring (README, "Re-anchoring at the unplanned
+    touchdown") over a window T: (e, de/dt, d2e/dt2) = (dz, dvz, daz) at s = 0 and (0, 0, 0)
+    at s = 1, s = tau / T."""
     T = t_window_s
     if not T > 0.0:
         raise ValueError(f't_window_s must be > 0, got {T}')
@@ -145,7 +146,7 @@ def chase_ctrl(p_m: float, v_mps: float, tau_s: float, t_window_s: float) -> np.
     with slope v (control points [p - v tau, p + v (T - tau)]).
 
     The swing task then drives the foot toward where the target is, at the target's speed
-    (README "Session 8"); a curve that ends at rest on the target (the quintic reach before)
+    (README, "Late touchdown"); a curve that ends at rest on the target (the quintic reach before)
     commands a deceleration while the foot is still 5-10 cm behind a target that moves at
     1-2 m/s.
     """

@@ -135,7 +135,8 @@ def test_planned_references_are_c1_across_steps():
 
 def test_unplanned_downstep_detected_measured_and_recovered():
     # the 'human' embedding: its z_com^d minimum is the scaled human one (scaled_min); the
-    # default 'relative' is checked on the robot (scripts/bench_downsteps.py, README "Session 8")
+    # default 'relative' is checked on the robot (scripts/bench_downsteps.py, README
+    # "Embedding the surfaces at 0.6 m/s")
     pl = Planner(
         PlannerParams(
             t_walk_start_s=1.0, vx_mps=0.5, accel_mps2=1.0, episode_embedding_unplanned='human'

@@ -68,7 +68,7 @@ def test_grf_from_known_trajectory_and_split():
 def test_weight_acceptance_bounds_hold_for_any_split(trials):
     """grf.weight_acceptance_forces: leg B's peak (our split) lies between its SSP2 peak and
     the larger of the DSP1 and SSP2 peaks of F_z, as for any split with 0 <= F_B <= F_z. And
-    what the data fix (planner README, "Session 14"): at 2.5 cm the planned SSP2 force alone
+    what the data fix (README, "GRF and the leg split"): at 2.5 cm the planned SSP2 force alone
     exceeds the unplanned upper bound, so no leg split of these CoM data makes the planned
     pit leg's weight-acceptance peak the smaller one there."""
     w = {

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Fit the human downstep surfaces (z_com^d(t, h), F^d(t, h)), save data/surfaces.npz and a plot.
 
-Reads the human CoM means (.mat, see shared/data/human-downstep/README.md) or, with --csv-dir, one
+Run under scripts/env.sh. Reads the human CoM means (.mat, see
+$DOWNSTEP_SHARED/data/human-downstep/README.md) or, with --csv-dir, one
 CSV per condition named {planned,unplanned}_{00,25,50,75,100}.csv (format: downstep_planner.
 human_data). Prints the human-to-Cassie scaling report (step time, speed, CoM height, peak GRF).
 """
@@ -12,12 +13,11 @@ import argparse
 from pathlib import Path
 import sys
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / 'ros2_ws' / 'src' / 'downstep_planner'))
+from downstep_planner import grf, human_data, scaling, surfaces
+from downstep_planner.params import CASSIE_MASS_KG, HUMAN_MASS_KG
+import numpy as np
 
-from downstep_planner import grf, human_data, scaling, surfaces  # noqa: E402
-from downstep_planner.params import CASSIE_MASS_KG, HUMAN_MASS_KG  # noqa: E402
-import numpy as np  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 PKG = ROOT / 'ros2_ws' / 'src' / 'downstep_planner'
 
@@ -124,8 +124,9 @@ def main(argv=None) -> int:
     print(f'wrote {args.png} ({args.png.stat().st_size / 1024:.1f} kB)')
     hg = scaling.human_gait(trials[('planned', 0.0)])
     sc = scaling.CassieScaling.from_vlo_height(
-        hg, args.cassie_vlo_height, args.cassie_mass, args.human_mass, args.x_roll
+        hg, args.cassie_vlo_height, args.cassie_mass, args.human_mass
     )
+    gait = sc.gait(hg, args.x_roll)
     print(
         f'human: Lbar {hg.leg_mean_m:.3f} m, L_s {hg.leg_vlo_m:.3f} m, step {hg.t_step_s:.3f}'
         f' s (SSP {hg.t_ssp_s:.3f}, DSP {hg.t_dsp_s:.3f}), step length '
@@ -133,9 +134,9 @@ def main(argv=None) -> int:
     )
     print(
         f'cassie: Lbar {sc.leg_mean_m:.3f} m, kappa {sc.kappa:.3f}, sigma {sc.sigma:.3f}, '
-        f'mu {sc.mu:.4f}; step {sc.t_step_s:.3f} s (SSP {sc.t_ssp_s:.3f}, DSP '
-        f'{sc.t_dsp_s:.3f}), step length {sc.step_length_m:.3f} m, speed '
-        f'{sc.speed_mps:.2f} m/s'
+        f'mu {sc.mu:.4f}; step {gait.t_step_s:.3f} s (SSP {gait.t_ssp_s:.3f}, DSP '
+        f'{gait.t_dsp_s:.3f}), step length {gait.step_length_m:.3f} m, speed '
+        f'{gait.speed_mps:.2f} m/s'
     )
     for (kind, h), tr in sorted(trials.items()):
         r = scaling.cassie_trial_report(tr, sc, args.human_mass)

@@ -1,6 +1,6 @@
 """Human-to-Cassie gait scaling (Sec. IV-A): step time, CoM displacement, leg length, speed, GRF.
 
-Equations (our reading where the printed ones are ambiguous; README.md "Scaling"):
+Equations (our reading where the printed ones are ambiguous; README "Scaling"):
 - step_time_scaling:  T_C = kappa T_H,  kappa = sqrt(Lbar_C / g) / sqrt(Lbar_H / g).
 - leg length relation: the paper prints L_s,C = (L_s,H - Lbar_H) / Lbar_H * Lbar_C, a fractional
   change; we keep the same fractional change, L_s,C = Lbar_C (1 + (L_s,H - Lbar_H) / Lbar_H)
@@ -14,13 +14,15 @@ Equations (our reading where the printed ones are ambiguous; README.md "Scaling"
 Lbar (average virtual leg length over the stance phases: |CoM - stance foot|, the stance foot
 taken under the CoM at each VLO) and L_s (leg length at VLO = CoM height there) come from the
 level-ground trial. Lbar_C is the decision variable; `CassieScaling.from_vlo_height` sets it
-from the desired Cassie CoM height at VLO (the planner's z_com_m).
+from the desired Cassie CoM height at VLO (the planner's z_com_m). `CassieScaling` is the one
+implementation of these equations: `surfaces.CassieSurfaces` applies it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from typing import Protocol
 
 import numpy as np
 
@@ -67,15 +69,17 @@ def human_gait(flat: Trial) -> HumanGait:
     )
 
 
-@dataclass(frozen=True)
-class CassieScaling:
-    """The factors and the resulting nominal Cassie gait."""
+class HumanLegs(Protocol):
+    """The human leg lengths the scaling needs (HumanGait, surfaces.HumanSurfaces)."""
 
-    leg_mean_m: float  # Lbar_C, the decision variable [m]
-    leg_vlo_m: float  # L_s,C = CoM height at VLO [m]
-    kappa: float  # time scale T_C / T_H [-]
-    sigma: float  # length scale Lbar_C / Lbar_H [-]
-    mu: float  # force scale m_C / m_H [-]
+    leg_mean_m: float  # Lbar_H [m]
+    leg_vlo_m: float  # L_s,H [m]
+
+
+@dataclass(frozen=True)
+class CassieGait:
+    """The nominal Cassie gait the scaled human level-ground walk gives."""
+
     x_roll: float  # foot-roll share of the step removed [-]
     t_step_s: float  # Cassie step time [s]
     t_ssp_s: float  # Cassie SSP [s]
@@ -83,52 +87,76 @@ class CassieScaling:
     step_length_m: float  # [m]
     speed_mps: float  # [m/s]
 
+
+@dataclass(frozen=True)
+class CassieScaling:
+    """The human-to-Cassie factors: the one implementation of the paper's scaling equations
+    (the planner's surfaces use it through surfaces.CassieSurfaces).
+
+    kappa = sqrt(Lbar_C / Lbar_H) (paper Eq. step_time_scaling: T_C = kappa T_H);
+    sigma = Lbar_C / Lbar_H (the leg-length equation read as the same fractional change:
+    L_s,C = sigma L_s,H, and heights z_C - z_C,VLO = sigma (z_H - z_H,VLO));
+    (1 - xbar_roll) sigma (paper Eq. xcom_scaling, `gait`);
+    mu = m_C / m_H (paper Eq. grf_scaling: F_C = mu F_H).
+    """
+
+    leg_mean_m: float  # Lbar_C, the decision variable [m]
+    leg_vlo_m: float  # L_s,C = CoM height at VLO [m]
+    kappa: float  # time scale T_C / T_H [-]
+    sigma: float  # length scale Lbar_C / Lbar_H [-]
+    mu: float  # force scale m_C / m_H [-]
+
     @classmethod
-    def from_leg_length(
-        cls,
-        human: HumanGait,
-        leg_mean_c_m: float,
-        mass_c_kg: float,
-        mass_h_kg: float,
-        x_roll: float = 0.15,
+    def _from_sigma(
+        cls, human: HumanLegs, sigma: float, mass_c_kg: float, mass_h_kg: float
     ) -> CassieScaling:
-        """Eqs. step_time_scaling, leg length relation, xcom_scaling, velocity, grf_scaling."""
-        if not 0.0 <= x_roll < 1.0:
-            raise ValueError(f'x_roll must be in [0, 1), got {x_roll}')
-        if not leg_mean_c_m > 0.0:
-            raise ValueError(f'leg_mean_c_m must be > 0, got {leg_mean_c_m}')
-        sigma = leg_mean_c_m / human.leg_mean_m
-        kappa = math.sqrt(sigma)
-        t_roll = x_roll * human.t_step_s
-        t_dsp = kappa * max(0.0, human.t_dsp_s - t_roll)
-        t_ssp = kappa * human.t_ssp_s
-        step = (1.0 - x_roll) * sigma * human.step_length_m
+        """Eqs. step_time_scaling (kappa = sqrt(sigma)), leg-length equation, grf_scaling."""
         return cls(
-            leg_mean_m=leg_mean_c_m,
+            leg_mean_m=sigma * human.leg_mean_m,
             leg_vlo_m=sigma * human.leg_vlo_m,
-            kappa=kappa,
+            kappa=math.sqrt(sigma),
             sigma=sigma,
             mu=mass_c_kg / mass_h_kg,
+        )
+
+    @classmethod
+    def from_leg_length(
+        cls, human: HumanLegs, leg_mean_c_m: float, mass_c_kg: float, mass_h_kg: float
+    ) -> CassieScaling:
+        """The factors for Cassie's average leg length Lbar_C = leg_mean_c_m."""
+        if not leg_mean_c_m > 0.0:
+            raise ValueError(f'leg_mean_c_m must be > 0, got {leg_mean_c_m}')
+        return cls._from_sigma(human, leg_mean_c_m / human.leg_mean_m, mass_c_kg, mass_h_kg)
+
+    @classmethod
+    def from_vlo_height(
+        cls, human: HumanLegs, z_vlo_c_m: float, mass_c_kg: float, mass_h_kg: float
+    ) -> CassieScaling:
+        """The factors with Lbar_C chosen so that Cassie's CoM height at VLO is z_vlo_c_m
+        (sigma = z_vlo_c_m / L_s,H)."""
+        if not math.isfinite(human.leg_vlo_m):
+            raise ValueError('the human data lack leg_vlo_m: re-run scripts/fit_surfaces.py')
+        if not z_vlo_c_m > 0.0:
+            raise ValueError(f'z_vlo_c_m must be > 0, got {z_vlo_c_m}')
+        return cls._from_sigma(human, z_vlo_c_m / human.leg_vlo_m, mass_c_kg, mass_h_kg)
+
+    def gait(self, human: HumanGait, x_roll: float = 0.15) -> CassieGait:
+        """The scaled level-ground gait: T_SSP,C = kappa T_SSP,H, T_DSP,C = kappa (T_DSP,H -
+        xbar_roll T_step,H) (Eq. step_time_scaling, the roll time removed), step length
+        (1 - xbar_roll) sigma x_H (Eq. xcom_scaling) and speed = step length / T_step,C."""
+        if not 0.0 <= x_roll < 1.0:
+            raise ValueError(f'x_roll must be in [0, 1), got {x_roll}')
+        t_roll = x_roll * human.t_step_s
+        t_dsp = self.kappa * max(0.0, human.t_dsp_s - t_roll)
+        t_ssp = self.kappa * human.t_ssp_s
+        step = (1.0 - x_roll) * self.sigma * human.step_length_m
+        return CassieGait(
             x_roll=x_roll,
             t_step_s=t_ssp + t_dsp,
             t_ssp_s=t_ssp,
             t_dsp_s=t_dsp,
             step_length_m=step,
             speed_mps=step / (t_ssp + t_dsp),
-        )
-
-    @classmethod
-    def from_vlo_height(
-        cls,
-        human: HumanGait,
-        z_vlo_c_m: float,
-        mass_c_kg: float,
-        mass_h_kg: float,
-        x_roll: float = 0.15,
-    ) -> CassieScaling:
-        """Choose Lbar_C so that Cassie's CoM height at VLO is z_vlo_c_m."""
-        return cls.from_leg_length(
-            human, z_vlo_c_m * human.leg_mean_m / human.leg_vlo_m, mass_c_kg, mass_h_kg, x_roll
         )
 
 

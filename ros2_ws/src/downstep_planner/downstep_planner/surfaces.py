@@ -16,8 +16,8 @@ Evaluation at (phase i, phi, h):
   slope (C1 at 10 cm) up to `h_extrapolate_m` (default 12.5 cm), clamped beyond that, with a
   warning (once per depth bucket); h < 0 is clamped to 0.
 
-CassieSurfaces applies the human-to-Cassie scaling (scaling.py): time t_C = kappa t_H, height
-offsets sigma (z_H - z_H(VLO)), forces (m_C / m_H) F_H.
+CassieSurfaces applies the human-to-Cassie scaling (scaling.CassieScaling): time t_C = kappa t_H,
+height offsets sigma (z_H - z_H(VLO)), forces (m_C / m_H) F_H.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ import numpy as np
 
 from downstep_planner.grf import smoothing_spline, trial_grf_sampler
 from downstep_planner.human_data import DEPTHS_M, KINDS, PHASE_NAMES, Trial
-from downstep_planner.scaling import human_gait
+from downstep_planner.scaling import CassieScaling, human_gait
 
 CHANNELS = ('z', 'fa', 'fb')  # value arrays; derivatives are d<name>
 
@@ -268,22 +268,22 @@ def fit_surfaces(
 
 
 class CassieSurfaces:
-    """Human surfaces scaled to Cassie (scaling.py): t_C = kappa t_H, dz = sigma (z_H - z_H,VLO),
-    F = mu F_H with kappa = sqrt(Lbar_C / Lbar_H) (eq. step_time_scaling), sigma = Lbar_C /
-    Lbar_H (leg-length relation) and mu = m_C / m_H (eq. grf_scaling)."""
+    """Human surfaces scaled to Cassie by scaling.CassieScaling: t_C = kappa t_H (paper Eq.
+    step_time_scaling), dz = sigma (z_H - z_H,VLO) (the leg-length equation), F = mu F_H (paper
+    Eq. grf_scaling)."""
 
-    def __init__(self, human: HumanSurfaces, kappa: float, sigma: float, mu: float) -> None:
-        self.human, self.kappa, self.sigma, self.mu = human, kappa, sigma, mu
+    def __init__(self, human: HumanSurfaces, scaling: CassieScaling) -> None:
+        self.human, self.scaling = human, scaling
+        self.kappa, self.sigma, self.mu = scaling.kappa, scaling.sigma, scaling.mu
 
     @classmethod
     def for_cassie(
         cls, human: HumanSurfaces, z_vlo_c_m: float, mass_c_kg: float
     ) -> CassieSurfaces:
         """Scaling with Lbar_C chosen so that Cassie's VLO CoM height is z_vlo_c_m."""
-        if not math.isfinite(human.leg_vlo_m):
-            raise ValueError('the surfaces file lacks leg_vlo_m: re-run scripts/fit_surfaces.py')
-        sigma = z_vlo_c_m / human.leg_vlo_m
-        return cls(human, math.sqrt(sigma), sigma, mass_c_kg / human.mass_kg)
+        return cls(
+            human, CassieScaling.from_vlo_height(human, z_vlo_c_m, mass_c_kg, human.mass_kg)
+        )
 
     def duration(self, kind: int, phase: int, h_m: float) -> float:
         """Cassie duration of phase i at depth h [s]."""

@@ -172,21 +172,28 @@ def test_package_npz_matches_a_fresh_fit(hs):
 def test_scaling(trials):
     hg = scaling.human_gait(trials[('planned', 0.0)])
     assert 0.85 < hg.leg_mean_m < 0.95 and 1.5 < hg.speed_mps < 1.8
-    sc = scaling.CassieScaling.from_vlo_height(hg, 0.85, CASSIE_MASS_KG, HUMAN_MASS_KG, 0.15)
+    sc = scaling.CassieScaling.from_vlo_height(hg, 0.85, CASSIE_MASS_KG, HUMAN_MASS_KG)
+    gait = sc.gait(hg, 0.15)
     assert sc.leg_vlo_m == pytest.approx(0.85)
     assert sc.kappa**2 == pytest.approx(sc.sigma)  # pendulum time scaling (step_time_scaling)
-    assert sc.t_ssp_s == pytest.approx(sc.kappa * hg.t_ssp_s)
+    assert sc.leg_mean_m / hg.leg_mean_m == pytest.approx(sc.sigma)  # the leg-length equation
+    assert gait.t_ssp_s == pytest.approx(sc.kappa * hg.t_ssp_s)
     assert sc.mu == pytest.approx(33.312 / 66.5138)
-    assert sc.speed_mps == pytest.approx(sc.step_length_m / sc.t_step_s)
+    assert gait.speed_mps == pytest.approx(gait.step_length_m / gait.t_step_s)
+    # one implementation: the leg-length constructor with that Lbar_C gives the same factors
+    same = scaling.CassieScaling.from_leg_length(hg, sc.leg_mean_m, CASSIE_MASS_KG, HUMAN_MASS_KG)
+    assert same.kappa == pytest.approx(sc.kappa) and same.leg_vlo_m == pytest.approx(0.85)
     # accelerations preserved: the scaled force equals m_C (g + z_C'')
     tr = trials[('planned', 0.1)]
     sp = grf.smoothing_spline(tr.t_s, tr.z_com_m)
-    cs = surfaces.CassieSurfaces(
-        surfaces.fit_surfaces(trials, HUMAN_MASS_KG), sc.kappa, sc.sigma, sc.mu
-    )
+    hs = surfaces.fit_surfaces(trials, HUMAN_MASS_KG)
+    cs = surfaces.CassieSurfaces(hs, sc)
+    # the planner's constructor scales by the same CassieScaling (from the surfaces' legs)
+    planner_cs = surfaces.CassieSurfaces.for_cassie(hs, 0.85, CASSIE_MASS_KG)
+    assert planner_cs.kappa == pytest.approx(sc.kappa, rel=1e-3)
     t_c = 0.5
     s = cs.sample_time(0, t_c, 0.1)
     zdd_c = sc.sigma / sc.kappa**2 * sp.derivative(2)(t_c / sc.kappa)
     assert s['fa'] + s['fb'] == pytest.approx(CASSIE_MASS_KG * (9.81 + zdd_c), rel=0.02)
     with pytest.raises(ValueError, match='x_roll'):
-        scaling.CassieScaling.from_leg_length(hg, 0.8, 33.0, 66.0, x_roll=1.5)
+        sc.gait(hg, x_roll=1.5)

@@ -60,6 +60,7 @@ planner_node:
     touchdown_anchor_s: 0.15  # unplanned: z_com^d restarts from the measured CoM at the late touchdown and rejoins the surfaces over this time (README "Re-anchoring at the unplanned touchdown"; 0: off) [s]
     detect_yield_mps2: 6.0  # unplanned: between the detection and the touchdown z_com^d falls at this rate, F^d = m (g - a), down to the human drop at the touchdown (README "The stance leg yields after a detection"; 0: off) [m/s^2]
     use_surfaces: true  # z_com / GRF from the human surfaces during downsteps [-]
+    slope_in_references: false  # true: z_com^d of a step no surface window shapes follows the slope line z_stance + z0 + x tan(theta) (README "Slope theta") [-]
     surfaces_file: ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
     episode_embedding_planned: relative  # 'human' | 'relative' (README: embedding the surfaces at 0.6 m/s) [-]
     episode_embedding_unplanned: relative  # the same for unplanned episodes [-]

@@ -116,6 +116,11 @@ class PlannerParams:
     # follows the surfaces at the growing depth estimate) [m/s^2]
     detect_yield_mps2: float = 6.0
     use_surfaces: bool = True  # z_com / GRF from the human surfaces during downsteps [-]
+    # The slope theta in the vertical reference (README "Slope theta"): false = theta is
+    # published only; true = z_com^d of a step that no surface window shapes follows the H-LIP
+    # slope line z = z_stance + z0 + x tan(theta), x the sagittal step advanced linearly over
+    # the step (the surfaces already carry the human CoM over the drop) [-]
+    slope_in_references: bool = False
     surfaces_file: str = ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
     # How the surfaces become an episode's z_com^d and F^d, per kind (planner README,
     # "Embedding the surfaces at 0.6 m/s"): 'human' = the scaled human values as they are;
@@ -265,6 +270,10 @@ class PlannerParams:
             raise ValueError(
                 'episode_dsp_split_fraction must be in (0, 1], got '
                 f'{self.episode_dsp_split_fraction!r}'
+            )
+        if not isinstance(self.slope_in_references, bool):
+            raise ValueError(
+                f'slope_in_references must be true or false, got {self.slope_in_references!r}'
             )
         if self.first_stance_leg not in ('left', 'right'):
             raise ValueError(

@@ -45,6 +45,25 @@ def nominal_vertical(step: Step, t: float, p: PlannerParams) -> Vertical:
     return z, 0.0, W * (1 - w), -W * dw, W * w, W * dw
 
 
+def slope_vertical(step: Step, t: float, p: PlannerParams) -> Vertical:
+    """The nominal reference on the slope theta of the step (`slope_in_references`): the H-LIP
+    on a slope moves its CoM on the line z = z_stance + z0 + x tan(theta) (README "Slope
+    theta"), x the horizontal advance along the heading, taken as the step's sagittal size u
+    times tau / (T_SSP + T_DSP) (rate u tan(theta) / (T_SSP + T_DSP) inside the step); F^d is
+    the nominal one (the line has no acceleration inside the step)."""
+    z, dz, fs, dfs, fw, dfw = nominal_vertical(step, t, p)
+    T = step.t_ssp + step.t_dsp
+    c, s = math.cos(p.heading_rad), math.sin(p.heading_rad)
+    d = step.p_target - step.p_stance
+    rise = math.tan(step.slope_rad) * float(c * d[0] + s * d[1])
+    tau = t - step.t_start
+    if T <= 0.0 or tau >= T:
+        return z + rise, dz, fs, dfs, fw, dfw
+    if tau <= 0.0:
+        return z, dz, fs, dfs, fw, dfw
+    return z + rise * tau / T, dz + rise / T, fs, dfs, fw, dfw
+
+
 def episode_sample(
     ep: Episode, i: int, phi: float, T: float, p: PlannerParams, surfaces: CassieSurfaces
 ) -> dict:
@@ -222,11 +241,18 @@ def vertical(
     t_now_s: float,
 ) -> Vertical:
     """z_com^d and F^d of `step` at time t: the surfaces in the episode window (the yield
-    between an unplanned detection and the touchdown), else the nominal."""
+    between an unplanned detection and the touchdown), else the nominal (`slope_in_references`
+    and a slope: the slope line, for a step that no surface window shapes)."""
     if in_window(step, ep, t, surfaces, t_now_s):
         if yielding(step, ep, t, p):
             return yield_vertical(step, ep, t, p, surfaces)
         return surface_vertical(step, ep, t, p, surfaces, z_ground0_m, t_now_s)
+    if (
+        p.slope_in_references
+        and step.slope_rad != 0.0
+        and not in_window_any(step, ep, step.t_start, step.t_end, surfaces, t_now_s)
+    ):
+        return slope_vertical(step, t, p)
     return nominal_vertical(step, t, p)
 
 

@@ -21,7 +21,7 @@ pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip('rclpy')
 from cassie_mujoco_bridge.params import BridgeParams  # noqa: E402
 from cassie_mujoco_bridge.sim import CassieSim  # noqa: E402
-from downstep_controller.conversions import CommandWriter, StateDecoder  # noqa: E402
+from downstep_common.cdr import CommandWriter, StateDecoder  # noqa: E402
 from downstep_msgs.msg import CassieState, TorqueCommand  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 
@@ -59,7 +59,7 @@ class FakeController:
     def on_state(self, raw: bytes) -> None:
         sec, nsec, tick = self.dec.stamp_and_tick(raw)
         if tick not in self.states:
-            obs, _ = self.dec.decode(raw)
+            obs = self.dec.decode(raw)
             self.states[tick] = np.concatenate((obs.qpos, obs.qvel))
         t_end = time.perf_counter() + self.burn_s
         while time.perf_counter() < t_end:

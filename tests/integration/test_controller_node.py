@@ -2,8 +2,10 @@
 
 Claims: before any reference it answers every state tick (standing), with a command that
 carries the state's tick and stamp and finite torques, and a /controller/status per tick; a
-reference published later is taken up; SIGINT and SIGTERM end it cleanly (exit 0); an unknown
-parameter ends it with exit 2 and a message naming the accepted ones.
+reference published later is taken up; SIGINT and SIGTERM end it cleanly (exit 0); it takes
+its parameters from its ROS parameter file (config/controller.yaml) and `-p` overrides; an
+unknown parameter (the former `params_file` included) ends it with exit 2 and a message naming
+the accepted ones.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import re
 import signal
 import time
 
+from harness import wait_for
 import numpy as np
 import pytest
 
@@ -37,6 +40,7 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 CONTROLLER = (
     REPO_ROOT / 'ros2_ws/install/downstep_controller/lib/downstep_controller/controller_node'
 )
+PARAMS = REPO_ROOT / 'ros2_ws/src/downstep_controller/config/controller.yaml'
 
 
 def qos(depth, reliable=True):
@@ -87,7 +91,7 @@ class LockstepSim:
 def start_controller(processes, name='controller', *params):
     if not CONTROLLER.is_file():
         pytest.fail(f'{CONTROLLER} is not installed: run scripts/setup.sh', pytrace=False)
-    cmd = [str(CONTROLLER), '--ros-args']
+    cmd = [str(CONTROLLER), '--ros-args', '--params-file', str(PARAMS)]
     for p in params:
         cmd += ['-p', p]
     return processes.start(cmd, name=name)
@@ -142,7 +146,15 @@ def test_sigterm_ends_it_cleanly(processes, ros_node):
     assert 'signal SIGTERM: shutting down' in proc.log()
 
 
-def test_unknown_parameter_exits_2(processes):
-    proc = start_controller(processes, 'controller_bad', 'kp_typo:=1.0')
+@pytest.mark.parametrize('param', ['kp_typo:=1.0', 'params_file:=controller.yaml'])
+def test_unknown_parameter_exits_2(processes, param):
+    proc = start_controller(processes, 'controller_bad', param)
     assert proc.wait(60.0) == 2, proc.tail()
-    assert 'unknown parameter' in proc.log() and 'kp_com_z' in proc.log()
+    name = param.split(':=')[0]
+    assert f'unknown parameter(s) [{name!r}]' in proc.log() and 'kp_com_z' in proc.log()
+
+
+def test_a_parameter_override_is_taken(processes):
+    """-p force_embedding:=false (a node parameter) turns the GRF band off, as logged."""
+    proc = start_controller(processes, 'controller_p', 'force_embedding:=false')
+    assert wait_for(lambda: 'force embedding off' in proc.log(), 60.0), proc.tail()

@@ -2,23 +2,24 @@
 
 Messages are allocated once and filled in place every tick; float64[] fields are filled from
 numpy through array.array('d', arr.tobytes()) (about 10x faster than from the array itself).
+The 2 kHz topics (/clock, /cassie/state, /cassie/torque_command) go through the CDR codec
+(downstep_common.cdr) instead.
 """
 
 from __future__ import annotations
 
 import array
-import math
-import struct
 
 from builtin_interfaces.msg import Time
-from downstep_msgs.msg import CassieState, DownstepEvent, TerrainState, TorqueCommand
+from downstep_common.cdr import STATE_FLAT, STATE_FLAT_QPOS, StateWriter
+from downstep_msgs.msg import CassieState, DownstepEvent, TerrainState
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .sim import FLAT, FLAT_QPOS, CassieObservation
+from .sim import CassieObservation
 from .terrain import DownstepRequest, Section, TerrainStatus
 
 WORLD_FRAME = 'world'
@@ -89,7 +90,7 @@ class MessageFiller:
         m.tick = o.tick
         m.qpos = array.array('d', o.qpos.tobytes())
         m.qvel = array.array('d', o.qvel.tobytes())
-        v = o.flat[:FLAT_QPOS].tolist()  # layout sim.FLAT
+        v = o.flat[:STATE_FLAT_QPOS].tolist()  # layout STATE_FLAT
         pose = m.pelvis_pose
         p, q = pose.position, pose.orientation
         p.x, p.y, p.z = v[0:3]
@@ -133,7 +134,7 @@ class MessageFiller:
         return m
 
     def fill_wrenches(self, o: CassieObservation) -> tuple[WrenchStamped, WrenchStamped]:
-        w = o.flat[FLAT['wrench']].tolist()
+        w = o.flat[STATE_FLAT['wrench']].tolist()
         for i, m in enumerate(self.wrenches):
             set_stamp(m.header.stamp, o.tick * self.dt_ns)
             _point(m.wrench.force, w[6 * i : 6 * i + 3])
@@ -162,87 +163,11 @@ class MessageFiller:
         return m
 
 
-class CdrWriter:
-    """Serialized (CDR, little endian) /clock and /cassie/state built with one struct.pack each.
-
-    rclpy's publish(msg) converts a CassieState to C in about 40 us; publishing the bytes costs
-    about 4 us. The layout follows the .msg files (XCDR1 alignment relative to the payload, after
-    the 4-byte encapsulation header); test_conversions.py checks the bytes against rclpy's
-    serialize_message.
-    """
-
-    def __init__(self, dt_s: float, nq: int, nv: int, frame_id: str = WORLD_FRAME):
-        self.dt_ns = round(dt_s * 1e9)
-        self.nq, self.nv = nq, nv
-        self.clock = struct.Struct('<4siI')
-        frame = frame_id.encode() + b'\x00'
-        self._frame = frame
-        fmt, off = ['<4s', 'iI', 'I', f'{len(frame)}s'], 8 + 4 + len(frame)
-
-        def align(n):
-            nonlocal off
-            pad = (-off) % n
-            if pad:
-                fmt.append(f'{pad}x')
-            off += pad
-
-        align(8)
-        fmt.append('Q')  # tick
-        off += 8
-        for n in (nq, nv):  # qpos, qvel: uint32 length, then doubles
-            align(4)
-            fmt.append('I')
-            off += 4
-            align(8)
-            fmt.append(f'{n}d')
-            off += 8 * n
-        align(8)
-        fmt.append('37d')  # pose (7), twist (6), com (3+3), feet (3+3), wrenches (6+6)
-        off += 8 * 37
-        fmt.append('??')  # contacts
-        off += 2
-        align(8)
-        fmt.append('10dB')  # applied torque, mode
-        off += 81
-        align(8)
-        fmt.append('3d')  # angular momentum
-        self.state = struct.Struct(''.join(fmt))
-        self._header = b'\x00\x01\x00\x00'
-
-    def clock_bytes(self, tick: int) -> bytes:
-        sec, nsec = divmod(tick * self.dt_ns, 1_000_000_000)
-        return self.clock.pack(self._header, sec, nsec)
+class CdrWriter(StateWriter):
+    """The codec's StateWriter (downstep_common.cdr) fed from the simulator's observation."""
 
     def state_bytes(self, o: CassieObservation) -> bytes:
-        sec, nsec = divmod(o.tick * self.dt_ns, 1_000_000_000)
-        v = o.flat.tolist()  # layout sim.FLAT, then qpos, qvel
-        q0 = FLAT_QPOS + self.nq
-        w, x, y, z = v[3:7]
-        return self.state.pack(
-            self._header,
-            sec,
-            nsec,
-            len(self._frame),
-            self._frame,
-            o.tick,
-            self.nq,
-            *v[FLAT_QPOS:q0],
-            self.nv,
-            *v[q0:],
-            v[0],
-            v[1],
-            v[2],
-            x,
-            y,
-            z,
-            w,
-            *v[7:37],
-            o.contact[0],
-            o.contact[1],
-            *v[39:49],
-            o.mode,
-            *v[49:52],
-        )
+        return self.pack(o.tick, o.flat, o.contact, o.mode)
 
 
 def announce_event(section: Section, t_ns: int) -> DownstepEvent:
@@ -264,11 +189,3 @@ def request_from_event(msg: DownstepEvent) -> DownstepRequest:
         length_m=float(msg.length),
         x_start_m=float(msg.x_start),
     )
-
-
-def torque_from_command(msg: TorqueCommand) -> np.ndarray | None:
-    """The command's torques, or None when one of them is not finite."""
-    tau = np.asarray(msg.torque, dtype=float)
-    if tau.shape != (10,) or not math.isfinite(float(tau @ tau)):
-        return None
-    return tau

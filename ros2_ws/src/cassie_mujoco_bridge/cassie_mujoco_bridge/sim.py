@@ -12,16 +12,13 @@ from __future__ import annotations
 import math
 
 from cassie_description.constants import HOME_KEYFRAME, SIDES, CassieIndices
+from downstep_common.cdr import STATE_FLAT, STATE_FLAT_QPOS
+from downstep_common.state import MODE_DAMPING, MODE_HELD, MODE_RUNNING
 import mujoco
 import numpy as np
 
 from .params import SimParams, TerrainParams
 from .terrain import Decision, DownstepRequest, FootState, Terrain, TerrainChange
-
-# Modes (values match downstep_msgs/CassieState.MODE_*).
-MODE_HELD = 0
-MODE_RUNNING = 1
-MODE_DAMPING = 2
 
 TERRAIN_GEOMS = ('terrain-before', 'terrain-section', 'terrain-after')
 _TERRAIN_RGBA = {
@@ -30,21 +27,9 @@ _TERRAIN_RGBA = {
     'terrain-after': (0.45, 0.5, 0.55, 1.0),
 }
 
-# Layout of CassieObservation.flat (one float64 vector per tick; qpos and qvel at the end).
-FLAT = dict(
-    p_pelvis=slice(0, 3),
-    quat_pelvis=slice(3, 7),
-    v_pelvis=slice(7, 10),
-    w_pelvis=slice(10, 13),
-    p_com=slice(13, 16),
-    v_com=slice(16, 19),
-    feet=slice(19, 25),
-    wrench=slice(25, 37),
-    contact=slice(37, 39),
-    torque=slice(39, 49),
-    angmom=slice(49, 52),
-)
-FLAT_QPOS = 52  # qpos starts here, qvel follows it
+# Layout of CassieObservation.flat: the codec's flat CassieState (qpos, qvel at the end).
+FLAT = STATE_FLAT
+FLAT_QPOS = STATE_FLAT_QPOS
 
 
 class CassieObservation:

@@ -1,4 +1,5 @@
-"""Conversions: the hand-made CDR of /clock and /cassie/state against rclpy's serializer."""
+"""Conversions: the simulator's observation through the codec and through the message filler
+give the same CassieState; DownstepEvent -> DownstepRequest."""
 
 import math
 
@@ -10,13 +11,12 @@ from cassie_mujoco_bridge.conversions import (  # noqa: E402
     CdrWriter,
     MessageFiller,
     request_from_event,
-    torque_from_command,
 )
 from cassie_mujoco_bridge.params import SimParams  # noqa: E402
 from cassie_mujoco_bridge.sim import CassieSim, resolve_model_path  # noqa: E402
-from downstep_msgs.msg import CassieState, DownstepEvent, TorqueCommand  # noqa: E402
+from downstep_common.cdr import StateDecoder  # noqa: E402
+from downstep_msgs.msg import CassieState, DownstepEvent  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
 
 
 @pytest.fixture(scope='module')
@@ -61,20 +61,21 @@ def test_cdr_state_equals_rclpy_serialization(sim):
     assert back.mode == o.mode
 
 
-@pytest.mark.parametrize('tick', [0, 1, 1999, 2000, 123_456_789])
-def test_cdr_clock(tick):
-    cdr = CdrWriter(0.0005, 35, 32)
-    m = deserialize_message(cdr.clock_bytes(tick), Clock)
-    assert m.clock.sec * 10**9 + m.clock.nanosec == tick * 500_000
+def test_decoder_reads_the_simulators_state(sim):
+    """What the controller decodes is the observation the simulator gave the writer."""
+    o = sim.observation()
+    obs = StateDecoder().decode(CdrWriter(sim.dt, sim.model.nq, sim.model.nv).state_bytes(o))
+    assert (obs.tick, obs.mode, obs.t_s) == (o.tick, o.mode, o.t_s)
+    np.testing.assert_array_equal(obs.qpos, o.qpos)
+    np.testing.assert_array_equal(obs.qvel, o.qvel)
+    np.testing.assert_array_equal(obs.p_com_in_world, o.p_com_in_world)
+    np.testing.assert_array_equal(obs.v_com_in_world, o.v_com_in_world)
+    np.testing.assert_array_equal(obs.p_left_foot_in_world, o.p_feet_in_world[0])
+    np.testing.assert_array_equal(obs.p_right_foot_in_world, o.p_feet_in_world[1])
+    assert obs.contact.tolist() == list(o.contact)
 
 
-def test_commands_and_events():
-    c = TorqueCommand()
-    c.torque = np.arange(10.0)
-    np.testing.assert_array_equal(torque_from_command(c), np.arange(10.0))
-    for bad in (math.nan, math.inf):
-        c.torque[3] = bad
-        assert torque_from_command(c) is None
+def test_events():
     e = DownstepEvent()
     e.kind, e.depth, e.length, e.x_start = 1, 0.1, math.inf, math.nan
     r = request_from_event(e)

@@ -1,142 +1,76 @@
-"""controller_node: answers every /cassie/state tick with a TorqueCommand from the TSC (thin).
+"""controller_node: answers every /cassie/state tick with a TorqueCommand from the TSC (wiring).
 
-Subscribes /cassie/state (raw CDR, decoded with np.frombuffer: conversions.StateDecoder) and
+Subscribes /cassie/state (CDR bytes, decoded by downstep_common.cdr.StateDecoder) and
 /planner/reference (kept in a downstep_common.reference.ReferenceBuffer, the active one
 evaluated every tick); publishes /cassie/torque_command (the tick of the state it answers) and
 /controller/status, both as CDR bytes. Before the first reference it stands (CoM over the middle
 of the feet at its start height); when the core raises or returns a non-finite torque, the
 tick is still answered, with joint damping (zero torque if the state cannot be decoded).
-Parameters: every ControllerParams field (defaults from `params_file`), plus `params_file`,
-`model_path` and `force_embedding` (NODE_PARAMS). QoS depth 2 on the state and command topics:
-see cassie_mujoco_bridge.bridge_node (pipelined lockstep).
+Parameters: every field of ControllerParams and ControllerNodeParams (config/controller.yaml
+lists them with their defaults; `--ros-args --params-file` / `-p` override them).
 """
 
 from __future__ import annotations
 
-from dataclasses import fields, replace
+from dataclasses import replace
 import math
-from pathlib import Path
-import signal
 import sys
 import time
 
-from downstep_common import reference_msg
+from cassie_description import model_paths
+from downstep_common import cdr, reference_msg
 from downstep_common.reference import ReferenceBuffer, evaluate
+from downstep_common.ros import (
+    DEFAULT_QOS,
+    LOCKSTEP_PEER_QOS,
+    STATUS_QOS,
+    declare_parameters,
+    run_node,
+)
 from downstep_msgs.msg import CassieState, PlannerReference, TorqueCommand
 from downstep_msgs.msg import ControllerStatus as StatusMsg
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
-from downstep_controller import conversions as conv
 from downstep_controller.controller import ControllerStatus, TaskSpaceController
-from downstep_controller.params import ControllerParams
+from downstep_controller.params import ControllerNodeParams, ControllerParams
 from downstep_controller.standing import StandingReference
-
-NODE_NAME = 'controller_node'
-PACKAGE = 'downstep_controller'
-# Parameters of the node itself (the rest are the fields of ControllerParams).
-NODE_PARAMS = {
-    'params_file': '',  # ControllerParams YAML; '' = the package's config/controller.yaml
-    'model_path': '',  # MJCF of the controller's model; '' = the project's (model_paths)
-    'force_embedding': True,  # false: no GRF band (grf_band_enabled forced off) [-]
-}
-
-
-def qos(depth: int, reliable: bool = True) -> QoSProfile:
-    return QoSProfile(
-        depth=depth,
-        reliability=(ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT),
-    )
-
-
-def default_params_file() -> Path:
-    """config/controller.yaml of the installed package, else of the source tree."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        path = Path(get_package_share_directory(PACKAGE)) / 'config' / 'controller.yaml'
-        if path.is_file():
-            return path
-    except (ImportError, LookupError, OSError, ValueError):
-        pass
-    return Path(__file__).resolve().parents[1] / 'config' / 'controller.yaml'
-
-
-def resolve_model_path(model_path: str) -> str:
-    """'' or 'project' -> the project's scene; 'reference' -> Menagerie; else a path."""
-    from cassie_description import model_paths
-
-    return str(model_paths.scene_path(model_path or 'project'))
-
-
-def declare_params(node: Node) -> tuple[ControllerParams, dict]:
-    """Declare the node's parameters and every ControllerParams field (defaults from the
-    params file) as ROS parameters; returns (validated ControllerParams, node parameters).
-
-    Dynamic typing, so an integer is accepted for a float; an unknown parameter is an error
-    naming the accepted ones.
-    """
-    dyn = ParameterDescriptor(dynamic_typing=True)
-    for name, value in NODE_PARAMS.items():
-        node.declare_parameter(name, value, dyn)
-    extra = {name: node.get_parameter(name).value for name in NODE_PARAMS}
-    path = extra['params_file'] or str(default_params_file())
-    defaults = ControllerParams.from_yaml(path)
-    names = [f.name for f in fields(ControllerParams)]
-    for name in names:
-        node.declare_parameter(name, getattr(defaults, name), dyn)
-    overrides = set(getattr(node, '_parameter_overrides', {}))
-    unknown = sorted(overrides - set(names) - set(NODE_PARAMS) - {'use_sim_time'})
-    if unknown:
-        raise ValueError(
-            f'unknown parameter(s) {unknown}; accepted: {sorted(names + list(NODE_PARAMS))}'
-        )
-    values = {}
-    for name in names:
-        v, d = node.get_parameter(name).value, getattr(defaults, name)
-        values[name] = float(v) if isinstance(d, float) and isinstance(v, int) else v
-    params = ControllerParams(**values)
-    if not extra['force_embedding']:
-        params = replace(params, grf_band_enabled=False)
-    extra['params_file'] = path
-    return params, extra
 
 
 class ControllerNode(Node):
     """TaskSpaceController behind /cassie/state -> /cassie/torque_command (GRAPH.md)."""
 
+    NODE_NAME = 'controller_node'
+
     def __init__(self, **kwargs):
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(self.NODE_NAME, **kwargs)
         self.log = self.get_logger()
-        self.p, extra = declare_params(self)
-        self.model_path = resolve_model_path(extra['model_path'])
+        self.p, opts = declare_parameters(self, ControllerParams(), ControllerNodeParams())
+        if not opts.force_embedding:
+            self.p = replace(self.p, grf_band_enabled=False)
+        self.model_path = str(model_paths.scene_path(opts.model_path or 'project'))
         self.ctl = TaskSpaceController(self.p, self.model_path)
         self.log.info(
-            f'model {self.model_path}; params {extra["params_file"]}; force embedding '
+            f'model {self.model_path}; force embedding '
             f'{"on" if self.p.grf_band_enabled else "off"}'
         )
-        self.decoder = conv.StateDecoder()
-        self.cmd = conv.CommandWriter()
-        self.status = conv.StatusWriter()
+        self.decoder = cdr.StateDecoder()
+        self.cmd = cdr.CommandWriter()
+        self.status = cdr.StatusWriter()
         self.buffer = ReferenceBuffer()
         self.standing = StandingReference()  # until the first reference arrives
-        # depth 2: answering state k + 1 before a pipelined bridge took command k must not
-        # replace command k (GRAPH.md: keep_last 1 in strict lockstep, where it changes nothing)
-        self.pub_cmd = self.create_publisher(TorqueCommand, '/cassie/torque_command', qos(2))
-        self.pub_status = self.create_publisher(
-            StatusMsg, '/controller/status', qos(10, reliable=False)
+        # depth 2 both ways (GRAPH.md): a pipelined bridge publishes two states back to back
+        # when its pipeline starts, and answering state k + 1 before it took command k must
+        # not replace command k
+        self.pub_cmd = self.create_publisher(
+            TorqueCommand, '/cassie/torque_command', LOCKSTEP_PEER_QOS
         )
-        # depth 2: a pipelined bridge (command_latency_ticks 1) publishes two states back to
-        # back when its pipeline starts; neither may be lost
-        self.create_subscription(CassieState, '/cassie/state', self.on_state, qos(2), raw=True)
+        self.pub_status = self.create_publisher(StatusMsg, '/controller/status', STATUS_QOS)
         self.create_subscription(
-            PlannerReference, '/planner/reference', self.on_reference, qos(10)
+            CassieState, '/cassie/state', self.on_state, LOCKSTEP_PEER_QOS, raw=True
+        )
+        self.create_subscription(
+            PlannerReference, '/planner/reference', self.on_reference, DEFAULT_QOS
         )
         self._dq = self.ctl.dyn.idx.actuated_dof
         self.n_ticks = 0
@@ -177,7 +111,7 @@ class ControllerNode(Node):
             return
         obs = None
         try:
-            obs, _mode = self.decoder.decode(raw)
+            obs = self.decoder.decode(raw)
             tau, status = self.compute(obs)
         except Exception as e:  # never leave a tick unanswered: joint damping (or zero)
             self.n_errors += 1
@@ -187,9 +121,7 @@ class ControllerNode(Node):
                 throttle_duration_sec=1.0,
             )
             tau = (
-                np.zeros(conv.N_TORQUE)
-                if obs is None
-                else -self.p.fallback_kd * obs.qvel[self._dq]
+                np.zeros(cdr.N_TORQUE) if obs is None else -self.p.fallback_kd * obs.qvel[self._dq]
             )
             status = ControllerStatus(fallback_in_use=True)
         self.pub_cmd.publish(self.cmd.pack(sec, nsec, tick, tau.tolist()))
@@ -211,7 +143,7 @@ class ControllerNode(Node):
         else:
             ref = evaluate(active, obs.t_s)
         tau, status = self.ctl.step(obs, ref)
-        if not conv.torque_is_finite(tau):  # the core's clip keeps NaN: damp instead
+        if not cdr.torque_is_finite(tau):  # the core's clip keeps NaN: damp instead
             self.n_errors += 1
             tau = -self.p.fallback_kd * obs.qvel[self._dq]
             status.fallback_in_use = True
@@ -233,41 +165,12 @@ class ControllerNode(Node):
             f'{self.n_fallback} fallback, {self.n_errors} errors; {timing}'
         )
 
+    def periodic_summary(self) -> str | None:
+        return self.summary() if self.n_ticks else None
+
 
 def main(args=None) -> int:
-    stop = {'signal': None}
-
-    def on_signal(signum, _frame):
-        stop['signal'] = signum
-
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    node = None
-    rc = 0
-    try:
-        node = ControllerNode()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        t_report = time.monotonic() + 10.0
-        while stop['signal'] is None and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-            if node.n_ticks and time.monotonic() >= t_report:
-                node.log.info(node.summary())
-                t_report = time.monotonic() + 10.0
-        if stop['signal'] is not None:
-            node.log.info(f'signal {signal.Signals(stop["signal"]).name}: shutting down')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, FileNotFoundError) as e:  # bad parameters or model: say what, exit 2
-        print(f'{NODE_NAME}: {e}', file=sys.stderr, flush=True)
-        rc = 2
-    finally:
-        if node is not None:
-            node.log.info(f'done: {node.summary()}')
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    return run_node(ControllerNode, args)
 
 
 if __name__ == '__main__':

@@ -1,4 +1,5 @@
-"""Parameters of the task-space controller: one frozen dataclass, validated, loadable from YAML."""
+"""Parameters of the task-space controller and of its node: frozen dataclasses, validated, loaded
+from the node's ROS parameter file (config/controller.yaml)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import math
 from pathlib import Path
 
 import yaml
+
+NODE_NAME = 'controller_node'
 
 
 @dataclass(frozen=True)
@@ -24,8 +27,8 @@ class ControllerParams:
     kd_swing_pos: float = 20.0  # [1/s]
     kp_swing_rot: float = 50.0  # swing foot pitch and yaw [1/s^2]
     kd_swing_rot: float = 10.0  # [1/s]
-    # Knee torque += kd * shin-spring rate, after the QP (README "Swing springs", "Stance
-    # springs"; 0: off): on the swing leg, and on each stance leg
+    # Knee torque += kd * shin-spring rate, after the QP (README "Spring damping on the knee";
+    # 0: off): on the swing leg, and on each stance leg
     kd_swing_spring: float = 10.0  # [N m s/rad]
     kd_stance_spring: float = 10.0  # [N m s/rad]
 
@@ -40,8 +43,9 @@ class ControllerParams:
     w_torque: float = 1e-4  # [1/(N m)^2 scale-free weight]
     w_force: float = 1e-6  # [1/N^2]
     w_stance_ankle: float = 1.0  # SSP: extra weight on the stance foot torque [1/(N m)^2]
-    w_dsp_com_acc: float = 0.0  # DSP: zero horizontal CoM acceleration (the H-LIP DSP;
-    # README "DSP": off again since session 9) [-]
+    # DSP: weight of a zero horizontal CoM acceleration (the H-LIP DSP, paper Sec. III-B;
+    # README "Double support"; 0: off) [-]
+    w_dsp_com_acc: float = 0.0
     w_cop: float = 1e-4  # STAND/DSP CoP centring, (f_toe_z - f_heel_z)^2 per foot [1/N^2]
     w_cop_ssp: float = 0.0  # the same in SSP (centring there brakes the H-LIP walk) [1/N^2]
 
@@ -59,7 +63,7 @@ class ControllerParams:
     # DSP: the old stance foot counts as lifted off after this many ticks without contact [-]
     liftoff_ticks: int = 10
 
-    # STAND: the horizontal CoM target moves at most this fast (QP-facts pitfall 7) [m/s]
+    # STAND: the horizontal CoM target moves at most this fast [m/s]
     stand_com_rate: float = 0.1
 
     # OSQP
@@ -93,14 +97,56 @@ class ControllerParams:
             raise ValueError(f'osqp_max_iter must be an integer >= 1, got {self.osqp_max_iter!r}')
 
     @classmethod
-    def from_yaml(cls, path: str | Path) -> ControllerParams:
-        """Load from a YAML mapping (optionally under a top-level `controller:` key)."""
-        with open(path) as f:
-            data = yaml.safe_load(f) or {}
-        if 'controller' in data:
-            data = data['controller']
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
+    def from_dict(cls, values: dict) -> ControllerParams:
+        """Build from a mapping (integers accepted for floats); an unknown key is an error
+        naming the accepted ones."""
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(values) - set(known))
         if unknown:
             raise ValueError(f'unknown controller parameters {unknown}; accepted: {sorted(known)}')
-        return cls(**data)
+        typed = {}
+        for name, v in values.items():
+            is_float = known[name].type in ('float', float)
+            typed[name] = float(v) if is_float and type(v) is int else v
+        return cls(**typed)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path, node_name: str = NODE_NAME) -> ControllerParams:
+        """The ControllerParams of a ROS parameter file: the `ros__parameters` of `/**` and of
+        `node_name`, merged (use_sim_time and the ControllerNodeParams fields are the node's)."""
+        values = ros_parameters(path, node_name)
+        for name in ('use_sim_time', *(f.name for f in fields(ControllerNodeParams))):
+            values.pop(name, None)
+        return cls.from_dict(values)
+
+
+@dataclass(frozen=True)
+class ControllerNodeParams:
+    """The controller node's own parameters (the others are ControllerParams')."""
+
+    # MJCF of the controller's model: '' or 'project' = the project's scene, 'reference' = the
+    # Menagerie model, or a path [-]
+    model_path: str = ''
+    force_embedding: bool = True  # false: no GRF band (grf_band_enabled forced off) [-]
+
+
+def ros_parameters(path: str | Path, node_name: str = NODE_NAME) -> dict:
+    """The `ros__parameters` of the sections `/**` and `node_name` of a ROS parameter file."""
+    with open(path) as f:
+        doc = yaml.safe_load(f) or {}
+    values: dict = {}
+    found = False
+    for key in ('/**', node_name, '/' + node_name):
+        block = doc.get(key)
+        if block is None:
+            continue
+        if not isinstance(block, dict) or 'ros__parameters' not in block:
+            raise ValueError(f'{path}: section {key!r} has no ros__parameters')
+        values.update(block['ros__parameters'] or {})
+        found = True
+    if not found:
+        raise ValueError(
+            f'{path}: not a ROS parameter file (no section /** or {node_name} with '
+            f'ros__parameters; sections: {list(doc)})'
+        )
+    return values

@@ -1,20 +1,18 @@
-"""Shared fixtures: the reference model path and a loaded CassieDynamics."""
+"""Shared fixtures: the Cassie model path and a loaded CassieDynamics."""
 
-from pathlib import Path
-
+from cassie_description import model_paths
 from downstep_controller.cassie_dynamics import CassieDynamics
 import pytest
-
-REFERENCE_MODEL = Path('/work/shared/models/agility_cassie/scene.xml')
-PROJECT_MODEL = Path(__file__).resolve().parents[2] / 'cassie_description' / 'models' / 'scene.xml'
 
 
 @pytest.fixture(scope='session')
 def model_path() -> str:
-    """The project's model when present, else the shared reference model."""
-    for p in (PROJECT_MODEL, REFERENCE_MODEL):
-        if p.is_file():
-            return str(p)
+    """The project's model when present, else the shared reference model (DOWNSTEP_SHARED)."""
+    for find in (model_paths.project_scene_path, model_paths.reference_scene_path):
+        try:
+            return str(find())
+        except FileNotFoundError:
+            continue
     pytest.skip('no Cassie MJCF found')
 
 

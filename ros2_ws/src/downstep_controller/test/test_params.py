@@ -1,8 +1,9 @@
-"""ControllerParams validation and YAML loading."""
+"""ControllerParams validation and loading from the node's ROS parameter file."""
 
+from dataclasses import asdict
 from pathlib import Path
 
-from downstep_controller.params import ControllerParams
+from downstep_controller.params import ControllerNodeParams, ControllerParams, ros_parameters
 import pytest
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'controller.yaml'
@@ -29,10 +30,23 @@ def test_invalid_values_rejected(field, value):
         ControllerParams(**{field: value})
 
 
-def test_yaml_round_trip_and_unknown_key(tmp_path):
-    p = ControllerParams.from_yaml(CONFIG)
-    assert isinstance(p, ControllerParams)
-    bad = tmp_path / 'bad.yaml'
-    bad.write_text('controller:\n  not_a_gain: 1.0\n')
+def test_config_lists_every_field_with_its_default():
+    """config/controller.yaml is the defaults, field for field (node parameters included)."""
+    values = ros_parameters(CONFIG)
+    expected = {**asdict(ControllerNodeParams()), **asdict(ControllerParams())}
+    assert values.pop('use_sim_time') is False
+    assert values == expected
+    assert ControllerParams.from_yaml(CONFIG) == ControllerParams()
+
+
+def test_yaml_overrides_unknown_keys_and_other_formats(tmp_path):
+    f = tmp_path / 'p.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    kp_com_z: 40\n    model_path: x.xml\n')
+    p = ControllerParams.from_yaml(f)
+    assert p.kp_com_z == 40.0 and isinstance(p.kp_com_z, float)
+    f.write_text('controller_node:\n  ros__parameters:\n    not_a_gain: 1.0\n')
     with pytest.raises(ValueError, match='not_a_gain'):
-        ControllerParams.from_yaml(bad)
+        ControllerParams.from_yaml(f)
+    f.write_text('controller:\n  kp_com_z: 40.0\n')  # not a ROS parameter file
+    with pytest.raises(ValueError, match='not a ROS parameter file'):
+        ControllerParams.from_yaml(f)

@@ -1,5 +1,5 @@
 # planner_node parameters (downstep_planner.params.PlannerParams; units in the comments).
-planner_node:
+/**:
   ros__parameters:
     use_sim_time: true
     mass_kg: 33.312  # total robot mass [kg]

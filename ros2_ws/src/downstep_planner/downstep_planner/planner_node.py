@@ -3,75 +3,37 @@ publishes /planner/reference (thin ROS layer; see GRAPH.md and README.md)."""
 
 from __future__ import annotations
 
-from dataclasses import fields
 import math
-import signal
 import sys
 
 from downstep_common import reference_msg
+from downstep_common.ros import DEFAULT_QOS, LATCHED_QOS, declare_parameters, run_node
 from downstep_msgs.msg import CassieState, DownstepEvent, PlannerReference
-from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from downstep_planner import conversions as conv
 from downstep_planner.params import PlannerParams
 from downstep_planner.planner import Planner
 
-NODE_NAME = 'planner_node'
-
-
-def qos(depth: int, transient_local: bool = False) -> QoSProfile:
-    return QoSProfile(
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=(
-            DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE
-        ),
-    )
-
-
-def declare_params(node: Node, defaults: PlannerParams) -> PlannerParams:
-    """Declare every PlannerParams field as a ROS parameter and build the validated params.
-
-    Dynamic typing (an integer in the YAML is accepted for a float); a parameter the planner
-    does not know is an error naming the accepted ones.
-    """
-    names = [f.name for f in fields(PlannerParams)]
-    for name in names:
-        node.declare_parameter(
-            name, getattr(defaults, name), ParameterDescriptor(dynamic_typing=True)
-        )
-    overrides = set(getattr(node, '_parameter_overrides', {}))
-    unknown = sorted(overrides - set(names) - {'use_sim_time'})
-    if unknown:
-        raise ValueError(f'unknown parameter(s) {unknown}; accepted: {sorted(names)}')
-    values = {}
-    for name in names:
-        v = node.get_parameter(name).value
-        d = getattr(defaults, name)
-        values[name] = float(v) if isinstance(d, float) and isinstance(v, int) else v
-    return PlannerParams.from_dict(values)
-
 
 class PlannerNode(Node):
+    """Planner behind /cassie/state/low_rate, /downstep/announce -> /planner/reference."""
+
+    NODE_NAME = 'planner_node'
+
     def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+        super().__init__(self.NODE_NAME)
         if not self.has_parameter('use_sim_time') or not self.get_parameter('use_sim_time').value:
             if 'use_sim_time' not in getattr(self, '_parameter_overrides', {}):
                 self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
-        self.p = declare_params(self, PlannerParams())
+        self.p = declare_parameters(self, PlannerParams())
         self.planner = Planner(self.p)
         self.log = self.get_logger()
-        self.pub = self.create_publisher(PlannerReference, '/planner/reference', qos(10))
-        self.create_subscription(CassieState, '/cassie/state/low_rate', self.on_state, qos(10))
+        self.pub = self.create_publisher(PlannerReference, '/planner/reference', DEFAULT_QOS)
+        self.create_subscription(CassieState, '/cassie/state/low_rate', self.on_state, DEFAULT_QOS)
         self.create_subscription(
-            DownstepEvent, '/downstep/announce', self.on_announce, qos(10, transient_local=True)
+            DownstepEvent, '/downstep/announce', self.on_announce, LATCHED_QOS
         )
         self.n_states = 0
         self.n_published = 0
@@ -120,35 +82,7 @@ class PlannerNode(Node):
 
 
 def main(args=None) -> int:
-    stop = {'signal': None}
-
-    def on_signal(signum, _frame):
-        stop['signal'] = signum
-
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    node = None
-    rc = 0
-    try:
-        node = PlannerNode()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while stop['signal'] is None and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        if stop['signal'] is not None:
-            node.log.info(f'signal {signal.Signals(stop["signal"]).name}: shutting down')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, FileNotFoundError) as e:  # bad parameters / surfaces file
-        print(f'{NODE_NAME}: {e}', file=sys.stderr, flush=True)
-        rc = 2
-    finally:
-        if node is not None:
-            node.log.info(f'done: {node.summary()}')
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    return run_node(PlannerNode, args)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,185 @@
+"""When the bridge steps the simulation: lockstep (strict and pipelined), realtime, watchdog.
+
+Pure (no ROS): times are float seconds of a monotonic wall clock, passed in by the caller; the
+simulation tick is passed in too, and every decision comes back as a value (how many ticks to
+step, whether to re-publish, whether the watchdog tripped). The bridge node applies them.
+
+Lockstep: tick k is stepped with the command answering state k - L, L = command_latency_ticks.
+L = 0 (strict): state k is published, the bridge waits for command k, steps. L = 1 (pipelined):
+state k is published, then tick k is stepped with command k - 1 while the controller computes
+command k from state k. Where state k - L does not exist (the first ticks, and after a damping
+episode) the pipeline restarts from the first accepted command: `resync` accepts a command for
+any of the last L + 1 states and makes its tick the base, so tick k needs the command of state
+max(base, k - L); the command in hand then steps every tick it is needed for (two at a
+pipelined restart).
+
+Realtime: the first command starts a wall clock of one tick per dt; each poll steps the ticks
+that are due with the latest command (at most `realtime_max_catchup_ticks` at once; further
+behind is an overrun and the clock restarts from now).
+
+Watchdog: no accepted command for `watchdog_lockstep_s` (lockstep) or `watchdog_realtime_s`
+(realtime) of wall time -> damping: the simulation is stepped on the wall clock with the
+damping law, commands are ignored until a fresh one (answering one of the last
+`realtime_max_catchup_ticks` ticks) ends it; lockstep then resynchronises as at the start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .params import BridgeParams
+
+STAT_NAMES = (
+    'ignored_commands',  # duplicate, stale, or too old to end damping
+    'bad_commands',  # a torque that is not finite
+    'late_ticks',  # realtime: stepped with a command for an older state than the current one
+    'stale_ticks',  # realtime: ... older than the previous one (more than one tick of delay)
+    'overruns',  # realtime/damping: more than realtime_max_catchup_ticks behind the clock
+    'watchdog_trips',  # times damping mode was entered
+)
+
+
+@dataclass(frozen=True)
+class CommandDecision:
+    """What to do with one command."""
+
+    accepted: bool  # the command is taken (its torques step the ticks it answers) [-]
+    bad: bool = False  # rejected: its torques are not finite [-]
+    left_damping: bool = False  # the command ended damping mode (even when not accepted) [-]
+    first: bool = False  # the first accepted command of the run [-]
+    steps: int = 0  # lockstep: ticks to step now with `Scheduler.torque` [-]
+
+
+@dataclass(frozen=True)
+class PollDecision:
+    """What to do at one poll of the wall clock."""
+
+    republish: bool = False  # discovery: publish the current state again [-]
+    watchdog_s: float | None = None  # the watchdog tripped: wall time since a command [s]
+    steps: int = 0  # ticks to step now with `Scheduler.torque` (realtime, damping) [-]
+
+
+class Scheduler:
+    """The stepping decisions of the bridge (see the module docstring)."""
+
+    def __init__(self, p: BridgeParams, dt_s: float) -> None:
+        self.dt_s = dt_s  # simulation tick [s]
+        self.lockstep = p.mode == 'lockstep'
+        self.latency = p.command_latency_ticks if self.lockstep else 0  # L [ticks]
+        self.watchdog_s = p.watchdog_lockstep_s if self.lockstep else p.watchdog_realtime_s
+        self.discovery_period_s = p.discovery_period_s
+        self.max_catchup = p.realtime_max_catchup_ticks
+        self.max_sim_time_s = p.max_sim_time_s
+        self.damping = False  # damping mode (the node mirrors it into the simulation) [-]
+        self.got_command = False
+        self.torque: np.ndarray | None = None  # latest accepted command's torques [N m]
+        self.torque_tick = -1  # the state that command answers [-]
+        self.base_tick = 0  # lockstep: tick k needs the command of max(base_tick, k - L)
+        self.resync = True  # lockstep: the next command in range restarts the pipeline
+        self.t_last_command = math.inf  # wall time of the last accepted command [s]
+        self.t_last_publish = -math.inf  # wall time of the last state publication [s]
+        self.t_next = math.nan  # wall time of the next tick on the wall clock [s]
+        self.stats = dict.fromkeys(STAT_NAMES, 0)
+
+    # --- queries ---------------------------------------------------------------------------
+
+    def needed_tick(self, sim_tick: int) -> int:
+        """Lockstep: the state whose command steps tick `sim_tick`."""
+        return max(self.base_tick, sim_tick - self.latency)
+
+    def stop_due(self, sim_tick: int) -> bool:
+        """max_sim_time_s (when >= 0) is reached at tick `sim_tick`."""
+        return 0.0 <= self.max_sim_time_s <= sim_tick * self.dt_s
+
+    def timeout_s(self, now: float) -> float:
+        """How long the executor may block before `poll` has work [s]."""
+        if not self.got_command:
+            return max(0.0, min(0.01, self.t_last_publish + self.discovery_period_s - now))
+        if self.lockstep and not self.damping:
+            return 0.01
+        return max(0.0, min(0.01, self.t_next - now))
+
+    # --- inputs ----------------------------------------------------------------------------
+
+    def published(self, now: float) -> None:
+        """The node published a state at wall time `now` (discovery timing)."""
+        self.t_last_publish = now
+
+    def on_command(
+        self, tick: int, torque: np.ndarray | None, now: float, sim_tick: int
+    ) -> CommandDecision:
+        """A command answering state `tick` arrived at `now`; the simulation is at `sim_tick`.
+
+        `torque` is None when the command's torques are not finite (the command is rejected).
+        """
+        if torque is None:
+            self.stats['bad_commands'] += 1
+            return CommandDecision(accepted=False, bad=True)
+        left_damping = False
+        if self.damping:
+            if tick + self.max_catchup < sim_tick:  # too old to count as fresh
+                self.stats['ignored_commands'] += 1
+                return CommandDecision(accepted=False)
+            self.damping = False
+            left_damping = True
+            self.t_last_command = now
+        if self.lockstep:
+            if self.resync and sim_tick - self.latency <= tick <= sim_tick:
+                self.base_tick = int(tick)
+                self.resync = False
+            if tick != self.needed_tick(sim_tick):
+                self.stats['ignored_commands'] += 1  # duplicate or stale answer
+                return CommandDecision(accepted=False, left_damping=left_damping)
+        first = not self.got_command
+        if first:
+            self.got_command = True
+            if not self.lockstep:
+                self.t_next = now
+        self.t_last_command = now
+        self.torque, self.torque_tick = torque, int(tick)
+        steps = self._lockstep_steps(sim_tick) if self.lockstep else 0
+        return CommandDecision(accepted=True, left_damping=left_damping, first=first, steps=steps)
+
+    def poll(self, now: float, sim_tick: int) -> PollDecision:
+        """Discovery, watchdog, and wall-clock stepping (realtime, or damping) at `now`."""
+        if not self.got_command:
+            return PollDecision(republish=now - self.t_last_publish >= self.discovery_period_s)
+        tripped = None
+        if not self.damping and now - self.t_last_command > self.watchdog_s:
+            self.damping = True
+            self.resync = True
+            self.stats['watchdog_trips'] += 1
+            tripped = now - self.t_last_command
+            self.t_next = now
+        if self.lockstep and not self.damping:
+            return PollDecision(watchdog_s=tripped)
+        if math.isnan(self.t_next):
+            self.t_next = now
+        n = 0
+        while now >= self.t_next and n < self.max_catchup:
+            k = sim_tick + n
+            if not self.lockstep and self.torque_tick < k:
+                self.stats['late_ticks'] += 1
+                if self.torque_tick < k - 1:
+                    self.stats['stale_ticks'] += 1
+            self.t_next += self.dt_s
+            n += 1
+        if now - self.t_next > self.max_catchup * self.dt_s:
+            self.stats['overruns'] += 1
+            self.t_next = now
+        return PollDecision(watchdog_s=tripped, steps=n)
+
+    # --- internals -------------------------------------------------------------------------
+
+    def _lockstep_steps(self, sim_tick: int) -> int:
+        """Ticks the command in hand steps from `sim_tick`: one; two at a pipelined (re)start
+        (the state before does not exist or went unanswered), which is why the state topic has
+        a depth of 1 + L (a controller that has not taken state k + 1 yet when state k + 2
+        comes must not lose it)."""
+        k = sim_tick
+        while self.torque_tick == self.needed_tick(k) and not self.stop_due(k):
+            k += 1
+        return k - sim_tick

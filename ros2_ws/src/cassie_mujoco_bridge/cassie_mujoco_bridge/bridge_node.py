@@ -11,15 +11,7 @@ from __future__ import annotations
 import sys
 import time
 
-from downstep_common import cdr
-from downstep_common.ros import (
-    DEFAULT_QOS,
-    LATCHED_QOS,
-    SINGLE_QOS,
-    declare_parameters,
-    lockstep_qos,
-    run_node,
-)
+from downstep_common import cdr, ros
 from downstep_msgs.msg import CassieState, DownstepEvent, TerrainState, TorqueCommand
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
@@ -31,7 +23,7 @@ from std_msgs.msg import Empty
 from . import conversions as conv
 from .params import BridgeParams
 from .peaks import WindowPeak
-from .run_stats import StepTimes, summary_line, write_stats
+from .run_stats import RunStats
 from .scheduler import Scheduler
 from .sim import CassieSim
 from .terrain import Kind
@@ -44,7 +36,7 @@ class BridgeNode(Node):
 
     def __init__(self):
         super().__init__(self.NODE_NAME)
-        self.p = p = declare_parameters(self, BridgeParams())
+        self.p = p = ros.declare_parameters(self, BridgeParams())
         self.log = self.get_logger()
         self.sim = sim = CassieSim(p.sim, p.terrain)
         self.log.info(
@@ -60,32 +52,31 @@ class BridgeNode(Node):
             p.decimation(r) for r in ('low_rate_hz', 'ground_truth_rate_hz', 'terrain_rate_hz')
         )
         pub = self.create_publisher
-        self.pub_clock = pub(Clock, '/clock', SINGLE_QOS)
-        lockstep = lockstep_qos(p.command_latency_ticks)
+        self.pub_clock = pub(Clock, '/clock', ros.SINGLE_QOS)
+        lockstep = ros.lockstep_qos(p.command_latency_ticks)
         self.pub_state = pub(CassieState, '/cassie/state', lockstep)
-        self.pub_low = pub(CassieState, '/cassie/state/low_rate', DEFAULT_QOS)
-        self.pub_force_peak = pub(Vector3Stamped, '/cassie/foot_force_peak', DEFAULT_QOS)
+        self.pub_low = pub(CassieState, '/cassie/state/low_rate', ros.DEFAULT_QOS)
+        self.pub_force_peak = pub(Vector3Stamped, '/cassie/foot_force_peak', ros.DEFAULT_QOS)
         self.force_peak = WindowPeak(2)  # vertical foot forces since the last low-rate state
-        self.pub_odom = pub(Odometry, '/cassie/odom', DEFAULT_QOS)
-        self.pub_joints = pub(JointState, '/cassie/joint_states', DEFAULT_QOS)
+        self.pub_odom = pub(Odometry, '/cassie/odom', ros.DEFAULT_QOS)
+        self.pub_joints = pub(JointState, '/cassie/joint_states', ros.DEFAULT_QOS)
         self.pub_wrench = tuple(
-            pub(WrenchStamped, f'/cassie/foot_wrench/{side}', DEFAULT_QOS)
+            pub(WrenchStamped, f'/cassie/foot_wrench/{side}', ros.DEFAULT_QOS)
             for side in ('left', 'right')
         )
-        self.pub_announce = pub(DownstepEvent, '/downstep/announce', LATCHED_QOS)
-        self.pub_terrain = pub(TerrainState, '/downstep/terrain', DEFAULT_QOS)
+        self.pub_announce = pub(DownstepEvent, '/downstep/announce', ros.LATCHED_QOS)
+        self.pub_terrain = pub(TerrainState, '/downstep/terrain', ros.DEFAULT_QOS)
         self.create_subscription(
             TorqueCommand, '/cassie/torque_command', self.on_command, lockstep, raw=True
         )
-        self.create_subscription(Empty, '/cassie/release', self.on_release, SINGLE_QOS)
-        self.create_subscription(DownstepEvent, '/downstep/inject', self.on_inject, DEFAULT_QOS)
-        self.step_times = StepTimes()
+        self.create_subscription(Empty, '/cassie/release', self.on_release, ros.SINGLE_QOS)
+        self.create_subscription(
+            DownstepEvent, '/downstep/inject', self.on_inject, ros.DEFAULT_QOS
+        )
+        self.stats = RunStats(p.stats_path, p.mode, self.sched.latency, self.sched.stats)
         self.terrain_version = -1
         self.mj_warnings: dict[str, int] = {}
-        self.t_wall0 = time.monotonic()
         self.publish_tick()
-
-    # --- stepping and publishing ---------------------------------------------------------
 
     def step(self, torque, n: int = 1) -> None:
         """Step n ticks: release when due, step, handle terrain changes, publish."""
@@ -95,7 +86,7 @@ class BridgeNode(Node):
                 sim.release()
                 self.log.info(f'pelvis released at t = {sim.t_s:.4f} s (release_after_s)')
             sim.step(torque)
-            self.step_times.mark()
+            self.stats.steps.mark()
             for ch in sim.pop_terrain_changes():
                 self.on_terrain_change(ch)
             self.publish_tick()
@@ -131,17 +122,10 @@ class BridgeNode(Node):
             )
             self.mj_warnings = w
 
-    # --- callbacks -------------------------------------------------------------------------
-
     def on_command(self, raw: bytes) -> None:
         sim = self.sim
-        try:
-            tick, tau = cdr.decode_command(raw)
-            why = 'its torques are not finite'
-        except ValueError as e:  # not a TorqueCommand: counted as a bad command
-            tick, tau, why = -1, None, str(e)
-        ok = tau is not None and cdr.torque_is_finite(tau)
-        d = self.sched.on_command(tick, tau if ok else None, time.monotonic(), sim.tick)
+        tick, tau, why = cdr.decode_command_checked(raw)
+        d = self.sched.on_command(tick, tau, time.monotonic(), sim.tick)
         if d.bad:
             self.log.warn(f'command for tick {tick} ignored: {why}', throttle_duration_sec=1.0)
         if d.left_damping:
@@ -161,30 +145,18 @@ class BridgeNode(Node):
     def on_inject(self, msg: DownstepEvent) -> None:
         req = conv.request_from_event(msg)
         d = self.sim.inject(req)
-        what = (
-            f'downstep kind={req.kind} depth={req.depth_m!r} length={req.length_m!r} '
-            f'x_start={req.x_start_m!r}'
-        )
         if not d.accepted:
-            self.log.warn(f'{what} REJECTED: {d.reason}')
+            self.log.warn(f'{req.describe()} REJECTED: {d.reason}')
             return
-        self.log.info(f'{what} accepted: {d.reason}')
+        self.log.info(f'{req.describe()} accepted: {d.reason}')
         if d.section is not None:
             self.after_placement(d.section)
 
     def on_terrain_change(self, ch) -> None:
-        t = f't = {ch.t_s:.4f} s'
+        warn, text = ch.describe()
+        (self.log.warn if warn else self.log.info)(text)
         if ch.what == 'placed':
-            self.log.info(f'{t}: placed {ch.reason}')
             self.after_placement(ch.section)
-        elif ch.what == 'placement_rejected':
-            self.log.warn(f'{t}: automatic placement REJECTED: {ch.reason}; terrain unchanged')
-        elif ch.what == 'dropped':
-            self.log.info(
-                f'{t}: unplanned section dropped by {ch.section.depth_m:g} m ({ch.reason})'
-            )
-        elif ch.what == 'passed':
-            self.log.info(f'{t}: the robot passed the section {ch.reason}'.rstrip())
 
     def after_placement(self, section) -> None:
         sim, fill = self.sim, self.fill
@@ -192,8 +164,6 @@ class BridgeNode(Node):
             self.pub_announce.publish(conv.announce_event(section, fill.stamp_ns(sim.tick)))
         self.pub_terrain.publish(fill.fill_terrain(sim.terrain.status(), sim.tick))
         self.terrain_version = sim.terrain.geometry_version
-
-    # --- the loop (downstep_common.ros.run_node) ------------------------------------------
 
     def poll(self, now: float) -> None:
         """Discovery re-publication, watchdog, and wall-clock stepping (realtime, damping)."""
@@ -213,7 +183,7 @@ class BridgeNode(Node):
         """How long spin_once may block before poll() has work."""
         return self.sched.timeout_s(now)
 
-    spin_timeout_s = timeout_s
+    spin_timeout_s = timeout_s  # the runner's name
 
     def after_spin(self, now: float) -> bool:
         self.poll(now)
@@ -223,24 +193,13 @@ class BridgeNode(Node):
         return True
 
     def summary(self) -> str:
-        s = self.sim
-        wall = time.monotonic() - self.t_wall0
-        return summary_line(s.tick, s.t_s, wall, self.step_times.stats(s.dt), self.sched.stats)
+        return self.stats.summary(self.sim.tick, self.sim.t_s, self.sim.dt)
 
     periodic_summary = summary
 
     def write_stats(self) -> None:
         """The run's statistics as JSON at stats_path (for scripts/bench_loop.py)."""
-        write_stats(
-            self.p.stats_path,
-            mode=self.p.mode,
-            command_latency_ticks=self.sched.latency,
-            ticks=self.sim.tick,
-            sim_time_s=self.sim.t_s,
-            wall_s=time.monotonic() - self.t_wall0,
-            **self.step_times.stats(self.sim.dt),
-            **self.sched.stats,
-        )
+        self.stats.write(self.sim.tick, self.sim.t_s, self.sim.dt)
 
     def shutdown(self) -> None:
         self.write_stats()
@@ -248,7 +207,7 @@ class BridgeNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(BridgeNode, args)
+    return ros.run_node(BridgeNode, args)
 
 
 if __name__ == '__main__':

@@ -61,3 +61,30 @@ def write_stats(path: str, **record) -> None:
         return
     with open(path, 'w') as f:
         json.dump(record, f, indent=2)
+
+
+class RunStats:
+    """What the bridge reports about a run: step times, the scheduler's counters, wall time."""
+
+    def __init__(self, stats_path: str, mode: str, latency: int, counts: dict) -> None:
+        self.stats_path, self.mode, self.latency = stats_path, mode, latency
+        self.counts = counts  # the scheduler's counters (a live dict)
+        self.steps = StepTimes()
+        self.t_wall0 = time.monotonic()
+
+    def summary(self, ticks: int, sim_s: float, dt_s: float) -> str:
+        wall = time.monotonic() - self.t_wall0
+        return summary_line(ticks, sim_s, wall, self.steps.stats(dt_s), self.counts)
+
+    def write(self, ticks: int, sim_s: float, dt_s: float) -> None:
+        """The run's statistics as JSON at stats_path (for scripts/bench_loop.py)."""
+        write_stats(
+            self.stats_path,
+            mode=self.mode,
+            command_latency_ticks=self.latency,
+            ticks=ticks,
+            sim_time_s=sim_s,
+            wall_s=time.monotonic() - self.t_wall0,
+            **self.steps.stats(dt_s),
+            **self.counts,
+        )

@@ -63,6 +63,13 @@ class DownstepRequest:
     length_m: float  # 0 or NaN = default (one step); inf = a curb [m]
     x_start_m: float  # NaN = automatic placement [m]
 
+    def describe(self) -> str:
+        """One line for the log."""
+        return (
+            f'downstep kind={self.kind} depth={self.depth_m!r} length={self.length_m!r} '
+            f'x_start={self.x_start_m!r}'
+        )
+
 
 @dataclass(frozen=True)
 class Section:
@@ -93,6 +100,18 @@ class TerrainChange:
     t_s: float  # sim time [s]
     section: Section | None
     reason: str = ''
+
+    def describe(self) -> tuple[bool, str]:
+        """(is a warning, one line for the log)."""
+        t = f't = {self.t_s:.4f} s'
+        if self.what == 'placed':
+            return False, f'{t}: placed {self.reason}'
+        if self.what == 'placement_rejected':
+            return True, f'{t}: automatic placement REJECTED: {self.reason}; terrain unchanged'
+        if self.what == 'dropped':
+            depth = self.section.depth_m if self.section is not None else math.nan
+            return False, f'{t}: unplanned section dropped by {depth:g} m ({self.reason})'
+        return False, f'{t}: the robot {self.what} the section {self.reason}'.rstrip()
 
 
 @dataclass(frozen=True)

@@ -290,6 +290,18 @@ def decode_command(raw: bytes) -> tuple[int, np.ndarray]:
     return tick, np.frombuffer(raw, np.float64, N_TORQUE, o_tick + 8).copy()
 
 
+def decode_command_checked(raw: bytes) -> tuple[int, np.ndarray | None, str]:
+    """(tick, torque[10] or None, why None): None when the bytes are not a TorqueCommand (tick
+    -1) or a torque is not finite."""
+    try:
+        tick, torque = decode_command(raw)
+    except ValueError as e:
+        return -1, None, str(e)
+    if not torque_is_finite(torque):
+        return tick, None, 'its torques are not finite'
+    return tick, torque, ''
+
+
 def torque_is_finite(torque: np.ndarray) -> bool:
     """Ten finite torques."""
     return bool(np.isfinite(torque).all()) and torque.shape == (N_TORQUE,)

@@ -211,3 +211,13 @@ def test_codec_is_much_faster_than_rclpy():
     )
     assert decode < 0.5 * deserialise, f'{decode * 1e6:.1f} us vs {deserialise * 1e6:.1f} us'
     assert encode < 0.5 * serialise, f'{encode * 1e6:.1f} us vs {serialise * 1e6:.1f} us'
+
+
+def test_decode_command_checked_says_why():
+    raw = cdr.CommandWriter().pack(1, 2, 77, [1.0] * 10)
+    tick, tau, why = cdr.decode_command_checked(raw)
+    assert tick == 77 and tau.tolist() == [1.0] * 10 and why == ''
+    bad = cdr.CommandWriter().pack(1, 2, 78, [1.0] * 9 + [math.nan])
+    assert cdr.decode_command_checked(bad)[1:] == (None, 'its torques are not finite')
+    tick, tau, why = cdr.decode_command_checked(raw[:20])
+    assert (tick, tau) == (-1, None) and 'expected' in why

@@ -113,7 +113,7 @@ class MessageFiller:
         return m
 
     def fill_odom(self, o: CassieObservation) -> Odometry:
-        """Pelvis pose and twist; the twist in WORLD axes (issue 3), not the child frame."""
+        """Pelvis pose and twist; the twist in WORLD axes, not the child frame (README)."""
         m = self.odom
         set_stamp(m.header.stamp, o.tick * self.dt_ns)
         v = o.flat[:13].tolist()

@@ -2,7 +2,7 @@
 
 A hard touchdown's vertical force peaks within 2-5 ms (4-10 ticks at 2 kHz), so a 200 Hz sample
 of the foot force can miss it; `/cassie/foot_force_peak` carries the maximum over the ticks
-since the previous sample instead (README, "Topics").
+since the previous sample instead (README, "Bridge node"; GRAPH.md).
 """
 
 from __future__ import annotations

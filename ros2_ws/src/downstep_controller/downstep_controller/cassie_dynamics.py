@@ -7,13 +7,13 @@ the controller sees nothing but what downstep_msgs/CassieState carries.
 Holonomic constraints (rows of J_h), per leg:
 - closed chains: the achilles-rod/heel-spring `connect` (3 world rows) and the plantar-rod/foot
   `connect` projected onto the plane of the foot loop (2 rows: the tarsus x and y axes; the row
-  along the loop normal is structurally redundant, QP-facts pitfall 1);
+  along the loop normal is structurally redundant);
 - springs RIGID: shin and heel-spring accelerations are zero (one unit row per spring). The
   spring torque then acts along a constrained direction only and is absorbed by that row's
   multiplier, so it does not enter the predicted motion (the paper: "a rigid model is assumed");
 - a stance foot: the two ground points under the capsule ends, 3 rows at the first point
   (foot line, lateral, vertical) and 2 at the second (lateral, vertical): the row along the foot
-  line at the second point is dropped (QP-facts pitfall 2).
+  line at the second point is dropped.
 Bias accelerations Jdot*qdot of any body point (and of the CoM, from the root's cfrc_int) come
 from one mj_rnePostConstraint call with qacc = 0 (classical point accelerations, no gravity).
 """

@@ -4,7 +4,7 @@ Paper Sec. IV-B: time-based domain switching from the reference (STAND / SSP / D
 when the QP fails or the contact flags contradict the domain (early lift-off, delayed impact),
 a single-support QP is the backup; when every QP fails, a safe fallback law answers (the
 unconstrained minimiser of the same cost, clipped to the torque limits, plus joint damping),
-never the last torque (QP-facts pitfall 9).
+never the last torque.
 """
 
 from __future__ import annotations
@@ -216,11 +216,11 @@ class TaskSpaceController:
         torque along the spring's rate takes energy out of them (zero with a spring at rest; added
         after the QP). Swing leg (`kd_swing_spring`): the shin/heel mode (about 22 Hz, model
         damping 0.1 N m s/rad) that rings after lift-off and that the swing-foot feedback,
-        measured across the springs, even pumped (README, "Swing springs"). Stance legs
-        (`kd_stance_spring`): with the spring in series between motor and load, this is the
-        force-rate feedback of a series-elastic actuator (tau_s = -k q_s, so the term is
-        -(kd / k) d tau_s / dt); without it the body bounced on the springs and the measured
-        GRF overshot the QP's (README, "Stance springs").
+        measured across the springs, pumps without it. Stance legs (`kd_stance_spring`): with
+        the spring in series between motor and load, this is the force-rate feedback of a
+        series-elastic actuator (tau_s = -k q_s, so the term is -(kd / k) d tau_s / dt);
+        without it the body bounces on the springs and the measured GRF overshoots the QP's
+        (README, "Spring damping on the knees").
         """
         p = self.params
         out = np.zeros(len(self.dyn.idx.actuated_dof))

@@ -27,7 +27,7 @@ class ControllerParams:
     kd_swing_pos: float = 20.0  # [1/s]
     kp_swing_rot: float = 50.0  # swing foot pitch and yaw [1/s^2]
     kd_swing_rot: float = 10.0  # [1/s]
-    # Knee torque += kd * shin-spring rate, after the QP (README "Spring damping on the knee";
+    # Knee torque += kd * shin-spring rate, after the QP (README "Spring damping on the knees";
     # 0: off): on the swing leg, and on each stance leg
     kd_swing_spring: float = 10.0  # [N m s/rad]
     kd_stance_spring: float = 10.0  # [N m s/rad]
@@ -44,7 +44,7 @@ class ControllerParams:
     w_force: float = 1e-6  # [1/N^2]
     w_stance_ankle: float = 1.0  # SSP: extra weight on the stance foot torque [1/(N m)^2]
     # DSP: weight of a zero horizontal CoM acceleration (the H-LIP DSP, paper Sec. III-B;
-    # README "Double support"; 0: off) [-]
+    # README "Parameters and the choices behind them"; 0: off) [-]
     w_dsp_com_acc: float = 0.0
     w_cop: float = 1e-4  # STAND/DSP CoP centring, (f_toe_z - f_heel_z)^2 per foot [1/N^2]
     w_cop_ssp: float = 0.0  # the same in SSP (centring there brakes the H-LIP walk) [1/N^2]

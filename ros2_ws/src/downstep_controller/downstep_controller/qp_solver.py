@@ -11,7 +11,7 @@ from scipy import sparse
 
 STATUS_SOLVED = 1  # OSQP_SOLVED
 STATUS_SOLVED_INACCURATE = 2
-STATUS_MAX_ITER = 7  # OSQP_MAX_ITER_REACHED in OSQP 1.x (QP-facts pitfall 8)
+STATUS_MAX_ITER = 7  # OSQP_MAX_ITER_REACHED in OSQP 1.x
 STATUS_EXCEPTION = -100  # our own: the formulation or the solver raised
 
 

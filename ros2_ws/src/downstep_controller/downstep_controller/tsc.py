@@ -377,7 +377,7 @@ def contact_stabilisation(
     minus the foot's mean (the foot is driven flat). A rigid model alone keeps whatever contact
     velocity and tilt the foot has; in the simulator a foot that starts to roll then rolls on
     (the QP still counts on the lifted toe). With Kp_c = Kd_c = 0 this is the paper's constraint.
-    The closed chains get no such term (QP-facts pitfall 3).
+    The closed chains get no such term.
     """
     b = np.zeros(J.shape[0])
     if p.kd_contact == 0.0 and p.kp_contact == 0.0:

@@ -3,7 +3,7 @@
 <package format="3">
   <name>downstep_common</name>
   <version>0.1.0</version>
-  <description>What the downstep packages share: the step-reference contract and its evaluation.</description>
+  <description>What the downstep packages share: the step-reference contract, the state mirror, the CDR codec of the 2 kHz topics and the ROS helpers (parameters, QoS, node runner).</description>
   <maintainer email="engineering@downstep-robotics.dev">Downstep Robotics</maintainer>
   <license>MIT</license>
 

@@ -24,6 +24,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
@@ -150,6 +151,20 @@ def build(cls: type, values: dict, defaults=None):
     return cls(**kwargs)
 
 
+def overrides(node: Node) -> set[str]:
+    """Names of the parameter overrides the node was started with (command line, params file).
+
+    rclpy has no public accessor for them; this is the one place that reads its private table.
+    """
+    return set(getattr(node, '_parameter_overrides', {}))
+
+
+def sim_time_by_default(node: Node) -> None:
+    """use_sim_time true unless the node was started with a value for it."""
+    if 'use_sim_time' not in overrides(node):
+        node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
+
+
 def _nest(flat: dict) -> dict:
     nested: dict = {}
     for key, value in flat.items():
@@ -178,8 +193,7 @@ def declare_parameters(node: Node, *defaults):
                 name, value, ParameterDescriptor(description=text, dynamic_typing=True)
             )
             accepted.add(name)
-    # rclpy has no public accessor of the overrides given on the command line / params file
-    unknown = sorted(set(getattr(node, '_parameter_overrides', {})) - accepted)
+    unknown = sorted(overrides(node) - accepted)
     if unknown:
         raise ValueError(
             f'unknown parameter(s) {unknown}; accepted: {sorted(accepted - ALWAYS_ACCEPTED)}'

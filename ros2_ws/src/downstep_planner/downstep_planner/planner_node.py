@@ -6,11 +6,10 @@ from __future__ import annotations
 import math
 import sys
 
-from downstep_common import reference_msg
+from downstep_common import reference_msg, ros
 from downstep_common.ros import DEFAULT_QOS, LATCHED_QOS, declare_parameters, run_node
 from downstep_msgs.msg import CassieState, DownstepEvent, PlannerReference
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 
 from downstep_planner import conversions as conv
 from downstep_planner.params import PlannerParams
@@ -24,9 +23,7 @@ class PlannerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(self.NODE_NAME)
-        if not self.has_parameter('use_sim_time') or not self.get_parameter('use_sim_time').value:
-            if 'use_sim_time' not in getattr(self, '_parameter_overrides', {}):
-                self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
+        ros.sim_time_by_default(self)
         self.p = declare_parameters(self, PlannerParams())
         self.planner = Planner(self.p)
         self.log = self.get_logger()

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 
-from harness import REPO_ROOT
+from downstep_tools.paths import REPO_ROOT
 import numpy as np
 import pytest
 
@@ -109,7 +109,7 @@ def test_closed_loop_stand_then_walk_and_announce(processes, ros_node):
         for _ in range(n_sub):
             ref = sim.buf.active(sim.t)
             if ref is not None:
-                sim._tick(ref)
+                sim.tick(ref)
             sim.t += sim.dt
 
     refs = [r for _, r in sim.published]

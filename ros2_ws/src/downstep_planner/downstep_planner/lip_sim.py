@@ -88,5 +88,3 @@ class LipSim:
                 return  # landed: the foot stays put
             p[2] = max(p[2], zg)
             self.feet[sw] = p
-
-    _tick = tick  # the former name (tests/integration/test_planner_node.py)

@@ -8,8 +8,8 @@ discovery, watchdog, realtime stepping). The recorder stays a separate process
 (scripts/record_bag.py): on two cores it writes the bag on the other one.
 
 Parameters: each node reads the same file as in its own process (bridge.yaml, planner.yaml,
-controller.yaml through the controller's params_file), merged into one params file with a
-section per node name; `-p NODE:NAME:=VALUE` overrides one, e.g.
+controller.yaml), merged into one params file with a section per node name;
+`-p NODE:NAME:=VALUE` overrides one, e.g.
     scripts/run_composed.py -p bridge_node:command_latency_ticks:=1 -p planner_node:vx_mps:=0.6
 Needs `source scripts/env.sh`.
 """

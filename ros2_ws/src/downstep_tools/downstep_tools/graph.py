@@ -33,8 +33,6 @@ class NodeSpec:
     executable: str  # console script in lib/<package>
     params_file: tuple[str, ...]  # its parameter file in the package's share directory
     sections: tuple[str, ...]  # the file's section names that hold ros__parameters, in order
-    file_as_parameter: bool = False  # the node reads the file itself through a `params_file`
-    #   parameter (not a ROS parameter file) [-]
 
 
 BRIDGE = NodeSpec(
@@ -49,18 +47,14 @@ PLANNER = NodeSpec(
     'downstep_planner',
     'planner_node',
     ('config', 'planner.yaml'),
-    ('planner_node', '/planner_node', '/**'),
+    ('/**', 'planner_node', '/planner_node'),
 )
-# controller.yaml is the ControllerParams file, not a ROS parameter file: the node reads it
-# through its `params_file` parameter. When it becomes a ROS parameter file, drop
-# `file_as_parameter=True` here; nothing else changes.
 CONTROLLER = NodeSpec(
     'controller_node',
     'downstep_controller',
     'controller_node',
     ('config', 'controller.yaml'),
-    ('controller_node', '/controller_node', '/**'),
-    file_as_parameter=True,
+    ('/**', 'controller_node', '/controller_node'),
 )
 NODES: dict[str, NodeSpec] = {spec.name: spec for spec in (BRIDGE, PLANNER, CONTROLLER)}
 
@@ -81,24 +75,18 @@ def params_file(name: str) -> Path:
     return share_file(NODES[name].package, *NODES[name].params_file)
 
 
-def file_params(name: str, path: Path | None = None) -> tuple[Path | None, dict]:
-    """(the --params-file of a node, the parameters that point it at its file): the default
-    file unless `path` is given."""
-    spec = NODES[name]
-    path = Path(path) if path is not None else params_file(name)
-    if spec.file_as_parameter:
-        return None, {'params_file': str(path)}
-    return path, {}
+def file_of(name: str, path: Path | None = None) -> Path:
+    """The --params-file of a node: its installed one unless `path` is given."""
+    return Path(path) if path is not None else params_file(name)
 
 
 def node_command(name: str, overrides: dict | None = None, path: Path | None = None) -> list:
     """The command line of one node process: its installed executable, its parameter file,
     then `overrides` (later wins)."""
     spec = NODES[name]
-    file, from_file = file_params(name, path)
     return [
         node_executable(spec.package, spec.executable),
-        *ros_args(file, {**from_file, **(overrides or {})}),
+        *ros_args(file_of(name, path), dict(overrides or {})),
     ]
 
 
@@ -139,13 +127,10 @@ def composed_params(
     files = files or {}
     doc = {}
     for name, spec in NODES.items():
-        file, from_file = file_params(name, files.get(name))
-        params = {}
-        if file is not None:
-            params = _section(yaml.safe_load(file.read_text()) or {}, spec.sections, file)
+        file = file_of(name, files.get(name))
+        params = _section(yaml.safe_load(file.read_text()) or {}, spec.sections, file)
         for key, value in RUN_PARAMS[name].items():
             params.setdefault(key, value)
-        params.update(from_file)
         doc[name] = params
     for node, name, value in overrides:
         _set_dotted(doc[node], name, value)

@@ -29,10 +29,10 @@ def test_node_command_gives_the_file_then_the_overrides():
     i = cmd.index('--params-file')
     assert cmd[i + 1] == str(graph.params_file('planner_node'))
     assert _p_values(cmd) == {'vx_mps': '0.6', 'use_sim_time': 'true'}
-    # the controller reads its file itself, through a parameter; an override of it wins
-    ctl = graph.node_command('controller_node', {'params_file': 'mine.yaml'})
-    assert '--params-file' not in ctl
-    assert _p_values(ctl) == {'params_file': 'mine.yaml'}
+    # every node, the controller included, gets its own ROS parameter file
+    ctl = graph.node_command('controller_node', {'kp_com_z': 40.0})
+    assert ctl[ctl.index('--params-file') + 1] == str(graph.params_file('controller_node'))
+    assert _p_values(ctl) == {'kp_com_z': '40.0'}
 
 
 def test_composed_document_holds_each_file_the_run_parameters_and_the_overrides():
@@ -45,16 +45,15 @@ def test_composed_document_holds_each_file_the_run_parameters_and_the_overrides(
     assert set(doc) == set(graph.NODES)
     planner_file = yaml.safe_load(graph.params_file('planner_node').read_text())
     planner = doc['planner_node']['ros__parameters']
-    assert planner['mass_kg'] == planner_file['planner_node']['ros__parameters']['mass_kg']
+    assert planner['mass_kg'] == planner_file['/**']['ros__parameters']['mass_kg']
     assert planner['vx_mps'] == 0.6 and planner['use_sim_time'] is True
     bridge = doc['bridge_node']['ros__parameters']
     assert bridge['terrain']['expected_step_length_m'] == 0.27
     assert 'mode' in bridge  # from bridge.yaml
     controller = doc['controller_node']['ros__parameters']
-    assert controller == {
-        'use_sim_time': False,
-        'params_file': str(graph.params_file('controller_node')),
-    }
+    controller_file = yaml.safe_load(graph.params_file('controller_node').read_text())
+    assert controller['kp_com_z'] == controller_file['/**']['ros__parameters']['kp_com_z']
+    assert controller['use_sim_time'] is False and 'params_file' not in controller
 
 
 def test_composed_document_refuses_a_file_without_the_node_section(tmp_path):

@@ -1,21 +1,20 @@
 #!/usr/bin/env python3
 """Downstep traversal rate of the one-process loop (scripts/sim_downstep.py) over a grid.
 
-Runs every (kind, depth, event time, step length) of the grid, `--jobs` at a time, each as its
-own `sim_downstep.py --pipelined` process (deterministic; about 15-25 s of wall time each), and
-prints one line per run and a table: traversed (no fall, the foot that met the section stood on
-its floor, and at least --past m walked beyond the lowered section's far edge), distance past
-the section, fall time. "off the floor": the foot met the section but never stood on its floor
-(its heel on the upper level at the near edge: the robot did not step down at all; session 6,
-bag_series.downstep_facts 'floor_reached'). A traversal that works for one placement of the
-feet only is not robust, and two knobs change the placement: the event time picks the step (the
-section is placed at the next touchdown, so event times within one step give the SAME run; 0.43
-s apart give another step, the other foot), and `--step-lengths` moves the section along the
-walk relative to that touchdown (terrain `expected_step_length_m`, the distance from the
-landing foot to the section's centre; at 0.6 m/s values below 0.27 m are clipped by the
-terrain's clearance from the landing foot). Extra arguments after `--` go to every run (e.g.
-`-- --planner-param episode_embedding_planned=human`; the planner README has the commands of
-its table).
+Runs every (kind, depth, event time, step length) of the grid, `--jobs` at a time, each as its own
+`sim_downstep.py --pipelined` process (deterministic; about 15-25 s of wall time each), and prints
+one line per run and a table: traversed (no fall, the foot that met the section stood on its floor,
+and at least --past m walked beyond the lowered section's far edge), distance past the section,
+fall time. "off the floor": the foot met the section but never stood on its floor (its heel on the
+upper level at the near edge: the robot did not step down at all;
+`downstep_tools.series.downstep_facts` 'floor_reached'). A traversal that works for one placement
+of the feet only is not robust, and two knobs change the placement: the event time picks the step
+(the section is placed at the next touchdown, so event times within one step give the SAME run;
+0.43 s apart give another step, the other foot), and `--step-lengths` moves the section along the
+walk relative to that touchdown (terrain `expected_step_length_m`, the distance from the landing
+foot to the section's centre; at 0.6 m/s values below 0.27 m are clipped by the terrain's clearance
+from the landing foot). Extra arguments after `--` go to every run (e.g. `-- --planner-param
+episode_embedding_planned=human`; the planner README has the commands of its table).
 
     .venv/bin/python scripts/bench_downsteps.py                      # 2 kinds x 4 depths x 3 times
     .venv/bin/python scripts/bench_downsteps.py --kinds planned --step-lengths 0.27 0.30 0.33

@@ -12,23 +12,11 @@ second within --tolerance of the command), 3: fell, 1: walks but not recovered.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 import sys
 
+from cassie_description import model_paths
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / 'scripts'))
-for _pkg in (
-    'cassie_description',
-    'downstep_common',
-    'cassie_mujoco_bridge',
-    'downstep_planner',
-    'downstep_controller',
-):
-    sys.path.insert(0, str(ROOT / 'ros2_ws' / 'src' / _pkg))
-
-MODEL = ROOT / 'ros2_ws' / 'src' / 'cassie_description' / 'models' / 'scene.xml'
 WALK_START_S = 2.0  # planner t_walk_start_s [s]
 
 
@@ -62,18 +50,20 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from downstep_controller.closed_loop import (
+    from downstep_controller.controller import TaskSpaceController
+    from downstep_controller.params import ControllerParams
+    from downstep_planner.params import PlannerParams
+    from downstep_tools.loop.defs import dataclass_overrides
+    from downstep_tools.loop.held_sim import (
         CassieSim,
         HoldParams,
         PlannerReference,
         run,
         touchdowns,
     )
-    from downstep_controller.controller import TaskSpaceController
-    from downstep_controller.params import ControllerParams
-    from downstep_planner.params import PlannerParams
     import mujoco
-    from sim_downstep import dataclass_overrides
+
+    model = str(model_paths.project_scene_path())
 
     t0, t1, force = args.at, args.at + args.push_time, args.force
 
@@ -95,7 +85,7 @@ def main(argv=None) -> int:
     cp = ControllerParams(
         **dataclass_overrides(args.controller_param, ControllerParams, 'bench_push')
     )
-    sim = PushSim(str(MODEL), HoldParams(release_s=0.7))
+    sim = PushSim(model, HoldParams(release_s=0.7))
     rows = []
 
     def on_tick(obs, ref, tau, status):
@@ -118,7 +108,7 @@ def main(argv=None) -> int:
     )
     log = run(
         sim,
-        TaskSpaceController(cp, str(MODEL)),
+        TaskSpaceController(cp, model),
         PlannerReference(pp),
         args.duration,
         keep_status=False,

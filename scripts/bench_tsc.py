@@ -10,32 +10,22 @@ from pathlib import Path
 import sys
 import time
 
-ROOT = Path(__file__).resolve().parents[1]
-for pkg in (
-    'cassie_description',
-    'downstep_common',
-    'cassie_mujoco_bridge',
-    'downstep_planner',
-    'downstep_controller',
-):
-    sys.path.insert(0, str(ROOT / 'ros2_ws' / 'src' / pkg))
-
-from downstep_controller.closed_loop import (  # noqa: E402
-    CassieSim,
-    HoldParams,
-    PlannerReference,
-)
-from downstep_controller.controller import TaskSpaceController  # noqa: E402
-from downstep_controller.params import ControllerParams  # noqa: E402
-from downstep_controller.standing import StandingReference  # noqa: E402
-import numpy as np  # noqa: E402
-
-DEFAULT_MODEL = '/work/shared/models/agility_cassie/scene.xml'
+from cassie_description import model_paths
+from downstep_controller.controller import TaskSpaceController
+from downstep_controller.params import ControllerParams
+from downstep_controller.standing import StandingReference
+from downstep_tools.loop.held_sim import CassieSim, HoldParams, PlannerReference
+import numpy as np
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument('--model', default=DEFAULT_MODEL, help='MJCF scene (default: %(default)s)')
+    ap.add_argument(
+        '--model',
+        default='reference',
+        help="MJCF scene: 'project', 'reference' (the Menagerie model under $DOWNSTEP_SHARED) "
+        'or a path (default: %(default)s)',
+    )
     ap.add_argument('--params', default=None, help='controller YAML (default: built-in values)')
     ap.add_argument(
         '--scenario',
@@ -49,8 +39,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     params = ControllerParams.from_yaml(args.params) if args.params else ControllerParams()
-    sim = CassieSim(args.model, HoldParams(release_s=0.7))
-    ctl = TaskSpaceController(params, args.model)
+    model = str(model_paths.scene_path(args.model))
+    sim = CassieSim(model, HoldParams(release_s=0.7))
+    ctl = TaskSpaceController(params, model)
     if args.scenario == 'walk':
         from downstep_planner.params import PlannerParams
 

@@ -9,19 +9,23 @@ planner README, "Embedding the surfaces at 0.6 m/s").
 
 import json
 from pathlib import Path
+import subprocess
 import sys
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / 'scripts'))
+SCRIPT = Path(__file__).resolve().parent.parent / 'scripts' / 'bench_downsteps.py'
 
-import bench_downsteps  # noqa: E402
+
+def bench(args: list[str]) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=900
+    )
 
 
 def test_planned_10cm_is_traversed_in_the_one_process_loop(tmp_path):
     out = tmp_path / 'bench.json'
-    code = bench_downsteps.main(
+    proc = bench(
         [
             '--kinds',
             'planned',
@@ -37,6 +41,7 @@ def test_planned_10cm_is_traversed_in_the_one_process_loop(tmp_path):
             str(out),
         ]
     )
+    assert out.exists(), proc.stdout + proc.stderr
     (r,) = json.loads(out.read_text())['results']
     assert 'error' not in r, r
     assert r['step_length_m'] == 0.30
@@ -45,7 +50,7 @@ def test_planned_10cm_is_traversed_in_the_one_process_loop(tmp_path):
     # the force peaks of the pit foot: the touchdown (50 ms) below the weight acceptance (0.2 s)
     assert 0.0 < r['impact_n'] < r['loading_n'], r
     assert r['com_lowered_m'] > 0.03, r  # planned 10 cm: the CoM goes down before
-    assert code == 0
+    assert proc.returncode == 0, proc.stdout
 
 
 @pytest.mark.parametrize(
@@ -58,8 +63,7 @@ def test_planned_10cm_is_traversed_in_the_one_process_loop(tmp_path):
         ['--step-lengths', '0.05'],
     ],
 )
-def test_bad_arguments_are_refused(args, capsys):
-    with pytest.raises(SystemExit) as e:
-        bench_downsteps.main(args)
-    assert e.value.code == 2
-    assert 'error' in capsys.readouterr().err
+def test_bad_arguments_are_refused(args):
+    proc = bench(args)
+    assert proc.returncode == 2
+    assert 'error' in proc.stderr

@@ -7,18 +7,17 @@ About 40 s of wall time.
 """
 
 from pathlib import Path
+import subprocess
 import sys
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'scripts'))
-
-import bench_push  # noqa: E402
+SCRIPT = Path(__file__).resolve().parent.parent / 'scripts' / 'bench_push.py'
 
 
 @pytest.mark.slow
-def test_recovers_from_a_150_newton_push_at_0_6_mps(capsys):
-    code = bench_push.main(['--speed', '0.6', '--force', '150', '--duration', '12'])
-    out = capsys.readouterr().out
-    assert code == 0, out
-    assert '[recovered]' in out
+def test_recovers_from_a_150_newton_push_at_0_6_mps():
+    cmd = [sys.executable, str(SCRIPT), '--speed', '0.6', '--force', '150', '--duration', '12']
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert '[recovered]' in proc.stdout

@@ -1,13 +1,13 @@
 """Closed loop MuJoCo <- TaskSpaceController without ROS: Cassie stands after a held start."""
 
-from downstep_controller.closed_loop import (
+from downstep_controller.controller import TaskSpaceController
+from downstep_controller.params import ControllerParams
+from downstep_controller.standing import StandingReference
+from downstep_tools.loop.held_sim import (
     CassieSim,
     HoldParams,
     run,
 )
-from downstep_controller.controller import TaskSpaceController
-from downstep_controller.params import ControllerParams
-from downstep_controller.standing import StandingReference
 import numpy as np
 import pytest
 

@@ -10,16 +10,16 @@ from dataclasses import replace
 
 from cassie_description.constants import ACTUATOR_NAMES, SIDES
 from downstep_common.reference_sample import Domain
-from downstep_controller.closed_loop import (
+from downstep_controller.controller import TaskSpaceController
+from downstep_controller.params import ControllerParams
+from downstep_controller.standing import StandingReference
+from downstep_planner.params import PlannerParams
+from downstep_tools.loop.held_sim import (
     CassieSim,
     HoldParams,
     PlannerReference,
     run,
 )
-from downstep_controller.controller import TaskSpaceController
-from downstep_controller.params import ControllerParams
-from downstep_controller.standing import StandingReference
-from downstep_planner.params import PlannerParams
 import mujoco
 import numpy as np
 import pytest

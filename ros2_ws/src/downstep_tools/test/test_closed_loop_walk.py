@@ -1,15 +1,15 @@
 """Closed loop MuJoCo <- TaskSpaceController <- downstep_planner without ROS: Cassie walks."""
 
-from downstep_controller.closed_loop import (
+from downstep_controller.controller import TaskSpaceController
+from downstep_controller.params import ControllerParams
+from downstep_planner.params import PlannerParams
+from downstep_tools.loop.held_sim import (
     CassieSim,
     HoldParams,
     PlannerReference,
     run,
     walking_summary,
 )
-from downstep_controller.controller import TaskSpaceController
-from downstep_controller.params import ControllerParams
-from downstep_planner.params import PlannerParams
 import numpy as np
 import pytest
 

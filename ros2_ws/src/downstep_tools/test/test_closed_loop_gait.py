@@ -7,16 +7,16 @@ item 4) is what this guards. Judged on the simulated feet, with the graph's one-
 latency (pipelined bridge).
 """
 
-from downstep_controller.closed_loop import (
+from downstep_controller.controller import TaskSpaceController
+from downstep_controller.params import ControllerParams
+from downstep_planner.params import PlannerParams
+from downstep_tools.loop.held_sim import (
     CassieSim,
     HoldParams,
     PlannerReference,
     run,
     touchdowns,
 )
-from downstep_controller.controller import TaskSpaceController
-from downstep_controller.params import ControllerParams
-from downstep_planner.params import PlannerParams
 import numpy as np
 import pytest
 

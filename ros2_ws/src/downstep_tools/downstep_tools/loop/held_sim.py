@@ -1,8 +1,9 @@
-"""Pure closed loop without ROS: MuJoCo step <- TaskSpaceController(observation, reference).
+"""A second, plain MuJoCo loop: MuJoCo step <- TaskSpaceController(observation, reference).
 
-The simulator side does what the bridge does (keyframe `home`, pelvis held by a soft PD wrench
-through xfrc_applied until release, torques = gear * ctrl) and hands the controller only what
-downstep_msgs/CassieState carries (`Observation`).
+Its simulator keeps its own held start (keyframe `home`, pelvis held by a soft PD wrench
+through xfrc_applied until `HoldParams.release_s`, torques = gear * ctrl) and hands the
+controller only what downstep_msgs/CassieState carries (`Observation`). The closed-loop tests
+and the TSC and push benches run on it.
 """
 
 from __future__ import annotations
@@ -13,10 +14,9 @@ from dataclasses import dataclass, field
 from cassie_description.constants import HOME_KEYFRAME, CassieIndices
 from downstep_common.reference_sample import ReferenceSample
 from downstep_common.state import Observation
+from downstep_controller.controller import ControllerStatus, TaskSpaceController
 import mujoco
 import numpy as np
-
-from downstep_controller.controller import ControllerStatus, TaskSpaceController
 
 
 @dataclass(frozen=True)

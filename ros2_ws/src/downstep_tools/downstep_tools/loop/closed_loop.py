@@ -1,0 +1,270 @@
+"""The one-process closed loop of the downstep graph without ROS: bridge sim + planner + TSC.
+
+What the graph does (the bridge, the planner node and the controller node), in one
+deterministic process:
+- bridge: `cassie_mujoco_bridge.sim.CassieSim` (terrain, pelvis held until `release_after_s`),
+  a downstep event injected at its time exactly as /downstep/inject does it (x_start NaN: the
+  terrain places the section at the next touchdown); a placed PLANNED section is announced to
+  the planner with the terrain's resolved x_start and length (/downstep/announce); an UNPLANNED
+  one drops when the swing foot approaches;
+- planner: `downstep_planner.planner.Planner` on the state every 10th tick (200 Hz, the
+  bridge's low rate), its references kept in a `ReferenceBuffer` and the active one evaluated
+  every tick;
+- controller: `TaskSpaceController` every tick, standing (`StandingReference`) before the first
+  reference, damping on an exception (as the node answers); `pipelined`: tick k is stepped with
+  the command of tick k-1 (the bridge's command_latency_ticks 1), else with its own.
+`ClosedLoop.run()` returns the 200 Hz series a bag of the graph holds (`downstep_tools.series
+.Series`), so `series.downstep_facts` means what the graph's summary means, and the sha256 of
+qpos and qvel at every 200 Hz sample (the trace digest).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+import hashlib
+import math
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+
+from .defs import FALL_HEIGHT_M
+
+LOW_RATE_DIVIDER = 10  # planner rate: every 10th 2 kHz tick (bridge low_rate_hz 200) [-]
+SCENARIOS = ('flat', 'planned', 'unplanned')
+
+
+@dataclass(frozen=True)
+class DownstepEvent:
+    """A /downstep/inject request: its kind, depth and length, and when it is sent."""
+
+    kind: str = 'unplanned'  # 'planned' or 'unplanned' [-]
+    depth_m: float = 0.10  # positive = down [m]
+    length_m: float = math.nan  # section length; NaN = the terrain's default [m]
+    at_s: float = 5.0  # sim time of the request [s]
+
+    def __post_init__(self) -> None:
+        if self.kind not in ('planned', 'unplanned'):
+            raise ValueError(f"kind must be 'planned' or 'unplanned', got {self.kind!r}")
+        if not (math.isfinite(self.depth_m) and 0.0 <= self.depth_m <= 0.3):
+            raise ValueError(f'depth_m must be in [0, 0.3] m, got {self.depth_m!r}')
+        if not math.isfinite(self.at_s):
+            raise ValueError(f'at_s must be finite, got {self.at_s!r}')
+
+
+@dataclass(frozen=True)
+class LoopParams:
+    """How the loop runs: its length, the release of the hold, the command latency."""
+
+    duration_s: float  # sim time of the run, from the reset [s]
+    release_after_s: float = 1.0  # release the pelvis hold at this sim time; < 0 = never [s]
+    pipelined: bool = False  # tick k is stepped with the command of tick k-1 [-]
+    fall_height_m: float = FALL_HEIGHT_M  # pelvis below this: fallen, the run ends [m]
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.duration_s) and self.duration_s > 0.0):
+            raise ValueError(f'duration_s must be a finite number > 0, got {self.duration_s!r}')
+        if not math.isfinite(self.release_after_s):
+            raise ValueError(f'release_after_s must be finite, got {self.release_after_s!r}')
+
+
+@dataclass
+class LoopResult:
+    """What a run gives: the 200 Hz series, the fall, the trace digest, what happened."""
+
+    series: object  # downstep_tools.series.Series at 200 Hz
+    t_fall_s: float = math.nan  # sim time the pelvis fell below fall_height_m; NaN: no fall [s]
+    state_sha256: str = ''  # sha256 of qpos, qvel (float64) at every 200 Hz sample [-]
+    terrain_log: list = field(default_factory=list)  # (t, text): injections, terrain changes
+    n_exceptions: int = 0  # controller ticks answered with damping [-]
+
+    @property
+    def fell(self) -> bool:
+        return math.isfinite(self.t_fall_s)
+
+
+def observation(o):
+    """The state mirror `downstep_common.state.Observation` of a bridge observation (copies)."""
+    from downstep_common.state import Observation
+
+    return Observation(
+        t_s=o.t_s,
+        qpos=o.qpos.copy(),
+        qvel=o.qvel.copy(),
+        p_com_in_world=o.p_com_in_world.copy(),
+        v_com_in_world=o.v_com_in_world.copy(),
+        p_left_foot_in_world=o.p_feet_in_world[0].copy(),
+        p_right_foot_in_world=o.p_feet_in_world[1].copy(),
+        contact=np.array(o.contact, dtype=bool),
+        tick=o.tick,
+        mode=int(o.mode),
+        l_com_in_world=o.l_com_in_world.copy(),
+    )
+
+
+def _terrain_msg(sim) -> SimpleNamespace:
+    """/downstep/terrain as the series reads it."""
+    st = sim.terrain.status()
+    return SimpleNamespace(
+        active=st.active,
+        kind=st.kind,
+        depth=st.depth_m,
+        current_depth=st.current_depth_m,
+        x_start=st.x_start_m,
+        x_end=st.x_end_m,
+        drop_time=st.drop_time_s,
+    )
+
+
+class ClosedLoop:
+    """Bridge sim + planner (200 Hz) + TSC (2 kHz) in one process; see the module docstring.
+
+    `sim` is a `cassie_mujoco_bridge.sim.CassieSim`, `controller` a `TaskSpaceController` on
+    the same model, `planner` a `downstep_planner.planner.Planner` (None: stand throughout).
+    """
+
+    def __init__(self, sim, controller, planner, params: LoopParams, event=None):
+        from downstep_common.reference import ReferenceBuffer
+        from downstep_controller.standing import StandingReference
+
+        self.sim, self.ctl, self.planner, self.params = sim, controller, planner, params
+        self.event: DownstepEvent | None = event
+        self.buffer = ReferenceBuffer()
+        self.standing = StandingReference()
+
+    def run(
+        self,
+        on_step_end: Callable | None = None,
+        after_step: Callable | None = None,
+    ) -> LoopResult:
+        """Run params.duration_s of sim time (less when the pelvis falls).
+
+        on_step_end(step, o): the planner ended `step` at the bridge observation o.
+        after_step(o, status, ref): every new bridge observation o after a tick, with that
+        tick's controller status (None after an exception) and reference sample.
+        """
+        from cassie_mujoco_bridge.peaks import WindowPeak
+        from cassie_mujoco_bridge.terrain import DownstepRequest, Kind
+        from downstep_common.reference import evaluate
+
+        from downstep_tools.series import Series
+
+        p, sim, ev, planner = self.params, self.sim, self.event, self.planner
+        res = LoopResult(series=None)
+        n = int(round(p.duration_s / sim.dt))
+        rows, st_rows, refs, terrain, announce, inject = [], [], [], [], [], []
+        fz_peak, peak_rows = WindowPeak(2), []  # as the bridge's /cassie/foot_force_peak
+        peak = None
+        injected = ev is None
+        tau_prev = np.zeros(10)
+        o = sim.observation()
+        digest = hashlib.sha256()
+        for _ in range(n):
+            t = o.t_s
+            if sim.held and 0.0 <= p.release_after_s <= t:
+                sim.release()
+            if not injected and t >= ev.at_s - 1e-9:
+                injected = True
+                kind = Kind.PLANNED if ev.kind == 'planned' else Kind.UNPLANNED
+                d = sim.inject(DownstepRequest(int(kind), ev.depth_m, ev.length_m, math.nan))
+                msg = SimpleNamespace(
+                    kind=int(kind), depth=ev.depth_m, length=ev.length_m, x_start=math.nan
+                )
+                inject.append((t, msg))
+                res.terrain_log.append((t, f'inject: {d.reason}'))
+            fz_peak.add(o.wrench_feet_in_world[:, 2])
+            if o.tick % LOW_RATE_DIVIDER == 0:
+                peak_rows.append((t, *fz_peak.take()))
+                if planner is not None:
+                    cur = planner.current_step
+                    for ref in planner.update(observation(o)):
+                        self.buffer.add(ref)
+                        refs.append((t, ref))
+                    if on_step_end is not None and cur is not None:
+                        if planner.current_step is not cur:
+                            on_step_end(cur, o)
+                digest.update(np.ascontiguousarray(o.qpos, float).tobytes())
+                digest.update(np.ascontiguousarray(o.qvel, float).tobytes())
+                rows.append(
+                    np.concatenate(
+                        [
+                            [t, o.mode],
+                            o.p_com_in_world,
+                            o.v_com_in_world,
+                            o.p_pelvis_in_world,
+                            o.p_feet_in_world.ravel(),
+                            o.wrench_feet_in_world[:, 2],
+                            np.asarray(o.contact, float),
+                        ]
+                    )
+                )
+            obs = observation(o)
+            active = self.buffer.active(t)
+            ref = self.standing(obs) if active is None else evaluate(active, t)
+            try:
+                tau, status = self.ctl.step(obs, ref)
+                if not np.all(np.isfinite(tau)):
+                    raise FloatingPointError('non-finite torque')
+            except Exception as exc:  # the node answers with damping
+                res.n_exceptions += 1
+                if res.n_exceptions == 1:
+                    print(f'controller exception at {t:.3f} s: {exc!r}', file=sys.stderr)
+                tau = -self.ctl.params.fallback_kd * obs.qvel[sim.idx.actuated_dof]
+                status = None
+            if status is not None:
+                row = (
+                    t,
+                    *status.grf_z,
+                    *status.grf_lower,
+                    *status.grf_upper,
+                    status.z_com_desired,
+                    status.z_com_actual,
+                    int(status.domain),
+                    status.fallback_in_use,
+                    status.backup_in_use,
+                )
+                if peak is None or max(row[1], row[2]) > max(peak[1], peak[2]):
+                    peak = row
+            if o.tick % LOW_RATE_DIVIDER == LOW_RATE_DIVIDER - 1 and peak is not None:
+                st_rows.append(peak)
+                peak = None
+            sim.step(tau_prev if p.pipelined else tau)
+            tau_prev = np.asarray(tau, dtype=float)
+            for ch in sim.pop_terrain_changes():
+                res.terrain_log.append((ch.t_s, f'{ch.what}: {ch.reason}'))
+                terrain.append((ch.t_s, _terrain_msg(sim)))
+                if ch.what == 'placed' and ch.section.kind is Kind.PLANNED:
+                    s = ch.section
+                    length = s.x_end_m - s.x_start_m
+                    if planner is not None:
+                        planner.announce(s.depth_m, s.x_start_m, length)
+                    msg = SimpleNamespace(
+                        kind=0, depth=s.depth_m, x_start=s.x_start_m, length=length
+                    )
+                    announce.append((ch.t_s, msg))
+            o = sim.observation()
+            if after_step is not None:
+                after_step(o, status, ref)
+            if o.p_pelvis_in_world[2] < p.fall_height_m:
+                res.t_fall_s = o.t_s
+                break
+        terrain.append((o.t_s, _terrain_msg(sim)))
+        res.state_sha256 = digest.hexdigest()
+        s = res.series = Series()
+        R = np.array(rows)
+        s.t, s.mode = R[:, 0], R[:, 1].astype(int)
+        s.com, s.vcom, s.pelvis = R[:, 2:5], R[:, 5:8], R[:, 8:11]
+        s.foot = R[:, 11:17].reshape(-1, 2, 3)
+        s.fz, s.contact = R[:, 17:19], R[:, 19:21].astype(bool)
+        if st_rows:
+            S = np.array(st_rows, dtype=float)
+            s.st_t, s.st_grf, s.st_lo, s.st_hi = S[:, 0], S[:, 1:3], S[:, 3:5], S[:, 5:7]
+            s.st_zd, s.st_za = S[:, 7], S[:, 8]
+            s.st_domain = S[:, 9].astype(int)
+            s.st_fallback, s.st_backup = S[:, 10].astype(bool), S[:, 11].astype(bool)
+        s.st_count = len(st_rows) * LOW_RATE_DIVIDER
+        s.refs, s.terrain, s.announce, s.inject = refs, terrain, announce, inject
+        P = np.array(peak_rows, dtype=float).reshape(-1, 3)
+        s.fz_peak_t, s.fz_peak = P[:, 0], P[:, 1:3]
+        return res

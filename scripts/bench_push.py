@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cassie_description import model_paths
 import numpy as np
 
 WALK_START_S = 2.0  # planner t_walk_start_s [s]
@@ -50,33 +49,12 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from downstep_controller.controller import TaskSpaceController
     from downstep_controller.params import ControllerParams
     from downstep_planner.params import PlannerParams
+    from downstep_tools.loop import ClosedLoop, LoopParams, Push, touchdowns
     from downstep_tools.loop.defs import dataclass_overrides
-    from downstep_tools.loop.held_sim import (
-        CassieSim,
-        HoldParams,
-        PlannerReference,
-        run,
-        touchdowns,
-    )
-    import mujoco
 
-    model = str(model_paths.project_scene_path())
-
-    t0, t1, force = args.at, args.at + args.push_time, args.force
-
-    class PushSim(CassieSim):
-        def step(self, tau):
-            d = self.data
-            d.ctrl[self.idx.actuator_ids] = np.asarray(tau) / self.idx.gear
-            d.xfrc_applied[self.idx.pelvis_body] = self._hold_wrench() if self.held else 0.0
-            if t0 <= d.time < t1:
-                d.xfrc_applied[self.idx.pelvis_body, 0] += force
-            mujoco.mj_step(self.model, d)
-            self.tick += 1
-
+    t0, force = args.at, args.force
     pp = PlannerParams(
         vx_mps=args.speed,
         t_walk_start_s=WALK_START_S,
@@ -85,37 +63,18 @@ def main(argv=None) -> int:
     cp = ControllerParams(
         **dataclass_overrides(args.controller_param, ControllerParams, 'bench_push')
     )
-    sim = PushSim(model, HoldParams(release_s=0.7))
-    rows = []
-
-    def on_tick(obs, ref, tau, status):
-        rows.append(
-            (
-                obs.t_s,
-                obs.p_left_foot_in_world[0],
-                obs.p_right_foot_in_world[0],
-                *obs.contact,
-                obs.p_com_in_world[0],
-                obs.v_com_in_world[0],
-            )
-        )
-
     print(
         f'bench_push: {args.speed} m/s, {force:g} N for {args.push_time:g} s at {t0:g} s '
         f'(impulse {force * args.push_time:.1f} N s, about '
         f'{force * args.push_time / pp.mass_kg:+.2f} m/s); {args.duration:g} s of sim ...',
         flush=True,
     )
-    log = run(
-        sim,
-        TaskSpaceController(cp, model),
-        PlannerReference(pp),
-        args.duration,
-        keep_status=False,
-        on_tick=on_tick,
-    )
-    a = np.array(rows)
-    t, feet, contact, x, vx = a[:, 0], a[:, 1:3], a[:, 3:5] > 0.5, a[:, 5], a[:, 6]
+    lp = LoopParams(duration_s=args.duration, release_after_s=0.7, keep_ticks=True)
+    push = Push(force_n=force, t_start_s=t0, duration_s=args.push_time)
+    res = ClosedLoop.build(lp, pp, cp, push=push).run()
+    log = res.ticks.arrays()
+    t, feet, contact = log['t_s'], log['feet'][:, :, 0], log['contact']
+    x, vx = log['com'][:, 0], log['com_vel'][:, 0]
     print(' touchdown   leg  swing s  step m  CoM behind new foot m  vx at touchdown m/s')
     for td, leg, i, swing_s in touchdowns(t, contact, t0 - 1.0):
         print(
@@ -129,8 +88,8 @@ def main(argv=None) -> int:
         if j > i:
             speeds.append(f'{ta:.1f}:{(x[j] - x[i]) / (t[j] - t[i]):.2f}')
     print(' mean speed per 0.5 s (start:m/s):', ' '.join(speeds))
-    if log.fell:
-        print(f'[FELL] at {log.t_fall_s:.2f} s')
+    if res.fell:
+        print(f'[FELL] at {res.t_fall_s:.2f} s')
         return 3
     last = t >= t[-1] - 1.0
     v_end = float((x[last][-1] - x[last][0]) / (t[last][-1] - t[last][0]))

@@ -1,5 +1,9 @@
 #!/usr/bin/env python3
-"""Benchmark the TSC: per-tick time split (dynamics, assembly, OSQP), closed-loop RTF; no ROS."""
+"""Benchmark the TSC: per-tick time split (dynamics, assembly, OSQP), closed-loop RTF; no ROS.
+
+Runs `downstep_tools.loop.ClosedLoop` (the bridge's sim released at 0.7 s, the TSC each tick on
+the same tick's state, the planner at 200 Hz for --scenario walk) and times its parts.
+"""
 
 from __future__ import annotations
 
@@ -10,11 +14,9 @@ from pathlib import Path
 import sys
 import time
 
-from cassie_description import model_paths
-from downstep_controller.controller import TaskSpaceController
+from cassie_mujoco_bridge.params import SimParams
 from downstep_controller.params import ControllerParams
-from downstep_controller.standing import StandingReference
-from downstep_tools.loop.held_sim import CassieSim, HoldParams, PlannerReference
+from downstep_tools.loop import ClosedLoop, LoopParams
 import numpy as np
 
 
@@ -39,45 +41,37 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     params = ControllerParams.from_yaml(args.params) if args.params else ControllerParams()
-    model = str(model_paths.scene_path(args.model))
-    sim = CassieSim(model, HoldParams(release_s=0.7))
-    ctl = TaskSpaceController(params, model)
+    pp = None  # stand: no planner, the standing reference throughout
     if args.scenario == 'walk':
         from downstep_planner.params import PlannerParams
 
-        src = PlannerReference(PlannerParams(vx_mps=args.speed))
-    else:
-        src = StandingReference()
-
-    n = int(round(args.duration / sim.model.opt.timestep))
+        pp = PlannerParams(vx_mps=args.speed)
+    lp = LoopParams(duration_s=args.duration, release_after_s=0.7, time_ticks=True)
+    loop = ClosedLoop.build(lp, pp, params, SimParams(model_path=args.model))
     keys = ('t_dynamics_s', 't_assembly_s', 'qp_solve_time_s', 'tick_time_s')
-    rec = {k: np.zeros(n) for k in keys}
-    t_ref, t_sim, iters, status = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
-    fell_at = None
+    rows = []  # per tick: the status timings, OSQP iterations and status (NaN: exception)
+
+    def on_tick(obs, ref, tau, st):
+        if st is None:
+            rows.append([np.nan] * (len(keys) + 2))
+        else:
+            rows.append([*(getattr(st, k) for k in keys), st.qp_iterations, st.qp_status])
+
     load0 = os.getloadavg()[0]
     wall0 = time.perf_counter()
-    for i in range(n):
-        obs = sim.observation()
-        t0 = time.perf_counter()
-        ref = src(obs)
-        t_ref[i] = time.perf_counter() - t0
-        tau, st = ctl.step(obs, ref)
-        for k in keys:
-            rec[k][i] = getattr(st, k)
-        iters[i], status[i] = st.qp_iterations, st.qp_status
-        t0 = time.perf_counter()
-        sim.step(tau)
-        t_sim[i] = time.perf_counter() - t0
-        if obs.qpos[sim.idx.free_qpos[2]] < 0.6:
-            fell_at = obs.t_s
-            n = i + 1
-            break
+    res = loop.run(on_tick=on_tick)
     wall = time.perf_counter() - wall0
-    sim_time = n * sim.model.opt.timestep
+    n = len(rows)
+    sim_time = n * loop.sim.dt
+    fell_at = res.t_fall_s if res.fell else None
+    R = np.array(rows, dtype=float)
+    rec = {k: R[:, j] for j, k in enumerate(keys)}
+    iters, status = R[:, len(keys)], R[:, len(keys) + 1]
+    t_ref, t_sim = res.t_reference_s, res.t_step_s
 
     def stats(x):
         x = x[:n] * 1e6
-        return {'median_us': float(np.median(x)), 'p99_us': float(np.percentile(x, 99))}
+        return {'median_us': float(np.nanmedian(x)), 'p99_us': float(np.nanpercentile(x, 99))}
 
     out = {
         'scenario': args.scenario,
@@ -93,8 +87,8 @@ def main(argv=None) -> int:
         'reference': stats(t_ref),
         'mj_step': stats(t_sim),
         'osqp_iterations': {
-            'median': float(np.median(iters[:n])),
-            'p99': float(np.percentile(iters[:n], 99)),
+            'median': float(np.nanmedian(iters[:n])),
+            'p99': float(np.nanpercentile(iters[:n], 99)),
         },
         'qp_solved_fraction': float(np.mean(status[:n] == 1)),
         'load_average': [load0, os.getloadavg()[0]],

@@ -1,4 +1,4 @@
-"""Closed loop MuJoCo <- TSC <- planner at 0.9 m/s: the sagittal step size settles (no ringing).
+"""Closed loop (bridge sim, TSC, planner) at 0.9 m/s: the sagittal step size settles (no ringing).
 
 The paper's deadbeat gain rang on the robot with a period of about 3 steps at 0.9 m/s (step
 std 0.155 m, steps 0.06-0.59 m, until the 0.6 m cap made it fall through the graph); the
@@ -7,35 +7,14 @@ item 4) is what this guards. Judged on the simulated feet, with the graph's one-
 latency (pipelined bridge).
 """
 
-from downstep_controller.controller import TaskSpaceController
-from downstep_controller.params import ControllerParams
 from downstep_planner.params import PlannerParams
-from downstep_tools.loop.held_sim import (
-    CassieSim,
-    HoldParams,
-    PlannerReference,
-    run,
-    touchdowns,
-)
+from downstep_tools.loop import ClosedLoop, LoopParams, touchdowns
 import numpy as np
 import pytest
 
 V_MPS = 0.9
 T_WALK_S, ACCEL_MPS2 = 1.5, 0.9  # the speed ramp ends at 2.5 s
 T_JUDGE_S, T_END_S = 5.0, 12.0
-
-
-class OneTickLate:
-    """The controller's torque applied one tick later (bridge command_latency_ticks 1)."""
-
-    def __init__(self, ctl):
-        self.ctl, self.prev = ctl, None
-
-    def step(self, obs, ref):
-        tau, status = self.ctl.step(obs, ref)
-        out = np.zeros_like(tau) if self.prev is None else self.prev
-        self.prev = tau
-        return out, status
 
 
 def touchdown_steps(t, feet_x, contact, t_from):
@@ -45,24 +24,14 @@ def touchdown_steps(t, feet_x, contact, t_from):
 
 
 @pytest.mark.slow
-def test_step_size_settles_at_0_9_mps_with_one_tick_latency(model_path):
-    sim = CassieSim(model_path, HoldParams(release_s=0.7))
-    ctl = OneTickLate(TaskSpaceController(ControllerParams(), model_path))
+def test_step_size_settles_at_0_9_mps_with_one_tick_latency():
     pp = PlannerParams(vx_mps=V_MPS, t_walk_start_s=T_WALK_S, accel_mps2=ACCEL_MPS2)
-    rows = []
-    log = run(
-        sim,
-        ctl,
-        PlannerReference(pp),
-        T_END_S,
-        keep_status=False,
-        on_tick=lambda o, r, tau, s: rows.append(
-            (o.t_s, o.p_left_foot_in_world[0], o.p_right_foot_in_world[0], *o.contact)
-        ),
-    )
-    assert not log.fell
-    a = np.array(rows)
-    steps = touchdown_steps(a[:, 0], a[:, 1:3], a[:, 3:5] > 0.5, T_JUDGE_S)
+    # pipelined: the controller's torque applied one tick later (bridge command_latency_ticks 1)
+    params = LoopParams(duration_s=T_END_S, release_after_s=0.7, pipelined=True, keep_ticks=True)
+    res = ClosedLoop.build(params, planner_params=pp).run()
+    assert not res.fell and res.n_exceptions == 0
+    a = res.ticks.arrays()
+    steps = touchdown_steps(a['t_s'], a['feet'][:, :, 0], a['contact'], T_JUDGE_S)
     assert len(steps) >= 14  # it walked: ~2.3 steps per second
     nominal = V_MPS * (pp.t_ssp_s + pp.t_dsp_s)
     assert abs(steps.mean() - nominal) < 0.1 * nominal + 0.05

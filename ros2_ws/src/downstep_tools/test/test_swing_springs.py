@@ -1,4 +1,5 @@
-"""Active damping of the shin springs (README, "Swing springs" and "Stance springs").
+"""Active damping of the shin springs (downstep_controller README, "Swing springs" and "Stance
+springs"), in the controller and in the closed loop.
 
 The QP holds the springs rigid, so after lift-off the shin/heel mode (about 22 Hz, model
 damping 0.1 N m s/rad) rings through the swing, and the swing-foot feedback, measured across the
@@ -8,18 +9,15 @@ at +-5 m/s and touched down early. `kd_swing_spring` adds kd * shin rate to the 
 
 from dataclasses import replace
 
+from cassie_description import model_paths
 from cassie_description.constants import ACTUATOR_NAMES, SIDES
+from cassie_mujoco_bridge.sim import CassieSim
 from downstep_common.reference_sample import Domain
 from downstep_controller.controller import TaskSpaceController
 from downstep_controller.params import ControllerParams
 from downstep_controller.standing import StandingReference
 from downstep_planner.params import PlannerParams
-from downstep_tools.loop.held_sim import (
-    CassieSim,
-    HoldParams,
-    PlannerReference,
-    run,
-)
+from downstep_tools.loop import ClosedLoop, LoopParams, observation
 import mujoco
 import numpy as np
 import pytest
@@ -30,11 +28,17 @@ def shin_dofs(model) -> dict:
     return {s: int(model.jnt_dofadr[mujoco.mj_name2id(model, joint, f'{s}-shin')]) for s in SIDES}
 
 
-def test_damping_torque_is_on_the_knees_with_their_gains(model_path):
+def held_start() -> tuple:
+    """The bridge's sim at its held start: its model and the Observation there."""
+    sim = CassieSim()
+    return sim.model_path, observation(sim.observation())
+
+
+def test_damping_torque_is_on_the_knees_with_their_gains():
+    model_path, obs = held_start()
     params = replace(ControllerParams(), kd_swing_spring=7.0, kd_stance_spring=3.0)
     ctl = TaskSpaceController(params, model_path)
     dofs = shin_dofs(ctl.dyn.model)
-    obs = CassieSim(model_path).observation()
     knee = {side: ACTUATOR_NAMES.index(f'{side}-knee') for side in SIDES}
     for swing, st in (('left', 'right'), ('right', 'left')):
         obs.qvel[:] = 0.0
@@ -50,12 +54,12 @@ def test_damping_torque_is_on_the_knees_with_their_gains(model_path):
         assert not np.any(ctl._spring_damping(obs, swing, (st,)))  # springs at rest: no torque
 
 
-def test_warm_start_is_the_qp_solution_without_the_damping(model_path):
+def test_warm_start_is_the_qp_solution_without_the_damping():
     """OSQP is warm-started from the QP's own last solution; the damping added after the QP
     (which the QP does not know) would start it off its solution (README, "Stance springs")."""
+    model_path, obs = held_start()
     ctl = TaskSpaceController(ControllerParams(), model_path)
     dofs = shin_dofs(ctl.dyn.model)
-    obs = CassieSim(model_path).observation()
     obs.qvel[dofs['left']], obs.qvel[dofs['right']] = 1.5, -2.0
     tau, status = ctl.step(obs, StandingReference()(obs))
     assert not status.fallback_in_use
@@ -66,41 +70,46 @@ def test_warm_start_is_the_qp_solution_without_the_damping(model_path):
     assert not np.allclose(ctl._x_warm, tau)
 
 
-def swing_shin_rates(model_path, kd: float, t_dsp_s: float) -> np.ndarray:
+def walk_5s(cp: ControllerParams, pp: PlannerParams, on_tick) -> None:
+    """5 s of the closed loop (released at 0.7 s), on_tick(obs, ref, tau, status) every tick."""
+    params = LoopParams(duration_s=5.0, release_after_s=0.7)
+    loop = ClosedLoop.build(params, planner_params=pp, controller_params=cp)
+    res = loop.run(on_tick=on_tick)
+    assert not res.fell and res.n_exceptions == 0
+
+
+def swing_shin_rates(kd: float, t_dsp_s: float) -> np.ndarray:
     """Shin-spring rate of the swing leg in every SSP tick after 2.5 s of a 5 s walk."""
-    sim = CassieSim(model_path, HoldParams(release_s=0.7))
-    ctl = TaskSpaceController(replace(ControllerParams(), kd_swing_spring=kd), model_path)
+    cp = replace(ControllerParams(), kd_swing_spring=kd)
     pp = PlannerParams(vx_mps=0.6, t_walk_start_s=1.5, t_dsp_s=t_dsp_s)
-    dofs = shin_dofs(sim.model)
+    dofs = shin_dofs(model_paths.load_model('project'))
     rates = []
 
     def on_tick(o, ref, tau, status):
         if ref.domain == Domain.SSP and o.t_s > 2.5:
             rates.append(o.qvel[dofs[ref.stance_leg.other.side]])
 
-    log = run(sim, ctl, PlannerReference(pp), 5.0, keep_status=False, on_tick=on_tick)
-    assert not log.fell
+    walk_5s(cp, pp, on_tick)
     return np.array(rates)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ('t_dsp_s', 'rms_max'),
-    # measured (this change, 5 s walks): kd 10: rms 0.34 / 0.99 rad/s; kd 0: 0.71 / 2.73
+    # measured (5 s walks in the closed loop): kd 10: rms 0.46 / 0.98 rad/s; kd 0: 1.54 / 3.57
     [(0.1, 0.5), (0.03, 1.5)],
 )
-def test_swing_spring_ringing_is_damped(model_path, t_dsp_s, rms_max):
+def test_swing_spring_ringing_is_damped(t_dsp_s, rms_max):
     """Walking at 0.6 m/s with the nominal DSP and with a 30 ms DSP (a sharp lift-off)."""
-    rates = swing_shin_rates(model_path, ControllerParams().kd_swing_spring, t_dsp_s)
+    rates = swing_shin_rates(ControllerParams().kd_swing_spring, t_dsp_s)
     assert len(rates) > 2000  # about 2.5 s of single support
     rms = float(np.sqrt(np.mean(rates**2)))
     assert rms < rms_max, f'swing shin-spring rate rms {rms:.2f} rad/s'
 
 
-def stance_com_vz(model_path, kd_stance: float) -> np.ndarray:
+def stance_com_vz(kd_stance: float) -> np.ndarray:
     """Vertical CoM velocity in every tick after 2.5 s of a 5 s walk at 0.6 m/s."""
-    sim = CassieSim(model_path, HoldParams(release_s=0.7))
-    ctl = TaskSpaceController(replace(ControllerParams(), kd_stance_spring=kd_stance), model_path)
+    cp = replace(ControllerParams(), kd_stance_spring=kd_stance)
     pp = PlannerParams(vx_mps=0.6, t_walk_start_s=1.5)
     vz = []
 
@@ -108,19 +117,18 @@ def stance_com_vz(model_path, kd_stance: float) -> np.ndarray:
         if o.t_s > 2.5:
             vz.append(o.v_com_in_world[2])
 
-    log = run(sim, ctl, PlannerReference(pp), 5.0, keep_status=False, on_tick=on_tick)
-    assert not log.fell
+    walk_5s(cp, pp, on_tick)
     return np.array(vz)
 
 
 @pytest.mark.slow
-def test_stance_spring_bounce_is_damped(model_path):
+def test_stance_spring_bounce_is_damped():
     """The body no longer bounces on the stance springs (README, "Stance springs").
 
-    Measured (this change, 20 s walks at 0.6 m/s, `scripts/sim_downstep.py --scenario flat`):
+    Measured (20 s walks at 0.6 m/s, `scripts/sim_downstep.py --scenario flat`):
     vertical CoM velocity std 0.012 m/s with kd 10, 0.034 m/s with kd 0.
     """
-    vz = stance_com_vz(model_path, ControllerParams().kd_stance_spring)
+    vz = stance_com_vz(ControllerParams().kd_stance_spring)
     assert len(vz) > 4000
     std = float(np.std(vz))
     assert std < 0.02, f'vertical CoM velocity std {std:.3f} m/s'

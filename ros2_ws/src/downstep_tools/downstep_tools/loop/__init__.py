@@ -1,5 +1,6 @@
 """The one closed-loop simulation of the tools: the bridge's sim, the planner and the TSC in one
-process (`closed_loop`), and what it shares with the other tools (`defs`)."""
+process (`closed_loop`), its per-tick records and the figures judged from them (`records`), and
+what it shares with the other tools (`defs`)."""
 
 from .closed_loop import (
     LOW_RATE_DIVIDER,
@@ -8,8 +9,10 @@ from .closed_loop import (
     DownstepEvent,
     LoopParams,
     LoopResult,
+    Push,
     observation,
 )
+from .records import TickLog, quat_to_rpy, touchdowns, walking_summary
 
 __all__ = [
     'LOW_RATE_DIVIDER',
@@ -18,5 +21,10 @@ __all__ = [
     'DownstepEvent',
     'LoopParams',
     'LoopResult',
+    'Push',
+    'TickLog',
     'observation',
+    'quat_to_rpy',
+    'touchdowns',
+    'walking_summary',
 ]

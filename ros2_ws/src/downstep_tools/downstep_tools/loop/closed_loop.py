@@ -11,11 +11,14 @@ deterministic process:
   bridge's low rate), its references kept in a `ReferenceBuffer` and the active one evaluated
   every tick;
 - controller: `TaskSpaceController` every tick, standing (`StandingReference`) before the first
-  reference, damping on an exception (as the node answers); `pipelined`: tick k is stepped with
-  the command of tick k-1 (the bridge's command_latency_ticks 1), else with its own.
+  reference (throughout without a planner), damping on an exception (as the node answers);
+  `pipelined`: tick k is stepped with the command of tick k-1 (the bridge's
+  command_latency_ticks 1), else with its own;
+- a `Push`: a horizontal force on the pelvis over a time window (the push benchmark).
 `ClosedLoop.run()` returns the 200 Hz series a bag of the graph holds (`downstep_tools.series
-.Series`), so `series.downstep_facts` means what the graph's summary means, and the sha256 of
-qpos and qvel at every 200 Hz sample (the trace digest).
+.Series`), so `series.downstep_facts` means what the graph's summary means, the sha256 of qpos
+and qvel at every 200 Hz sample (the trace digest) and, when asked, one row per tick
+(`records.TickLog`) and the wall time of the reference and of the sim step per tick.
 """
 
 from __future__ import annotations
@@ -25,11 +28,13 @@ from dataclasses import dataclass, field
 import hashlib
 import math
 import sys
+import time
 from types import SimpleNamespace
 
 import numpy as np
 
 from .defs import FALL_HEIGHT_M
+from .records import TickLog
 
 LOW_RATE_DIVIDER = 10  # planner rate: every 10th 2 kHz tick (bridge low_rate_hz 200) [-]
 SCENARIOS = ('flat', 'planned', 'unplanned')
@@ -54,19 +59,42 @@ class DownstepEvent:
 
 
 @dataclass(frozen=True)
+class Push:
+    """A force along world x on the pelvis over [t_start_s, t_start_s + duration_s)."""
+
+    force_n: float  # along +x, world [N]
+    t_start_s: float  # sim time; after the release of the hold (the hold overrides it) [s]
+    duration_s: float  # [s]
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.force_n) and math.isfinite(self.t_start_s)):
+            raise ValueError(f'force_n and t_start_s must be finite, got {self!r}')
+        if not (math.isfinite(self.duration_s) and self.duration_s > 0.0):
+            raise ValueError(f'duration_s must be a finite number > 0, got {self.duration_s!r}')
+
+    def active(self, t_s: float) -> bool:
+        return self.t_start_s <= t_s < self.t_start_s + self.duration_s
+
+
+@dataclass(frozen=True)
 class LoopParams:
-    """How the loop runs: its length, the release of the hold, the command latency."""
+    """How the loop runs: its length, the release of the hold, the command latency, records."""
 
     duration_s: float  # sim time of the run, from the reset [s]
     release_after_s: float = 1.0  # release the pelvis hold at this sim time; < 0 = never [s]
     pipelined: bool = False  # tick k is stepped with the command of tick k-1 [-]
     fall_height_m: float = FALL_HEIGHT_M  # pelvis below this: fallen, the run ends [m]
+    keep_ticks: bool = False  # one TickLog row per tick in LoopResult.ticks [-]
+    keep_status: bool = False  # ... with the ControllerStatus of every tick [-]
+    time_ticks: bool = False  # wall time of the reference and the sim step per tick [-]
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.duration_s) and self.duration_s > 0.0):
             raise ValueError(f'duration_s must be a finite number > 0, got {self.duration_s!r}')
         if not math.isfinite(self.release_after_s):
             raise ValueError(f'release_after_s must be finite, got {self.release_after_s!r}')
+        if self.keep_status and not self.keep_ticks:
+            raise ValueError('keep_status needs keep_ticks')
 
 
 @dataclass
@@ -78,6 +106,11 @@ class LoopResult:
     state_sha256: str = ''  # sha256 of qpos, qvel (float64) at every 200 Hz sample [-]
     terrain_log: list = field(default_factory=list)  # (t, text): injections, terrain changes
     n_exceptions: int = 0  # controller ticks answered with damping [-]
+    ticks: TickLog | None = None  # one row per tick (LoopParams.keep_ticks)
+    # wall time per tick (LoopParams.time_ticks): the planner update and the evaluation of the
+    # reference; the sim step [s]
+    t_reference_s: np.ndarray | None = None
+    t_step_s: np.ndarray | None = None
 
     @property
     def fell(self) -> bool:
@@ -124,25 +157,60 @@ class ClosedLoop:
     the same model, `planner` a `downstep_planner.planner.Planner` (None: stand throughout).
     """
 
-    def __init__(self, sim, controller, planner, params: LoopParams, event=None):
+    def __init__(
+        self,
+        sim,
+        controller,
+        planner,
+        params: LoopParams,
+        event: DownstepEvent | None = None,
+        push: Push | None = None,
+    ):
         from downstep_common.reference import ReferenceBuffer
         from downstep_controller.standing import StandingReference
 
         self.sim, self.ctl, self.planner, self.params = sim, controller, planner, params
-        self.event: DownstepEvent | None = event
+        self.event, self.push = event, push
         self.buffer = ReferenceBuffer()
         self.standing = StandingReference()
 
+    @classmethod
+    def build(
+        cls,
+        params: LoopParams,
+        planner_params=None,
+        controller_params=None,
+        sim_params=None,
+        terrain_params=None,
+        event: DownstepEvent | None = None,
+        push: Push | None = None,
+    ) -> ClosedLoop:
+        """The loop from parameter dataclasses: `CassieSim(sim_params, terrain_params)`, the
+        TSC on the sim's model (`ControllerParams()` when None) and the planner
+        (`Planner(planner_params)`; None: no planner, the robot stands throughout)."""
+        from cassie_mujoco_bridge.sim import CassieSim
+        from downstep_controller.controller import TaskSpaceController
+        from downstep_controller.params import ControllerParams
+        from downstep_planner.planner import Planner
+
+        sim = CassieSim(sim_params, terrain_params)
+        ctl = TaskSpaceController(controller_params or ControllerParams(), sim.model_path)
+        planner = None if planner_params is None else Planner(planner_params)
+        return cls(sim, ctl, planner, params, event, push)
+
     def run(
         self,
+        on_tick: Callable | None = None,
         on_step_end: Callable | None = None,
         after_step: Callable | None = None,
     ) -> LoopResult:
         """Run params.duration_s of sim time (less when the pelvis falls).
 
+        on_tick(obs, ref, tau, status): every tick before its step, with the Observation, the
+        reference sample, the torque and the controller status (None after an exception).
         on_step_end(step, o): the planner ended `step` at the bridge observation o.
         after_step(o, status, ref): every new bridge observation o after a tick, with that
-        tick's controller status (None after an exception) and reference sample.
+        tick's controller status and reference sample.
         """
         from cassie_mujoco_bridge.peaks import WindowPeak
         from cassie_mujoco_bridge.terrain import DownstepRequest, Kind
@@ -150,9 +218,13 @@ class ClosedLoop:
 
         from downstep_tools.series import Series
 
-        p, sim, ev, planner = self.params, self.sim, self.event, self.planner
+        p, sim, ev, planner, push = self.params, self.sim, self.event, self.planner, self.push
         res = LoopResult(series=None)
         n = int(round(p.duration_s / sim.dt))
+        ticks = res.ticks = TickLog() if p.keep_ticks else None
+        clock = time.perf_counter if p.time_ticks else None
+        t_ref, t_step = np.zeros(n), np.zeros(n)
+        pushing, k = False, -1
         rows, st_rows, refs, terrain, announce, inject = [], [], [], [], [], []
         fz_peak, peak_rows = WindowPeak(2), []  # as the bridge's /cassie/foot_force_peak
         peak = None
@@ -160,7 +232,7 @@ class ClosedLoop:
         tau_prev = np.zeros(10)
         o = sim.observation()
         digest = hashlib.sha256()
-        for _ in range(n):
+        for k in range(n):
             t = o.t_s
             if sim.held and 0.0 <= p.release_after_s <= t:
                 sim.release()
@@ -177,10 +249,13 @@ class ClosedLoop:
             if o.tick % LOW_RATE_DIVIDER == 0:
                 peak_rows.append((t, *fz_peak.take()))
                 if planner is not None:
+                    c0 = clock() if clock else 0.0
                     cur = planner.current_step
                     for ref in planner.update(observation(o)):
                         self.buffer.add(ref)
                         refs.append((t, ref))
+                    if clock:
+                        t_ref[k] = clock() - c0
                     if on_step_end is not None and cur is not None:
                         if planner.current_step is not cur:
                             on_step_end(cur, o)
@@ -200,8 +275,11 @@ class ClosedLoop:
                     )
                 )
             obs = observation(o)
+            c0 = clock() if clock else 0.0
             active = self.buffer.active(t)
             ref = self.standing(obs) if active is None else evaluate(active, t)
+            if clock:
+                t_ref[k] += clock() - c0
             try:
                 tau, status = self.ctl.step(obs, ref)
                 if not np.all(np.isfinite(tau)):
@@ -229,7 +307,17 @@ class ClosedLoop:
             if o.tick % LOW_RATE_DIVIDER == LOW_RATE_DIVIDER - 1 and peak is not None:
                 st_rows.append(peak)
                 peak = None
+            if on_tick is not None:
+                on_tick(obs, ref, tau, status)
+            if ticks is not None:
+                ticks.add(o, ref, tau, status, p.keep_status)
+            if push is not None and (pushing or push.active(t)):
+                pushing = push.active(t)
+                sim.data.xfrc_applied[sim.idx.pelvis_body, 0] = push.force_n if pushing else 0.0
+            c0 = clock() if clock else 0.0
             sim.step(tau_prev if p.pipelined else tau)
+            if clock:
+                t_step[k] = clock() - c0
             tau_prev = np.asarray(tau, dtype=float)
             for ch in sim.pop_terrain_changes():
                 res.terrain_log.append((ch.t_s, f'{ch.what}: {ch.reason}'))
@@ -251,6 +339,8 @@ class ClosedLoop:
                 break
         terrain.append((o.t_s, _terrain_msg(sim)))
         res.state_sha256 = digest.hexdigest()
+        if clock:
+            res.t_reference_s, res.t_step_s = t_ref[: k + 1], t_step[: k + 1]
         s = res.series = Series()
         R = np.array(rows)
         s.t, s.mode = R[:, 0], R[:, 1].astype(int)

@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
-"""Push recovery on flat ground (no ROS): MuJoCo + planner + TSC in one process, a forward push.
+"""Push recovery on flat ground (no ROS): the one-process loop (downstep_tools.loop), a push.
 
-The downsteps turn into forward speed surges (0.6 -> 1.0-1.4 m/s at the downstep's touchdown);
-this benchmark isolates that: Cassie walks at --speed, a horizontal force --force N acts on the
-pelvis for --push-time s from --at, and the run shows whether the H-LIP stepping brings the speed
-back. Prints the steps after the push (swing time, step length, CoM behind the new foot, speed at
-touchdown) and the mean speed per 0.5 s. Exit 0: recovered (no fall, mean speed over the last
-second within --tolerance of the command), 3: fell, 1: walks but not recovered.
+The downsteps turn into forward speed surges (0.6 -> 1.0-1.4 m/s at the downstep's touchdown); this
+benchmark isolates that: Cassie walks at --speed, a horizontal force --force N acts on the pelvis
+for --push-time s from --at, and the run shows whether the H-LIP stepping brings the speed back.
+Prints the steps after the push (time unloaded before the touchdown, step length, CoM behind the
+new foot, speed at touchdown) and the mean speed per 0.5 s. Exit 0: recovered (no fall, mean speed
+over the last second within --tolerance of the command), 3: fell, 1: walks but not recovered.
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     from downstep_controller.params import ControllerParams
     from downstep_planner.params import PlannerParams
-    from downstep_tools.loop import ClosedLoop, LoopParams, Push, touchdowns
+    from downstep_tools.loop import ClosedLoop, LoopParams, Push, tick_touchdowns
     from downstep_tools.loop.defs import dataclass_overrides
 
     t0, force = args.at, args.force
@@ -73,10 +73,10 @@ def main(argv=None) -> int:
     push = Push(force_n=force, t_start_s=t0, duration_s=args.push_time)
     res = ClosedLoop.build(lp, pp, cp, push=push).run()
     log = res.ticks.arrays()
-    t, feet, contact = log['t_s'], log['feet'][:, :, 0], log['contact']
+    t, feet = log['t_s'], log['feet'][:, :, 0]
     x, vx = log['com'][:, 0], log['com_vel'][:, 0]
     print(' touchdown   leg  swing s  step m  CoM behind new foot m  vx at touchdown m/s')
-    for td, leg, i, swing_s in touchdowns(t, contact, t0 - 1.0):
+    for td, leg, i, swing_s in tick_touchdowns(log, t0 - 1.0):
         print(
             f' {td:9.3f}   {"LR"[leg]}    {swing_s:6.3f}  {feet[i, leg] - feet[i, 1 - leg]:+6.3f}'
             f'  {x[i] - feet[i, leg]:+21.3f}  {vx[i]:19.2f}'

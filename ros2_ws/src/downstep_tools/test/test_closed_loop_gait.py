@@ -8,7 +8,7 @@ latency (pipelined bridge).
 """
 
 from downstep_planner.params import PlannerParams
-from downstep_tools.loop import ClosedLoop, LoopParams, touchdowns
+from downstep_tools.loop import ClosedLoop, LoopParams, tick_touchdowns
 import numpy as np
 import pytest
 
@@ -17,9 +17,10 @@ T_WALK_S, ACCEL_MPS2 = 1.5, 0.9  # the speed ramp ends at 2.5 s
 T_JUDGE_S, T_END_S = 5.0, 12.0
 
 
-def touchdown_steps(t, feet_x, contact, t_from):
+def touchdown_steps(a: dict, t_from: float) -> np.ndarray:
     """Sagittal step length (landing foot x - other foot x) at every touchdown after t_from."""
-    onsets = touchdowns(t, contact, t_from)
+    feet_x = a['feet'][:, :, 0]
+    onsets = tick_touchdowns(a, t_from)
     return np.array([feet_x[i, leg] - feet_x[i, 1 - leg] for _, leg, i, _ in onsets])
 
 
@@ -31,7 +32,7 @@ def test_step_size_settles_at_0_9_mps_with_one_tick_latency():
     res = ClosedLoop.build(params, planner_params=pp).run()
     assert not res.fell and res.n_exceptions == 0
     a = res.ticks.arrays()
-    steps = touchdown_steps(a['t_s'], a['feet'][:, :, 0], a['contact'], T_JUDGE_S)
+    steps = touchdown_steps(a, T_JUDGE_S)
     assert len(steps) >= 14  # it walked: ~2.3 steps per second
     nominal = V_MPS * (pp.t_ssp_s + pp.t_dsp_s)
     assert abs(steps.mean() - nominal) < 0.1 * nominal + 0.05

@@ -1,8 +1,7 @@
 """The closed loop (bridge sim <- TSC <- downstep_planner) without ROS: Cassie walks."""
 
 from downstep_planner.params import PlannerParams
-from downstep_tools.loop import ClosedLoop, LoopParams, walking_summary
-import numpy as np
+from downstep_tools.loop import ClosedLoop, LoopParams, tick_touchdowns, walking_summary
 import pytest
 
 
@@ -24,8 +23,7 @@ def test_walks_short_on_flat_ground():
     c = a['contact'][walking].astype(int)
     single = c.sum(axis=1) == 1
     assert single.mean() > 0.5  # mostly single support: it steps
-    touchdowns = int(np.sum(np.diff(c, axis=0) == 1))
-    assert touchdowns >= 6
+    assert len(tick_touchdowns(a, pp.t_walk_start_s)) >= 6
     s = walking_summary(res, pp.t_walk_start_s + 1.5, 0.4)
     assert s['distance_m'] > 0.3
     assert abs(s['lateral_drift_m']) < 0.15

@@ -12,7 +12,7 @@ from .closed_loop import (
     Push,
     observation,
 )
-from .records import TickLog, quat_to_rpy, touchdowns, walking_summary
+from .records import TickLog, quat_to_rpy, tick_touchdowns, walking_summary
 
 __all__ = [
     'LOW_RATE_DIVIDER',
@@ -25,6 +25,6 @@ __all__ = [
     'TickLog',
     'observation',
     'quat_to_rpy',
-    'touchdowns',
+    'tick_touchdowns',
     'walking_summary',
 ]

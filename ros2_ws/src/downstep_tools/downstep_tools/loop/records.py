@@ -1,7 +1,7 @@
 """Per-tick records of a closed-loop run and the figures the tests and benches judge from them.
 
 Simulated data (the bridge's observation before each tick's step), not the controller's
-belief: `TickLog` keeps one row per 2 kHz tick; `walking_summary` and `touchdowns` read it.
+belief: `TickLog` keeps one row per 2 kHz tick; `walking_summary` and `tick_touchdowns` read it.
 """
 
 from __future__ import annotations
@@ -64,22 +64,21 @@ def quat_to_rpy(q: np.ndarray) -> np.ndarray:
     return np.array([roll, pitch, yaw])
 
 
-def touchdowns(
-    t_s: np.ndarray, contact: np.ndarray, t_from_s: float = -np.inf, min_air_s: float = 0.05
-) -> list[tuple[float, int, int, float]]:
-    """Contact onsets (time, leg 0/1, sample index, air time before) at or after t_from_s, in
-    time order; an onset counts when the foot was off the ground longer than min_air_s before
-    (contact: (n, 2) flags, left and right)."""
+def tick_touchdowns(a: dict, t_from_s: float = -np.inf) -> list[tuple[float, int, int, float]]:
+    """(time, leg 0/1, tick index, time unloaded before) of every touchdown at or after t_from_s,
+    in time order, from `TickLog.arrays()`: `downstep_tools.series.touchdowns` (the one
+    detector: the vertical foot force rises above CONTACT_FZ_N after at least DEBOUNCE_S
+    below it) on each foot's force."""
+    from downstep_tools import series
+
+    t, fz = a['t_s'], a['fz']
     out = []
     for leg in (0, 1):
-        t_off = None
-        for i in range(1, len(t_s)):
-            if not contact[i, leg]:
-                t_off = t_s[i] if t_off is None else t_off
-            else:
-                if t_off is not None and t_s[i] - t_off > min_air_s and t_s[i] >= t_from_s:
-                    out.append((float(t_s[i]), leg, i, float(t_s[i] - t_off)))
-                t_off = None
+        loaded = fz[:, leg] > series.CONTACT_FZ_N
+        for i in series.touchdowns(t, fz[:, leg]):
+            if t[i] >= t_from_s:
+                last = np.flatnonzero(loaded[:i])[-1]  # the last loaded tick before
+                out.append((float(t[i]), leg, int(i), float(t[i] - t[last + 1])))
     return sorted(out)
 
 
@@ -99,7 +98,6 @@ def walking_summary(result, t_from_s: float, v_cmd_mps: float, heading_rad: floa
     v = float(d @ h / dur)
     lateral = float(d @ np.array([-h[1], h[0]]))
     yaw_err = np.angle(np.exp(1j * (a['pelvis_rpy'][s, 2] - heading_rad)))
-    contacts = a['contact'][s].astype(int)
     return {
         'valid': True,
         'fell': bool(result.fell),
@@ -111,6 +109,6 @@ def walking_summary(result, t_from_s: float, v_cmd_mps: float, heading_rad: floa
         'max_heading_error_deg': float(np.degrees(np.abs(yaw_err).max())),
         'pelvis_z_min_m': float(a['pelvis_pos'][s, 2].min()),
         'com_z_range_m': [float(a['com'][s, 2].min()), float(a['com'][s, 2].max())],
-        'touchdowns': int(np.sum(np.diff(contacts, axis=0) == 1)),
+        'touchdowns': len(tick_touchdowns(a, t_from_s)),
         'distance_m': float(d @ h),
     }

@@ -34,40 +34,73 @@ def held_start() -> tuple:
     return sim.model_path, observation(sim.observation())
 
 
+def ssp_tick() -> tuple:
+    """A single-support tick of a walk at 0.6 m/s: its Observation and reference sample."""
+    got = []
+
+    def on_tick(obs, ref, tau, status):
+        if not got and obs.t_s > 2.2 and ref.domain == status.domain == Domain.SSP:
+            got.append((obs, ref))
+
+    params = LoopParams(duration_s=2.5, release_after_s=0.7)
+    ClosedLoop.build(params, PlannerParams(vx_mps=0.6, t_walk_start_s=1.5)).run(on_tick=on_tick)
+    return got[0]
+
+
+def damping_of(params: ControllerParams, model_path: str, obs, ref, ticks: int = 1):
+    """Torque of a controller with `params` minus that of one without spring damping (both
+    fresh, the same ticks on obs, ref), and the status of the first: the damping term."""
+    undamped = replace(params, kd_swing_spring=0.0, kd_stance_spring=0.0)
+    a = TaskSpaceController(params, model_path)
+    b = TaskSpaceController(undamped, model_path)
+    for _ in range(ticks):
+        tau_a, status = a.step(obs, ref)
+        tau_b, status_b = b.step(obs, ref)
+    assert not status.fallback_in_use and not status_b.fallback_in_use
+    assert status.domain == status_b.domain == ref.domain and not status.backup_in_use
+    limit = a.dyn.idx.torque_limit
+    assert np.all(np.abs(tau_a) < limit) and np.all(np.abs(tau_b) < limit)  # none clipped
+    return tau_a - tau_b, a
+
+
 def test_damping_torque_is_on_the_knees_with_their_gains():
-    model_path, obs = held_start()
+    """Swing knee: kd_swing_spring x its shin rate; stance knees: kd_stance_spring x theirs;
+    nothing else, and nothing with the springs at rest (the QP does not see the gains)."""
+    model_path, stand_obs = held_start()
     params = replace(ControllerParams(), kd_swing_spring=7.0, kd_stance_spring=3.0)
-    ctl = TaskSpaceController(params, model_path)
-    dofs = shin_dofs(ctl.dyn.model)
+    dofs = shin_dofs(model_paths.load_model('project'))
     knee = {side: ACTUATOR_NAMES.index(f'{side}-knee') for side in SIDES}
-    for swing, st in (('left', 'right'), ('right', 'left')):
-        obs.qvel[:] = 0.0
-        obs.qvel[dofs[swing]], obs.qvel[dofs[st]] = -2.5, 1.5
-        tau = ctl._spring_damping(obs, swing, (st,))  # SSP; actuator order (ACTUATOR_NAMES)
-        assert tau[knee[swing]] == pytest.approx(7.0 * -2.5)
-        assert tau[knee[st]] == pytest.approx(3.0 * 1.5)
-        assert np.count_nonzero(tau) == 2
-        tau = ctl._spring_damping(obs, None, SIDES)  # DSP / STAND: both legs are stance legs
-        assert tau[knee[swing]] == pytest.approx(3.0 * -2.5)
-        assert tau[knee[st]] == pytest.approx(3.0 * 1.5)
-        obs.qvel[dofs[swing]] = obs.qvel[dofs[st]] = 0.0
-        assert not np.any(ctl._spring_damping(obs, swing, (st,)))  # springs at rest: no torque
+    obs, ref = ssp_tick()
+    swing, st = ref.stance_leg.other.side, ref.stance_leg.side
+    obs.qvel[dofs[swing]], obs.qvel[dofs[st]] = -2.5, 1.5
+    tau, _ = damping_of(params, model_path, obs, ref)  # SSP; actuator order (ACTUATOR_NAMES)
+    assert tau[knee[swing]] == pytest.approx(7.0 * -2.5)
+    assert tau[knee[st]] == pytest.approx(3.0 * 1.5)
+    assert np.count_nonzero(tau) == 2
+    obs.qvel[dofs[swing]] = obs.qvel[dofs[st]] = 0.0
+    assert not np.any(damping_of(params, model_path, obs, ref)[0])  # springs at rest
+    obs = stand_obs  # STAND: both legs are stance legs
+    obs.qvel[dofs['left']], obs.qvel[dofs['right']] = -2.5, 1.5
+    tau, _ = damping_of(params, model_path, obs, StandingReference()(obs))
+    assert tau[knee['left']] == pytest.approx(3.0 * -2.5)
+    assert tau[knee['right']] == pytest.approx(3.0 * 1.5)
+    assert np.count_nonzero(tau) == 2
 
 
 def test_warm_start_is_the_qp_solution_without_the_damping():
     """OSQP is warm-started from the QP's own last solution; the damping added after the QP
-    (which the QP does not know) would start it off its solution (README, "Stance springs")."""
+    (which the QP does not know) would start it off its solution (README, "Stance springs"):
+    on the second tick the damped controller's QP answers exactly as the undamped one's, so
+    the torques still differ by the damping alone."""
     model_path, obs = held_start()
-    ctl = TaskSpaceController(ControllerParams(), model_path)
-    dofs = shin_dofs(ctl.dyn.model)
+    dofs = shin_dofs(model_paths.load_model('project'))
     obs.qvel[dofs['left']], obs.qvel[dofs['right']] = 1.5, -2.0
-    tau, status = ctl.step(obs, StandingReference()(obs))
-    assert not status.fallback_in_use
-    damping = ctl._spring_damping(obs, None, SIDES)  # STAND: both legs are stance legs
-    assert np.count_nonzero(damping) == 2
-    limit = ctl.dyn.idx.torque_limit
-    np.testing.assert_allclose(tau, np.clip(ctl._x_warm + damping, -limit, limit))
-    assert not np.allclose(ctl._x_warm, tau)
+    params = ControllerParams()
+    ref = StandingReference()(obs)
+    first, _ = damping_of(params, model_path, obs, ref, ticks=1)
+    assert np.count_nonzero(first) == 2  # STAND: both knees
+    second, _ = damping_of(params, model_path, obs, ref, ticks=2)
+    np.testing.assert_allclose(second, first, rtol=0.0, atol=1e-9)
 
 
 def walk_5s(cp: ControllerParams, pp: PlannerParams, on_tick) -> None:

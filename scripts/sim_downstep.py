@@ -96,12 +96,9 @@ def parse_args(argv=None) -> argparse.Namespace:
 def build_loop(args: argparse.Namespace) -> ClosedLoop:
     """The loop the flags describe (config/planner.yaml and config/controller.yaml, overrides)."""
     from cassie_mujoco_bridge.params import SimParams, TerrainParams
-    from cassie_mujoco_bridge.sim import CassieSim
     from downstep_controller.blas_threads import limit_blas_threads
-    from downstep_controller.controller import TaskSpaceController
     from downstep_controller.params import ControllerParams
     from downstep_planner.params import PlannerParams
-    from downstep_planner.planner import Planner
 
     limit_blas_threads(1)
     tp = {
@@ -112,7 +109,6 @@ def build_loop(args: argparse.Namespace) -> ClosedLoop:
         ),
         **dataclass_overrides(args.terrain_param, TerrainParams),
     }
-    sim = CassieSim(SimParams(), replace(TerrainParams(), **tp))
     src = REPO_ROOT / 'ros2_ws' / 'src'
     pp = PlannerParams.from_yaml(src / 'downstep_planner' / 'config' / 'planner.yaml')
     pp = replace(
@@ -133,7 +129,8 @@ def build_loop(args: argparse.Namespace) -> ClosedLoop:
         release_after_s=args.release_after,
         pipelined=args.pipelined,
     )
-    return ClosedLoop(sim, TaskSpaceController(cp, sim.model_path), Planner(pp), params, event)
+    terrain = replace(TerrainParams(), **tp)
+    return ClosedLoop.build(params, pp, cp, SimParams(), terrain, event)
 
 
 def main(argv=None) -> int:

@@ -204,7 +204,8 @@ class ClosedLoop:
         on_step_end: Callable | None = None,
         after_step: Callable | None = None,
     ) -> LoopResult:
-        """Run params.duration_s of sim time (less when the pelvis falls).
+        """Run params.duration_s of sim time (less when the pelvis falls); once per loop (the
+        sim goes on from where it is).
 
         on_tick(obs, ref, tau, status): every tick before its step, with the Observation, the
         reference sample, the torque and the controller status (None after an exception).

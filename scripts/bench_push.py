@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     from downstep_controller.params import ControllerParams
     from downstep_planner.params import PlannerParams
     from downstep_tools.loop import ClosedLoop, LoopParams, Push, tick_touchdowns
-    from downstep_tools.loop.defs import dataclass_overrides
+    from downstep_tools.params_cli import dataclass_overrides
 
     t0, force = args.at, args.force
     pp = PlannerParams(

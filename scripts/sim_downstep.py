@@ -18,9 +18,10 @@ from pathlib import Path
 import sys
 import time
 
+from downstep_tools.gait import expected_step_length
 from downstep_tools.loop import SCENARIOS, ClosedLoop, DownstepEvent, LoopParams
-from downstep_tools.loop.defs import dataclass_overrides, expected_step_length
 from downstep_tools.loop.report import force_line, one_line, summarise, trace_line
+from downstep_tools.params_cli import dataclass_overrides
 from downstep_tools.paths import REPO_ROOT
 import numpy as np
 

@@ -15,7 +15,7 @@ import re
 import signal
 import time
 
-from harness import wait_for
+from downstep_tools.testing import wait_for
 import numpy as np
 import pytest
 

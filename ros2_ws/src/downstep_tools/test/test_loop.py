@@ -14,7 +14,6 @@ from downstep_tools.loop import (
     quat_to_rpy,
     tick_touchdowns,
 )
-from downstep_tools.loop.defs import dataclass_overrides, expected_step_length, step_period_s
 import numpy as np
 import pytest
 
@@ -47,24 +46,6 @@ def test_push_window_is_half_open():
     assert not p.active(1.999) and p.active(2.0) and p.active(2.099) and not p.active(2.1)
     with pytest.raises(ValueError):
         Push(force_n=100.0, t_start_s=2.0, duration_s=0.0)
-
-
-def test_overrides_are_typed_and_unknown_names_end_the_script():
-    out = dataclass_overrides(['vx_mps=0.5', 't_walk_start_s=3'], PlannerParams)
-    assert out == {'vx_mps': 0.5, 't_walk_start_s': 3.0}
-    assert isinstance(out['t_walk_start_s'], float)
-    with pytest.raises(SystemExit, match='prog: unknown parameter'):
-        dataclass_overrides(['no_such_field=1'], PlannerParams, 'prog')
-    with pytest.raises(SystemExit):
-        dataclass_overrides(['vx_mps'], PlannerParams)
-
-
-def test_expected_step_length_is_speed_times_period_clipped():
-    pp = PlannerParams()
-    assert step_period_s(pp) == pytest.approx(pp.t_ssp_s + pp.t_dsp_s)
-    assert expected_step_length(0.6, pp) == pytest.approx(0.6 * step_period_s(pp))
-    assert expected_step_length(0.1, pp) == 0.2
-    assert expected_step_length(-3.0, pp) == 0.45
 
 
 def test_quat_to_rpy_of_known_rotations():

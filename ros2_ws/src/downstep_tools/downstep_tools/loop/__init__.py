@@ -1,6 +1,6 @@
 """The one closed-loop simulation of the tools: the bridge's sim, the planner and the TSC in one
 process (`closed_loop`), its per-tick records and the figures judged from them (`records`), and
-what it shares with the other tools (`defs`)."""
+the run's facts and output lines (`report`)."""
 
 from .closed_loop import (
     LOW_RATE_DIVIDER,

@@ -33,7 +33,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .defs import FALL_HEIGHT_M
+from downstep_tools.gait import FALL_HEIGHT_M
+
 from .records import TickLog
 
 LOW_RATE_DIVIDER = 10  # planner rate: every 10th 2 kHz tick (bridge low_rate_hz 200) [-]

@@ -16,9 +16,10 @@ foot to the section's centre; at 0.6 m/s values below 0.27 m are clipped by the 
 from the landing foot). Extra arguments after `--` go to every run (e.g. `-- --planner-param
 episode_embedding_planned=human`; the planner README has the commands of its table).
 
-    .venv/bin/python scripts/bench_downsteps.py                      # 2 kinds x 4 depths x 3 times
-    .venv/bin/python scripts/bench_downsteps.py --kinds planned --step-lengths 0.27 0.30 0.33
-    .venv/bin/python scripts/bench_downsteps.py --kinds planned --depths 0.1 -- --planner-param X=Y
+    source scripts/env.sh
+    python scripts/bench_downsteps.py                      # 2 kinds x 4 depths x 3 times
+    python scripts/bench_downsteps.py --kinds planned --step-lengths 0.27 0.30 0.33
+    python scripts/bench_downsteps.py --kinds planned --depths 0.1 -- --planner-param X=Y
 
 Exit 0 when every run traversed, 1 otherwise, 2 on bad arguments.
 """
@@ -168,7 +169,7 @@ def _median(rs: list[dict], key: str, scale: float = 1.0) -> str:
 def _print_behaviour(results: list[dict], a: argparse.Namespace) -> None:
     """Medians over the placements of each kind and depth (the runs that met the section):
     the impact (50 ms) and loading (0.2 s) peaks of the pit foot (peak hold over the 2 kHz
-    ticks) and the CoM lowering before the touchdown (bag_series.downstep_facts)."""
+    ticks) and the CoM lowering before the touchdown (downstep_tools.series.downstep_facts)."""
     print(
         '\nmedians over the placements (pit foot: impact 50 ms / loading 0.2 s [N]; CoM '
         'lowered before the touchdown [mm]):'

@@ -1,8 +1,9 @@
 """Push recovery on flat ground (scripts/bench_push.py, one process, no ROS).
 
 150 N for 0.1 s at 0.6 m/s (the speed peaks at about 1.25 m/s, the size of a downstep's surge)
-fell before the planner shortened the DSP of saturated steps (t_dsp_saturated_s; planner
-README, speed tracking item 5); with the rule off (t_dsp_saturated_s = t_dsp_s) it still falls.
+is recovered because the planner shortens the DSP of saturated steps (t_dsp_saturated_s;
+planner README, "Gain schedule", "Saturated steps"); with the rule off (t_dsp_saturated_s =
+t_dsp_s) it falls.
 About 40 s of wall time.
 """
 

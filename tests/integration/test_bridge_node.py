@@ -5,8 +5,9 @@ the ground-truth topics at their rate; a bad /downstep/inject event is rejected 
 changes; two lockstep runs fed the same commands give identical states; the watchdog damps and a
 fresh command resumes; realtime follows the wall clock; /cassie/release releases; SIGINT and
 SIGTERM end the node cleanly (exit 0). Processes, domains and test nodes come from the shared
-harness (tests/harness.py via tests/conftest.py): per-test ROS_DOMAIN_ID, process groups,
-SIGINT/SIGTERM/SIGKILL cleanup also on failure.
+harness (downstep_tools.testing, its fixtures downstep_tools.pytest_fixtures via
+tests/conftest.py): per-test ROS_DOMAIN_ID, process groups, SIGINT/SIGTERM/SIGKILL cleanup also
+on failure.
 """
 
 from __future__ import annotations

@@ -204,8 +204,8 @@ def test_unplanned_downstep_detected_from_penetration(ros_env, ros_domain, tmp_p
 
 @pytest.mark.xfail(
     strict=False,
-    reason='known open problem (CI rehearsal, 2026-12-13): the final depth estimate was 3.7 cm '
-    'for a 10 cm drop in one of two runs: the one-step section (0.3 m) leaves about 3.5 cm of '
+    reason='known open problem: the final depth estimate can be 3.7 cm for a 10 cm drop (seen '
+    'in one of two runs): the one-step section (0.3 m) leaves about 3.5 cm of '
     'margin for a 0.2 m foot at 0.27 m steps, and a foot that first meets the far riser corner '
     'is measured there; not strict: most runs estimate 9.9 cm (XPASS)',
 )

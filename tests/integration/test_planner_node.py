@@ -9,8 +9,6 @@ latched on /downstep/announce (transient local, published before the node starts
 
 from __future__ import annotations
 
-import sys
-
 from downstep_tools.paths import REPO_ROOT
 import numpy as np
 import pytest
@@ -20,7 +18,6 @@ pytestmark = pytest.mark.ros
 PKG = REPO_ROOT / 'ros2_ws' / 'src' / 'downstep_planner'
 NODE = REPO_ROOT / 'ros2_ws/install/downstep_planner/lib/downstep_planner/planner_node'
 PARAMS = PKG / 'config' / 'planner.yaml'
-sys.path.insert(0, str(PKG / 'test'))  # the toy LIP loop of the unit tests
 
 
 def start_planner(processes, *params: str, name='planner'):

@@ -12,8 +12,6 @@
   <exec_depend>downstep_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>cassie_mujoco_bridge</exec_depend>
-  <exec_depend>downstep_planner</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -203,14 +203,15 @@ class CassieSim:
         self._geom_side = [-1] * m.ngeom
         for i, side in enumerate(SIDES):
             self._geom_side[idx.foot_geom[side]] = i
-        self._terrain_gids = [
+        # geom ids of the terrain boxes (TERRAIN_GEOMS order) and of the foot capsules (SIDES)
+        self.terrain_geom_ids = [
             mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in TERRAIN_GEOMS
         ]
         self._is_terrain = [False] * m.ngeom
-        for g in self._terrain_gids:
+        for g in self.terrain_geom_ids:
             self._is_terrain[g] = True
-        self._foot_gids = [idx.foot_geom[s] for s in SIDES]
-        fg = self._foot_gids[0]
+        self.foot_geom_ids = [idx.foot_geom[s] for s in SIDES]
+        fg = self.foot_geom_ids[0]
         r, half = float(m.geom_size[fg, 0]), float(m.geom_size[fg, 1])
         self.foot_radius_m = r
         self.terrain = Terrain(self.terrain_params, foot_half_extent_m=half + r, foot_radius_m=r)
@@ -225,7 +226,7 @@ class CassieSim:
         self._com = d.subtree_com[self._pelvis]
         self._com_vel = d.subtree_linvel[self._pelvis]
         self._angmom = d.subtree_angmom[self._pelvis]  # about the CoM (mj_subtreeVel)
-        self._foot_xpos = [d.geom_xpos[g] for g in self._foot_gids]
+        self._foot_xpos = [d.geom_xpos[g] for g in self.foot_geom_ids]
         self._buf6 = np.zeros(6)
         self._tau = np.zeros(m.nu)  # applied (clamped) torque of the last tick
         self._tau_raw = np.zeros(m.nu)  # this tick's command or damping law, before clamping
@@ -246,7 +247,8 @@ class CassieSim:
         self.held = True
         self.damping = False
         self._tau[:] = 0.0
-        self._hold_p = tuple(d.qpos[self._qa : self._qa + 3].tolist())
+        # the pelvis position the start-up hold pulls to [m]
+        self.hold_position = tuple(d.qpos[self._qa : self._qa + 3].tolist())
         self._hold_q = tuple(d.qpos[self._qa + 3 : self._qa + 7].tolist())
         self.terrain.reset()
         self._terrain_version = -1
@@ -274,7 +276,7 @@ class CassieSim:
 
     def set_hold_target(self, p_pelvis_in_world, quat_pelvis_wxyz=None) -> None:
         """Move the pelvis hold's target (default after reset: the keyframe pose) [m, -]."""
-        self._hold_p = tuple(float(v) for v in p_pelvis_in_world)
+        self.hold_position = tuple(float(v) for v in p_pelvis_in_world)
         if quat_pelvis_wxyz is not None:
             q = np.asarray(quat_pelvis_wxyz, dtype=float)
             self._hold_q = tuple((q / np.linalg.norm(q)).tolist())
@@ -384,7 +386,7 @@ class CassieSim:
         p = self.params
         x, y, z, qw, qx, qy, qz = self._free_q.tolist()
         vx, vy, vz, wbx, wby, wbz = self._free_v.tolist()
-        tx, ty, tz = self._hold_p
+        tx, ty, tz = self.hold_position
         aw, ax, ay, az = self._hold_q
         # error quaternion e = q* (x) conj(q), world frame
         ew = aw * qw + ax * qx + ay * qy + az * qz
@@ -476,7 +478,7 @@ class CassieSim:
     def _apply_terrain_geometry(self) -> None:
         T = self.terrain_params.ground_thickness_m
         boxes = self.terrain.ground_boxes()
-        for name, gid in zip(TERRAIN_GEOMS, self._terrain_gids, strict=True):
+        for name, gid in zip(TERRAIN_GEOMS, self.terrain_geom_ids, strict=True):
             x, top = boxes[name.removeprefix('terrain-')]
             self.model.geom_pos[gid] = (x, 0.0, top - T / 2)
         self._terrain_version = self.terrain.geometry_version

@@ -57,7 +57,7 @@ class JointPD:
 def run(sim, ticks, law, target_z=None, z_from=None):
     """Step `ticks` with torque law(); optionally ramp the hold's target z from z_from to
     target_z over the run (linear)."""
-    p0 = sim._hold_p
+    p0 = sim.hold_position
     for k in range(ticks):
         if target_z is not None:
             a = min(1.0, (k + 1) / max(1, ticks // 2))
@@ -70,7 +70,7 @@ def foot_bottoms(sim) -> np.ndarray:
     """Lowest point (z) of each foot capsule [m]."""
     m, d = sim.model, sim.data
     out = []
-    for g in sim._foot_gids:
+    for g in sim.foot_geom_ids:
         r, half = m.geom_size[g, 0], m.geom_size[g, 1]
         axis = d.geom_xmat[g].reshape(3, 3)[:, 2]
         c = d.geom_xpos[g]
@@ -96,7 +96,9 @@ def test_a_foot_resting_on_the_section_is_h_lower(model_name, h):
     # Resting on the section's top at -h (up to the contact penetration, < 2 mm).
     np.testing.assert_allclose(foot_bottoms(sim), -h, atol=2e-3)
     # And the section's geom really is where the terrain says.
-    top = sim.model.geom_pos[sim._terrain_gids[1], 2] + sim.terrain_params.ground_thickness_m / 2
+    top = (
+        sim.model.geom_pos[sim.terrain_geom_ids[1], 2] + sim.terrain_params.ground_thickness_m / 2
+    )
     assert top == pytest.approx(-h)
     # The weight rests on the feet, not only on the hold: vertical ground force > 20 N each.
     assert (obs.wrench_feet_in_world[:, 2] > 20.0).all()
@@ -116,7 +118,7 @@ def test_unplanned_section_drops_when_the_swing_foot_approaches(model_name):
     assert sim.terrain.current_depth_m == 0.0
     assert not any(c.what == 'dropped' for c in sim.pop_terrain_changes())
     # Lower slowly; record the feet every tick until the drop.
-    p0 = sim._hold_p
+    p0 = sim.hold_position
     bottoms = []
     drop_tick = None
     for k in range(3000):
@@ -133,7 +135,7 @@ def test_unplanned_section_drops_when_the_swing_foot_approaches(model_name):
     assert (b[:-1].min(axis=1) >= 0.05).all()
     assert sim.terrain.current_depth_m == h
     assert not any(sim.observation().contact)  # the foot had not touched the level section
-    run(sim, 1500, pd, target_z=z_home - h, z_from=sim._hold_p[2])
+    run(sim, 1500, pd, target_z=z_home - h, z_from=sim.hold_position[2])
     np.testing.assert_allclose(foot_bottoms(sim), -h, atol=2e-3)
 
 
@@ -141,7 +143,7 @@ def test_bad_events_change_nothing_in_the_simulation(model_name):
     sim = make_sim(model_name)
     pd = JointPD(sim)
     run(sim, 50, pd)
-    geoms = sim.model.geom_pos[sim._terrain_gids].copy()
+    geoms = sim.model.geom_pos[sim.terrain_geom_ids].copy()
     q, v, ncon = sim.data.qpos.copy(), sim.data.qvel.copy(), sim.data.ncon
     for bad in (
         DownstepRequest(0, math.nan, 0.0, 0.5),
@@ -153,15 +155,15 @@ def test_bad_events_change_nothing_in_the_simulation(model_name):
     ):
         d = sim.inject(bad)
         assert not d.accepted and d.reason
-    assert np.array_equal(sim.model.geom_pos[sim._terrain_gids], geoms)
+    assert np.array_equal(sim.model.geom_pos[sim.terrain_geom_ids], geoms)
     assert np.array_equal(sim.data.qpos, q) and np.array_equal(sim.data.qvel, v)
     assert sim.data.ncon == ncon and not sim.terrain.status().active
     # While an event is under way, another is rejected.
     assert sim.inject(DownstepRequest(1, 0.1, 0.0, 0.5)).accepted
-    geoms = sim.model.geom_pos[sim._terrain_gids].copy()
+    geoms = sim.model.geom_pos[sim.terrain_geom_ids].copy()
     d = sim.inject(DownstepRequest(0, 0.05, 0.0, 2.0))
     assert not d.accepted and 'under way' in d.reason
-    assert np.array_equal(sim.model.geom_pos[sim._terrain_gids], geoms)
+    assert np.array_equal(sim.model.geom_pos[sim.terrain_geom_ids], geoms)
 
 
 def test_terrain_geoms_collide_with_the_robot(model_name):

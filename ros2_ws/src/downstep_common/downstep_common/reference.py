@@ -1,7 +1,7 @@
 """Per-step trajectory parameters (StepReference), cheaply evaluated into a ReferenceSample.
 
 `StepReference` mirrors downstep_msgs/PlannerReference field for field (same names), so
-`conversions.py` copies it to and from the message. `evaluate(ref, t)` is called by the
+`reference_msg.py` copies it to and from the message. `evaluate(ref, t)` is called by the
 controller every 2 kHz tick:
 - domain: MODE_STAND -> STAND; otherwise tau = t - t_step_start < t_ssp -> SSP, else DSP;
 - swing foot: Bezier over s = clip(tau / t_ssp, 0, 1) (downstep_common.bezier),
@@ -12,7 +12,7 @@ controller every 2 kHz tick:
 In MODE_STAND, `p_com_xy_stand` holds Bezier control points (n+1, 2) of the horizontal CoM
 target over s = clip(tau / t_ssp, 0, 1) (t_ssp = the stand duration until walking starts); the
 message carries them as swing_bezier_x / swing_bezier_y (and an empty swing_bezier_z), see
-conversions.py. The planner uses it to shift the CoM towards the first stance foot.
+reference_msg.py. The planner uses it to shift the CoM towards the first stance foot.
 A StepReference is treated as immutable once evaluated (its fast-evaluation cache is built on
 first use); build a new one (dataclasses.replace) to change it.
 """

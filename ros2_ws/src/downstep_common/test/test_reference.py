@@ -1,5 +1,6 @@
 """StepReference evaluation: domains, C1 Hermite knots, swing derivatives, the reference buffer."""
 
+from downstep_common.bezier import bezier_fit
 from downstep_common.reference import (
     MODE_STAND,
     MODE_WALK,
@@ -8,9 +9,22 @@ from downstep_common.reference import (
     evaluate,
 )
 from downstep_common.reference_sample import Domain, Leg
-from downstep_planner.swing import swing_horizontal_ctrl, swing_vertical_ctrl
 import numpy as np
 import pytest
+
+
+def rest_to_rest(p0: float, pf: float) -> np.ndarray:
+    """Quintic from p0 to pf with zero velocity and acceleration at both ends."""
+    return np.array([p0, p0, p0, pf, pf, pf], dtype=float)
+
+
+def lift_and_land(z0: float, apex: float, t_ssp: float, v_td: float) -> np.ndarray:
+    """Quintic z: z0 at rest, apex at s = 0.5, back to z0 falling at v_td."""
+    return bezier_fit(
+        5,
+        [(0.0, 0, z0), (0.0, 1, 0.0), (0.5, 0, apex), (0.5, 1, 0.0), (1.0, 0, z0)]
+        + [(1.0, 1, -v_td * t_ssp)],
+    )
 
 
 def walk_ref(index=3, t0=10.0, t_ssp=0.35, t_dsp=0.1):
@@ -23,9 +37,9 @@ def walk_ref(index=3, t0=10.0, t_ssp=0.35, t_dsp=0.1):
         t_step_start=t0,
         t_ssp=t_ssp,
         t_dsp=t_dsp,
-        swing_bezier_x=swing_horizontal_ctrl(0.1, 0.4),
-        swing_bezier_y=swing_horizontal_ctrl(0.13, 0.14),
-        swing_bezier_z=swing_vertical_ctrl(0.02, 0.02, t_ssp, 0.1, 0.05),
+        swing_bezier_x=rest_to_rest(0.1, 0.4),
+        swing_bezier_y=rest_to_rest(0.13, 0.14),
+        swing_bezier_z=lift_and_land(0.02, 0.12, t_ssp, 0.05),
         knot_tau=knots,
         z_com=np.array([0.85, 0.83, 0.84, 0.85]),
         dz_com=np.array([0.0, -0.1, 0.2, 0.0]),

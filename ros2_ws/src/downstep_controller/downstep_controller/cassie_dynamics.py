@@ -95,8 +95,9 @@ class CassieDynamics:
             self.foot_radius[side] = float(radius)
             self._foot_ends_local[side] = (c + half * axis, c - half * axis, c.copy())
 
-        # Closed chains (connect equalities), resolved by body names.
-        self._connects = {}
+        # Closed chains (connect equalities), resolved by body names: per side the rows
+        # (body 1, anchor 1, body 2, anchor 2, equality name).
+        self.connects = {}
         for side in SIDES:
             rows = []
             for b1_name, b2_name in CLOSED_CHAINS[side]:
@@ -122,24 +123,25 @@ class CassieDynamics:
                         b1_name,
                     )
                 )
-            self._connects[side] = rows
-        self._tarsus_body = {
+            self.connects[side] = rows
+        self.tarsus_body = {
             side: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f'{side}-tarsus')
             for side in SIDES
         }
 
-        # Every body point the controller needs, evaluated in one batch per update().
-        self._pt = {}
+        # Every body point the controller needs, evaluated in one batch per update():
+        # point_index[(side, name)] -> row of point_body (its body id) and of pt_p.
+        self.point_index = {}
         bodies, local, offset = [], [], []
 
         def add_point(key, body, p_local, p_offset=(0.0, 0.0, 0.0)):
-            self._pt[key] = len(bodies)
+            self.point_index[key] = len(bodies)
             bodies.append(body)
             local.append(np.asarray(p_local, dtype=float))
             offset.append(np.asarray(p_offset, dtype=float))
 
         for side in SIDES:
-            for k, (b1, a1, b2, a2, _) in enumerate(self._connects[side]):
+            for k, (b1, a1, b2, a2, _) in enumerate(self.connects[side]):
                 add_point((side, f'chain{k}a'), b1, a1)
                 add_point((side, f'chain{k}b'), b2, a2)
             e1, e2, c = self._foot_ends_local[side]
@@ -147,24 +149,28 @@ class CassieDynamics:
             add_point((side, 'toe'), self.foot_body[side], e1, down)
             add_point((side, 'heel'), self.foot_body[side], e2, down)
             add_point((side, 'center'), self.foot_body[side], c)
-        # closed-chain point pairs per leg, in _connects order; which of them is planar
+        # closed-chain point pairs per leg, in connects order; which of them is planar
         self._chain_pairs = [
             [
-                (self._pt[(side, f'chain{k}a')], self._pt[(side, f'chain{k}b')], 'plantar' in c[4])
-                for k, c in enumerate(self._connects[side])
+                (
+                    self.point_index[(side, f'chain{k}a')],
+                    self.point_index[(side, f'chain{k}b')],
+                    'plantar' in c[4],
+                )
+                for k, c in enumerate(self.connects[side])
             ]
             for side in SIDES
         ]
         # one tarsus per planar loop, in leg order
         self._tarsus_ids = np.array(
             [
-                self._tarsus_body[side]
+                self.tarsus_body[side]
                 for side, leg in zip(SIDES, self._chain_pairs, strict=True)
                 for _, _, pl in leg
                 if pl
             ]
         )
-        self._pt_body = np.array(bodies)
+        self.point_body = np.array(bodies)
         self._pt_local = np.array(local)[:, :, None]
         self._pt_offset = np.array(offset)
         npt = len(bodies)
@@ -236,7 +242,7 @@ class CassieDynamics:
         foot (left, right). The state-dependent entries of P_h (tarsus axes, foot ground axes)
         are written each update through one index list.
         """
-        npt = len(self._pt_body)
+        npt = len(self.point_body)
         rows_var, cols_var = [], []  # state-dependent entries, in _holonomic_all order
         P = []  # constant entries (row, col, value)
         r = 0
@@ -262,7 +268,7 @@ class CassieDynamics:
         self._foot_rows = {}
         r = self.n_internal
         for side in SIDES:
-            i1, i2 = self._pt[(side, 'toe')], self._pt[(side, 'heel')]
+            i1, i2 = self.point_index[(side, 'toe')], self.point_index[(side, 'heel')]
             # toe: line (t_x, t_y), lateral (n_x, n_y), vertical; heel: lateral, vertical
             rows_var += [r, r, r + 1, r + 1, r + 3, r + 3]
             cols_var += [3 * i1, 3 * i1 + 1, 3 * i1, 3 * i1 + 1, 3 * i2, 3 * i2 + 1]
@@ -294,12 +300,12 @@ class CassieDynamics:
         # point indices (toe, heel) per foot, and flat indices into pt_p of (toe x, toe y,
         # heel x, heel y) per foot
         self.toe_heel_points = np.array(
-            [[self._pt[(s, 'toe')], self._pt[(s, 'heel')]] for s in SIDES]
+            [[self.point_index[(s, 'toe')], self.point_index[(s, 'heel')]] for s in SIDES]
         )
         self._toe_heel_xy = np.array(
             [
-                [3 * self._pt[(s, 'toe')], 3 * self._pt[(s, 'toe')] + 1]
-                + [3 * self._pt[(s, 'heel')], 3 * self._pt[(s, 'heel')] + 1]
+                [3 * self.point_index[(s, 'toe')], 3 * self.point_index[(s, 'toe')] + 1]
+                + [3 * self.point_index[(s, 'heel')], 3 * self.point_index[(s, 'heel')] + 1]
                 for s in SIDES
             ]
         )
@@ -337,7 +343,7 @@ class CassieDynamics:
         self._memo = {}  # per-state results (com, rotations, elimination), see cached
         # batch of body points: positions, Jacobians, bias accelerations (2-D products only:
         # numpy's stacked 3 x 3 matmuls cost more than the arithmetic)
-        b = self._pt_body
+        b = self.point_body
         p = self.pt_p
         np.matmul(d.xmat.take(b, 0) * self._pt_local9, self._sum3, out=p)  # R_b p_local
         p += d.xpos.take(b, 0)
@@ -478,24 +484,27 @@ class CassieDynamics:
     # ------------------------------------------------------------------ feet
     def foot_frame(self, side: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(toe and heel ground points under the capsule ends, unit foot-line direction), world."""
-        p1 = self.pt_p[self._pt[(side, 'toe')]]
-        p2 = self.pt_p[self._pt[(side, 'heel')]]
+        p1 = self.pt_p[self.point_index[(side, 'toe')]]
+        p2 = self.pt_p[self.point_index[(side, 'heel')]]
         line = p1 - p2
         return p1, p2, line / np.sqrt(line @ line)
 
     def foot_line(self, side: str) -> list:
         """Toe minus heel ground point of a foot in world [m], as three Python floats."""
         p = self.pt_p
-        t, h = p[self._pt[(side, 'toe')]].tolist(), p[self._pt[(side, 'heel')]].tolist()
+        t, h = (
+            p[self.point_index[(side, 'toe')]].tolist(),
+            p[self.point_index[(side, 'heel')]].tolist(),
+        )
         return [t[0] - h[0], t[1] - h[1], t[2] - h[2]]
 
     def foot_center(self, side: str) -> np.ndarray:
         """Centre of the foot capsule in world [m] (CassieState's foot position)."""
-        return self.pt_p[self._pt[(side, 'center')]].copy()
+        return self.pt_p[self.point_index[(side, 'center')]].copy()
 
     def foot_center_kinematics(self, side: str) -> PointKinematics:
         """Capsule centre of a foot with its Jacobian and bias acceleration."""
-        i = self._pt[(side, 'center')]
+        i = self.point_index[(side, 'center')]
         return PointKinematics(self.pt_p[i].copy(), self.pt_J[i], self.pt_a[i])
 
     @staticmethod
@@ -526,7 +535,7 @@ class CassieDynamics:
         """Position residual of the leg's connect equalities (3 + 3) [m]; for diagnostics."""
         d = self.data
         out = []
-        for b1, a1, b2, a2, _ in self._connects[side]:
+        for b1, a1, b2, a2, _ in self.connects[side]:
             p1 = d.xpos[b1] + d.xmat[b1].reshape(3, 3) @ a1
             p2 = d.xpos[b2] + d.xmat[b2].reshape(3, 3) @ a2
             out.append(p1 - p2)

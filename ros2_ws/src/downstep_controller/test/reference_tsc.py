@@ -84,13 +84,13 @@ class ReferenceModel:
         dyn, d = self.dyn, self.d
         Js, jds = [], []
         for side in SIDES:
-            for b1, a1, b2, a2, name in dyn._connects[side]:
+            for b1, a1, b2, a2, name in dyn.connects[side]:
                 p1 = d.xpos[b1] + d.xmat[b1].reshape(3, 3) @ a1
                 p2 = d.xpos[b2] + d.xmat[b2].reshape(3, 3) @ a2
                 (J1, j1), (J2, j2) = self.point(b1, p1), self.point(b2, p2)
                 Jk, jk = J1 - J2, j1 - j2
                 if 'plantar' in name:
-                    R = d.xmat[dyn._tarsus_body[side]].reshape(3, 3)
+                    R = d.xmat[dyn.tarsus_body[side]].reshape(3, 3)
                     for i in range(2):
                         Js.append(R[:, i] @ Jk)
                         jds.append(R[:, i] @ jk)

@@ -17,7 +17,7 @@ def random_state(dyn, rng, scale=0.05, vscale=0.5):
 
 def points(dyn):
     """(body, world point) of every batch point: positions follow the body."""
-    return [(int(dyn._pt_body[i]), i) for i in range(len(dyn._pt_body))]
+    return [(int(dyn.point_body[i]), i) for i in range(len(dyn.point_body))]
 
 
 def test_point_jacobians_and_bias_match_finite_differences(dyn):
@@ -27,7 +27,7 @@ def test_point_jacobians_and_bias_match_finite_differences(dyn):
     for _ in range(3):
         q, v = random_state(dyn, rng)
         dyn.update(q, v)
-        b = dyn._pt_body
+        b = dyn.point_body
         p0, J0, a0 = dyn.pt_p.copy(), dyn.pt_J.copy(), dyn.pt_a.copy()
         R0, x0 = dyn.data.xmat[b].reshape(-1, 3, 3).copy(), dyn.data.xpos[b].copy()
         local = np.einsum('kji,kj->ki', R0, p0 - x0)  # R0^T (p - x)
@@ -133,7 +133,7 @@ def test_contact_rows_along_foot_axes(dyn):
         J, jd = dyn.contact_rows(side)
         p1, p2, line = dyn.foot_frame(side)
         t, n = dyn.ground_axes(line)
-        i1 = dyn._pt[(side, 'toe')]
+        i1 = dyn.point_index[(side, 'toe')]
         np.testing.assert_allclose(J[0], t @ dyn.pt_J[i1], atol=1e-12)
         np.testing.assert_allclose(J[2], dyn.pt_J[i1][2], atol=1e-12)
         assert abs(t @ n) < 1e-12 and abs(n[2]) < 1e-12

@@ -1,6 +1,6 @@
 # Full robot state, published by the bridge once per simulation tick (2 kHz of sim time).
 # Arrays follow MuJoCo's qpos/qvel order of the loaded model; resolve indices by joint name
-# (cassie_mujoco_bridge.constants), never by hard-coded position.
+# (cassie_description.constants.CassieIndices), never by hard-coded position.
 
 std_msgs/Header header                 # stamp = sim time; frame_id = "world"
 uint64 tick                            # simulation tick counter since reset [-]

@@ -62,7 +62,7 @@
     use_surfaces: true  # z_com / GRF from the human surfaces during downsteps [-]
     slope_in_references: false  # true: z_com^d of a step no surface window shapes follows the slope line z_stance + z0 + x tan(theta) (README "Slope theta") [-]
     surfaces_file: ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
-    episode_embedding_planned: relative  # 'human' | 'relative' (README: embedding the surfaces at 0.6 m/s) [-]
+    episode_embedding_planned: relative  # 'human' | 'relative' (README "Embedding the surfaces at 0.6 m/s") [-]
     episode_embedding_unplanned: relative  # the same for unplanned episodes [-]
     episode_dsp_split_fraction: 1.0  # 'relative': share of each episode DSP for the load transfer [-]
     episode_ssp2_scale_planned: 0.8  # SSP2 (the step out of the section) = this x the scaled human SSP2 at 0 cm depth, linear to the 10 cm value (held beyond) [-]

@@ -1,6 +1,7 @@
 """Read the human downstep trials (the authors' .mat means or a plain CSV per trial) into Trials.
 
-Data caveats (shared/data/human-downstep/README.md, checked in tests/test_human_data.py):
+Data caveats ($DOWNSTEP_SHARED/data/human-downstep/README.md, checked in
+test/test_surfaces.py::test_data_caveats):
 - `y` is the VERTICAL CoM position, `x` forward, `z` lateral; sampled at 250 Hz.
 - The acceleration fields are not measurements (ddy = -9.807 constant): never used here.
 - The 7 events of timeEvents.raw: 0 VLO, 1 touchdown on the lowered platform (end SSP1),

@@ -31,7 +31,7 @@ def test_data_caveats(trials):
         assert tr.t_s[-1] - 0.02 < tr.events_s[-1] <= tr.t_s[-1] + 1e-9  # last VLO ~ the end
         # lab frame after the downstep: back to the start height within 2.5 cm
         assert abs(tr.z_com_m[-1] - tr.z_com_m[0]) < 0.025
-    # the lowest CoM heights quoted in the README
+    # the lowest CoM heights quoted in the data's README ($DOWNSTEP_SHARED/data/human-downstep)
     assert trials[('planned', 0.1)].z_com_m.min() == pytest.approx(0.741, abs=1e-3)
     assert trials[('unplanned', 0.1)].z_com_m.min() == pytest.approx(0.784, abs=1e-3)
 

@@ -1,9 +1,9 @@
 """Closed loop (bridge sim, TSC, planner) at 0.9 m/s: the sagittal step size settles (no ringing).
 
-The paper's deadbeat gain rang on the robot with a period of about 3 steps at 0.9 m/s (step
-std 0.155 m, steps 0.06-0.59 m, until the 0.6 m cap made it fall through the graph); the
-planner's damped sagittal velocity gain at speed (downstep_planner README, speed tracking
-item 4) is what this guards. Judged on the simulated feet, with the graph's one-tick command
+The paper's deadbeat gain rings on the robot with a period of about 3 steps at 0.9 m/s (step
+std 0.155 m, steps 0.06-0.59 m; through the graph the 0.6 m cap makes it fall); the planner's
+damped sagittal velocity gain at speed (downstep_planner README, "Gain schedule") is what this
+guards. Judged on the simulated feet, with the graph's one-tick command
 latency (pipelined bridge).
 """
 

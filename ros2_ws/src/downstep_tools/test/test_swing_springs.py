@@ -1,10 +1,11 @@
-"""Active damping of the shin springs (downstep_controller README, "Swing springs" and "Stance
-springs"), in the controller and in the closed loop.
+"""Active damping of the shin springs (downstep_controller README, "Spring damping on the
+knees"), in the controller and in the closed loop.
 
 The QP holds the springs rigid, so after lift-off the shin/heel mode (about 22 Hz, model
 damping 0.1 N m s/rad) rings through the swing, and the swing-foot feedback, measured across the
-spring, pumped it: with a short DSP (the old stance leg unloaded in 30 ms) the swing foot rang
-at +-5 m/s and touched down early. `kd_swing_spring` adds kd * shin rate to the swing knee.
+spring, pumps it: without the damping, with a short DSP (the old stance leg unloaded in 30 ms)
+the swing foot rings at +-5 m/s and touches down early. `kd_swing_spring` adds kd * shin rate
+to the swing knee, `kd_stance_spring` the same to the stance knees.
 """
 
 from dataclasses import replace
@@ -89,9 +90,9 @@ def test_damping_torque_is_on_the_knees_with_their_gains():
 
 def test_warm_start_is_the_qp_solution_without_the_damping():
     """OSQP is warm-started from the QP's own last solution; the damping added after the QP
-    (which the QP does not know) would start it off its solution (README, "Stance springs"):
-    on the second tick the damped controller's QP answers exactly as the undamped one's, so
-    the torques still differ by the damping alone."""
+    (which the QP does not know) would start it off its solution (controller README, "Spring
+    damping on the knees"): on the second tick the damped controller's QP answers exactly as
+    the undamped one's, so the torques still differ by the damping alone."""
     model_path, obs = held_start()
     dofs = shin_dofs(model_paths.load_model('project'))
     obs.qvel[dofs['left']], obs.qvel[dofs['right']] = 1.5, -2.0
@@ -156,7 +157,8 @@ def stance_com_vz(kd_stance: float) -> np.ndarray:
 
 @pytest.mark.slow
 def test_stance_spring_bounce_is_damped():
-    """The body no longer bounces on the stance springs (README, "Stance springs").
+    """The body does not bounce on the stance springs (controller README, "Spring damping on
+    the knees").
 
     Measured (20 s walks at 0.6 m/s, `scripts/sim_downstep.py --scenario flat`):
     vertical CoM velocity std 0.012 m/s with kd 10, 0.034 m/s with kd 0.

@@ -124,7 +124,7 @@ class BagWriter:
         )
         from mcap import __version__ as mcap_version
 
-        self._writer.start(profile=PROFILE, library=f'downstep bagtools (mcap {mcap_version})')
+        self._writer.start(profile=PROFILE, library=f'downstep_tools (mcap {mcap_version})')
         self._schema_ids: dict[str, int] = {}
         self._channels: dict[str, ChannelInfo] = {}
         self._by_id: dict[int, ChannelInfo] = {}

@@ -1,4 +1,4 @@
-"""The topics of the node graph (the package README): type and QoS of each, no ROS."""
+"""The topics of the node graph (GRAPH.md): type and QoS of each, no ROS."""
 
 from dataclasses import dataclass
 

@@ -2,9 +2,10 @@
 
 import argparse
 from pathlib import Path
-import signal
 import sys
 import time
+
+from downstep_tools.stopping import stop_on_signals
 
 from .replay import Pacer, bag_channels, iter_bag_messages
 
@@ -99,13 +100,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from .conversions import message_class, qos_profile
 
-    stop = {'why': None}
-
-    def on_signal(signum, _frame):
-        stop['why'] = signal.Signals(signum).name
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    stop = stop_on_signals()
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(args.node_name)

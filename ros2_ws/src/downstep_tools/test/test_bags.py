@@ -1,5 +1,6 @@
 """Unit tests of the bag tools' pure parts: schema text, CDR stamps, QoS rules, writer, pacing."""
 
+import io
 import json
 import math
 import os
@@ -26,7 +27,8 @@ from downstep_tools.bags.schema import (
 )
 from downstep_tools.paths import REPO_ROOT
 from mcap.reader import make_reader
-from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
+from mcap_ros2.decoder import DecoderFactory
+from mcap_ros2.writer import Writer as Ros2Writer
 import pytest
 
 REPO = REPO_ROOT
@@ -121,6 +123,20 @@ def test_type_names_with_and_without_namespace():
     assert TypeName.parse('std_msgs/msg/Header') == TypeName('std_msgs', 'msg', 'Header')
 
 
+def mcap_round_trip(type_name: str, text: str, msg: dict):
+    """(decoded message, CDR bytes) of `msg` written to an in-memory MCAP by mcap_ros2's writer
+    with the schema text alone and read back by its decoder, as a third-party reader does."""
+    buf = io.BytesIO()
+    writer = Ros2Writer(buf)
+    schema = writer.register_msgdef(type_name, text)
+    writer.write_message('/t', schema, msg, log_time=0, publish_time=0)
+    writer.finish()
+    buf.seek(0)
+    reader = make_reader(buf, decoder_factories=[DecoderFactory()])
+    ((_, _, message, decoded),) = list(reader.iter_decoded_messages())
+    return decoded, message.data
+
+
 @pytest.mark.parametrize(
     'name', sorted(p.stem for p in (REPO / 'ros2_ws/src/downstep_msgs/msg').glob('*.msg'))
 )
@@ -131,10 +147,7 @@ def test_our_schemas_parse_and_round_trip_in_mcap_ros2(name):
     type_name = f'downstep_msgs/msg/{name}'
     text = source.full_text(type_name)
     assert text.startswith(source.msg_text(type_name))
-    encoders = serialize_dynamic(type_name, text)
-    decoders = generate_dynamic(type_name, text)
-    data = encoders[type_name]({})  # every field at its default
-    decoded = decoders[type_name](data)
+    decoded, _ = mcap_round_trip(type_name, text, {})  # every field at its default
     field_names = [
         line.split()[1]
         for line in source.msg_text(type_name).splitlines()
@@ -170,8 +183,7 @@ def test_cassie_state_schema_round_trips_values():
             'orientation': {'w': 1.0, 'x': 0.0, 'y': 0.0, 'z': 0.0},
         },
     }
-    data = serialize_dynamic(type_name, text)[type_name](msg)
-    decoded = generate_dynamic(type_name, text)[type_name](data)
+    decoded, data = mcap_round_trip(type_name, text, msg)
     assert decoded.header.stamp.sec == 3 and decoded.header.frame_id == 'world'
     assert decoded.tick == 7 and list(decoded.qpos) == [0.5, -1.25]
     assert list(decoded.applied_torque) == [float(i) for i in range(10)]

@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 import typing
 
+from downstep_common.dotted import nest_dotted
 import yaml
 
 MODES = ('lockstep', 'realtime')
@@ -176,14 +177,7 @@ class BridgeParams:
     @classmethod
     def from_flat(cls, values: dict) -> BridgeParams:
         """Build from dotted names ('sim.model_path': ...) as ROS parameters come."""
-        nested: dict = {}
-        for key, value in values.items():
-            node = nested
-            *parents, leaf = key.split('.')
-            for p in parents:
-                node = node.setdefault(p, {})
-            node[leaf] = value
-        return cls.from_dict(nested)
+        return cls.from_dict(nest_dotted(values))
 
     @classmethod
     def from_yaml(cls, path: str | Path, node_name: str = 'bridge_node') -> BridgeParams:

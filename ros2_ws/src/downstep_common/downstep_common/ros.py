@@ -28,6 +28,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from downstep_common.dotted import nest_dotted
+
 SUMMARY_PERIOD_S = 10.0  # nodes with periodic_summary() log it this often [s wall]
 DEFAULT_SPIN_TIMEOUT_S = 0.1  # spin_once timeout of nodes without spin_timeout_s() [s wall]
 ALWAYS_ACCEPTED = frozenset({'use_sim_time'})  # parameters every node takes besides its own
@@ -165,17 +167,6 @@ def sim_time_by_default(node: Node) -> None:
         node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
 
 
-def _nest(flat: dict) -> dict:
-    nested: dict = {}
-    for key, value in flat.items():
-        d = nested
-        *parents, leaf = key.split('.')
-        for p in parents:
-            d = d.setdefault(p, {})
-        d[leaf] = value
-    return nested
-
-
 def declare_parameters(node: Node, *defaults):
     """Declare every field of the frozen dataclass(es) `defaults` as ROS parameters (dotted
     names for nested ones; the field's comment as the description) and return the validated
@@ -201,7 +192,7 @@ def declare_parameters(node: Node, *defaults):
     out = []
     for d, table in zip(defaults, tables, strict=True):
         values = {name: node.get_parameter(name).value for name in table}
-        out.append(build(type(d), _nest(values), d))
+        out.append(build(type(d), nest_dotted(values), d))
     return out[0] if len(out) == 1 else tuple(out)
 
 

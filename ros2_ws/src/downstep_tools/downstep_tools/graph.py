@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 import sys
 
+from downstep_common.dotted import set_dotted
 import yaml
 
 from downstep_tools.bags.graph_topics import GRAPH_TOPICS
@@ -109,15 +110,6 @@ def _section(doc: dict, names: tuple[str, ...], path: Path) -> dict:
     raise ValueError(f'{path}: no section {names} with ros__parameters')
 
 
-def _set_dotted(params: dict, name: str, value) -> None:
-    """Set `a.b.c` in nested dicts (the bridge's nested parameters)."""
-    *parents, leaf = name.split('.')
-    d = params
-    for p in parents:
-        d = d.setdefault(p, {})
-    d[leaf] = value
-
-
 def composed_params(
     overrides: list[tuple[str, str, object]], files: dict[str, Path | None] | None = None
 ) -> dict:
@@ -133,5 +125,5 @@ def composed_params(
             params.setdefault(key, value)
         doc[name] = params
     for node, name, value in overrides:
-        _set_dotted(doc[node], name, value)
+        set_dotted(doc[node], name, value)
     return {node: {'ros__parameters': params} for node, params in doc.items()}

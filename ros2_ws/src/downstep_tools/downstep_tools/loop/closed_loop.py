@@ -248,12 +248,13 @@ class ClosedLoop:
                 inject.append((t, msg))
                 res.terrain_log.append((t, f'inject: {d.reason}'))
             fz_peak.add(o.wrench_feet_in_world[:, 2])
+            obs = observation(o)  # one mirror per tick, for the planner and the controller
             if o.tick % LOW_RATE_DIVIDER == 0:
                 peak_rows.append((t, *fz_peak.take()))
                 if planner is not None:
                     c0 = clock() if clock else 0.0
                     cur = planner.current_step
-                    for ref in planner.update(observation(o)):
+                    for ref in planner.update(obs):
                         self.buffer.add(ref)
                         refs.append((t, ref))
                     if clock:
@@ -276,7 +277,6 @@ class ClosedLoop:
                         ]
                     )
                 )
-            obs = observation(o)
             c0 = clock() if clock else 0.0
             active = self.buffer.active(t)
             ref = self.standing(obs) if active is None else evaluate(active, t)

@@ -70,7 +70,8 @@ if [ ! -f "$VENV/.prefix-stamp" ]; then
   say "rewriting /opt/python/cp311-cp311 paths in $VENV/share"
   NPINC="$(python -c 'import numpy; print(numpy.get_include())')"
   PYINC="$(python -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
-  grep -rlE '/opt/python/cp311-cp311/(include|lib)' "$VENV/share" 2>/dev/null | xargs -r sed -i \
+  # (no match is fine: a dependency change reinstalls only some wheels)
+  { grep -rlE '/opt/python/cp311-cp311/(include|lib)' "$VENV/share" 2>/dev/null || true; } | xargs -r sed -i \
     -e "s#/opt/python/cp311-cp311/include/python3.11#$PYINC#g" \
     -e "s#/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include#$NPINC#g"
   touch "$VENV/.prefix-stamp"

@@ -2,7 +2,7 @@
 
 `load()` returns the extension module `downstep_tsc_core._core` after checking that it was
 built against the MuJoCo that Python imports. A missing extension or a version mismatch is a
-`CoreUnavailable` error that says how to fix it, never a silent fallback to the Python path.
+`CoreUnavailableError` error that says how to fix it, never a silent fallback to the Python path.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 
 
-class CoreUnavailable(ImportError):
+class CoreUnavailableError(ImportError):
     """The compiled core cannot be used: not built, or built against another MuJoCo."""
 
 
@@ -27,13 +27,14 @@ def load(module: str = 'downstep_tsc_core._core'):
     try:
         core = importlib.import_module(module)
     except ImportError as exc:
-        raise CoreUnavailable(
-            f'the compiled TSC core ({module}) is not built or cannot be loaded ({exc}); {_REBUILD}'
+        raise CoreUnavailableError(
+            f'the compiled TSC core ({module}) is not built or cannot be loaded ({exc}); '
+            f'{_REBUILD}'
         ) from exc
     built = getattr(core, 'MUJOCO_VERSION_BUILT', None)
     linked = core.mujoco_version_linked() if hasattr(core, 'mujoco_version_linked') else None
     if built != mujoco.__version__ or linked != mujoco.__version__:
-        raise CoreUnavailable(
+        raise CoreUnavailableError(
             f'the compiled TSC core was built against MuJoCo {built} (links {linked}), but '
             f'Python imports mujoco {mujoco.__version__}; {_REBUILD}'
         )

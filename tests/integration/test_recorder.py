@@ -1,4 +1,5 @@
-"""The MCAP recorder keeps every message published into it, and its bags open without our code."""
+"""The MCAP recorder keeps every message published into it, on the sim clock, and its bags open
+without our code (mcap + mcap_ros2 alone, and rosbags)."""
 
 import json
 import os
@@ -7,6 +8,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 
 from downstep_tools.paths import REPO_ROOT
 from downstep_tools.testing import wait_for
@@ -47,6 +49,7 @@ def test_nothing_published_at_2khz_is_missing_from_the_bag(processes, tmp_path):
     bag = tmp_path / 'graph.mcap'
     recorder = start_recorder(processes, bag, '--all')
     report_path = tmp_path / 'sent.json'
+    t_wall_before_ns = time.time_ns()
     publisher = processes.start(
         [
             'python',
@@ -63,6 +66,7 @@ def test_nothing_published_at_2khz_is_missing_from_the_bag(processes, tmp_path):
         'publisher',
     )
     assert publisher.wait(90) == 0, publisher.tail()
+    t_wall_after_ns = time.time_ns()
     report = json.loads(report_path.read_text())
     timing = {k: v for k, v in report.items() if k not in ('keys', 'sent')}
     # Nominally 2 kHz per topic; a loaded machine stalls the publisher now and then (it then
@@ -88,7 +92,11 @@ def test_nothing_published_at_2khz_is_missing_from_the_bag(processes, tmp_path):
         )
         assert got['keys'] == keys, f'{topic}: order or duplicates differ from what was sent'
         assert got['log_times'] == sorted(got['log_times']), f'{topic}: log_time not monotonic'
-        assert got['publish_times'] == keys, f'{topic}: publish_time is not the header stamp'
+        # log_time: the sim clock (the publisher's /clock runs from 0 at tick / rate)
+        assert 0 <= got['log_times'][0] and got['log_times'][-1] <= report['keys']['/clock'][-1]
+        publish = got['publish_times']  # the wall receive time
+        assert t_wall_before_ns < publish[0] and publish[-1] < t_wall_after_ns, topic
+    assert topics['/clock']['log_times'] == report['keys']['/clock']  # its own value
     for topic in PER_TICK_TOPICS:
         assert len(report['keys'][topic]) == 3000
 
@@ -139,6 +147,107 @@ def test_sigterm_closes_the_bag_and_discovered_topics_get_the_publisher_qos(
     assert topics['/clock']['count'] == 0
     assert 'best_effort' in recorder.log()
     assert '(stopped by SIGTERM)' in recorder.log()
+    # No /clock at all: the messages that waited for one are written at their receive time.
+    counts = json.loads(bag.with_name(bag.name + '.counts.json').read_text())
+    assert counts['log_time'] == 'receive' and counts['log_time_fallback'] == 'no /clock received'
+    log_times = topics['/extra/best_effort']['log_times']
+    assert log_times == topics['/extra/best_effort']['publish_times'] == sorted(log_times)
+    assert 'WARNING: log_time is the receive time' in recorder.log()
+
+
+@pytest.mark.ros
+def test_log_time_follows_the_sim_clock_and_the_bag_opens_in_rosbags(
+    processes, ros_node, tmp_path
+):
+    """A /clock publisher and a stamped topic (stamps unrelated to the clock), recorded by the
+    real recorder: log_time is the latest /clock, publish_time the wall receive time, channels
+    carry the type hash rclpy reports, and rosbags' timeline is the /clock span."""
+    from mcap.reader import make_reader
+    from rclpy.qos import QoSProfile
+    from rosbags.highlevel import AnyReader
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Header
+
+    bag = tmp_path / 'sim.mcap'
+    recorder = start_recorder(
+        processes, bag, '/clock', '/sim/stamped', '--discovery-period', '0.1'
+    )
+    node = ros_node('sim_publisher')
+    qos = QoSProfile(depth=1000)  # reliable; deep, so that nothing is lost at the match
+    pub_clock = node.node.create_publisher(Clock, '/clock', qos)
+    pub = node.node.create_publisher(Header, '/sim/stamped', qos)
+    assert node.wait_for(
+        lambda: pub.get_subscription_count() > 0 and pub_clock.get_subscription_count() > 0,
+        20.0,
+    ), recorder.tail()
+    node.spin_for(0.5)
+    t_wall_before_ns = time.time_ns()
+
+    def stamped(key: str, stamp_s: int) -> Header:
+        msg = Header(frame_id=key)
+        msg.stamp.sec = stamp_s
+        return msg
+
+    early = [f'early{i}' for i in range(3)]
+    for key in early:  # before any /clock
+        pub.publish(stamped(key, 999))
+        node.spin_for(0.01)
+    node.spin_for(0.2)
+    ticks, t0_ns, dt_ns = 200, 10_000_000_000, 2_000_000  # 0.4 s of sim time from 10 s
+    clock_ns = [t0_ns + k * dt_ns for k in range(ticks)]
+    for k, t_ns in enumerate(clock_ns):
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+        pub_clock.publish(msg)
+        pub.publish(stamped(f't{k}', 1_000_000 - k))  # stamps going back: log time does not
+        time.sleep(0.004)  # about 0.8 s of wall time for the 0.4 s of sim time
+    t_wall_after_ns = time.time_ns()
+    node.spin_for(0.5)
+    assert processes.stop(recorder) == 0, recorder.tail()
+
+    endpoint_hashes = {
+        topic: {str(i.topic_type_hash) for i in node.node.get_publishers_info_by_topic(topic)}
+        for topic in ('/clock', '/sim/stamped')
+    }
+    with open(bag, 'rb') as f:
+        reader = make_reader(f)
+        channels = {c.topic: c for c in reader.get_summary().channels.values()}
+        rows = [(c.topic, m) for _, c, m in reader.iter_messages(log_time_order=False)]
+    for topic, hashes in endpoint_hashes.items():
+        (ros_hash,) = hashes
+        assert ros_hash.startswith('RIHS01_')
+        assert channels[topic].metadata['topic_type_hash'] == ros_hash, topic
+
+    log_times = [m.log_time for _, m in rows]
+    assert log_times == sorted(log_times), 'log_time decreases in the file'
+    clock_log = [m.log_time for t, m in rows if t == '/clock']
+    assert clock_log == clock_ns  # every /clock, at its own value
+    publish = [m.publish_time for _, m in rows]
+    assert all(t_wall_before_ns < t < t_wall_after_ns for t in publish)  # wall receive time
+    assert publish == sorted(publish)
+
+    # Each stamped message is at the latest /clock received before it: the one published just
+    # before it (its tick), or, if it overtook that /clock on the way, the previous one.
+    with AnyReader([bag]) as bag_reader:
+        assert bag_reader.message_count == len(rows) == ticks + len(early) + ticks
+        assert bag_reader.start_time == clock_ns[0]
+        assert bag_reader.end_time - 1 == clock_ns[-1]  # rosbags' end is exclusive
+        connections = [c for c in bag_reader.connections if c.topic == '/sim/stamped']
+        placed = {}
+        for connection, t_log, raw in bag_reader.messages(connections=connections):
+            placed[bag_reader.deserialize(raw, connection.msgtype).frame_id] = t_log
+    assert list(placed) == early + [f't{k}' for k in range(ticks)]
+    assert all(placed[key] == clock_ns[0] for key in early)  # held for the first /clock
+    offsets = [(clock_ns[k] - placed[f't{k}']) // dt_ns for k in range(ticks)]
+    assert set(offsets) <= {0, 1}, offsets
+    assert offsets.count(0) >= 0.9 * ticks, offsets
+
+    counts = json.loads(bag.with_name(bag.name + '.counts.json').read_text())
+    assert counts['log_time'] == 'sim_clock' and counts['held_before_first_clock'] == 3
+    assert counts['start_time_ns'] == clock_ns[0] and counts['end_time_ns'] == clock_ns[-1]
+    wall_s = (counts['receive_end_time_ns'] - counts['receive_start_time_ns']) * 1e-9
+    assert counts['duration_s'] == pytest.approx((ticks - 1) * dt_ns * 1e-9)
+    assert wall_s > 1.5 * counts['duration_s']  # the timeline is not the wall time
 
 
 @pytest.mark.ros

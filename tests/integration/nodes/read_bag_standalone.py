@@ -46,6 +46,7 @@ def main(path: str) -> int:
                     'schema_encoding': schema.encoding,
                     'message_encoding': channel.message_encoding,
                     'qos_metadata': 'offered_qos_profiles' in channel.metadata,
+                    'type_hash': channel.metadata.get('topic_type_hash'),
                     'count': 0,
                     'keys': [],
                     'log_times': [],

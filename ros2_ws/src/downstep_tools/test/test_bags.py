@@ -1,4 +1,5 @@
-"""Unit tests of the bag tools' pure parts: schema text, CDR stamps, QoS rules, writer, pacing."""
+"""Unit tests of the bag tools' pure parts: schema text, type hashes, CDR stamps, QoS rules,
+the log clock, writer, pacing."""
 
 import io
 import json
@@ -15,6 +16,7 @@ from downstep_tools.bags.downstep_request import (
     DownstepRequestError,
 )
 from downstep_tools.bags.graph_topics import GRAPH_TOPICS, TopicQos, adapt_qos
+from downstep_tools.bags.log_clock import LogClock
 from downstep_tools.bags.recorder import TopicSelection, compatible, subscription_qos
 from downstep_tools.bags.replay import Pacer, bag_channels, iter_bag_messages
 from downstep_tools.bags.schema import (
@@ -33,6 +35,8 @@ import pytest
 
 REPO = REPO_ROOT
 VENV_SHARE = REPO / '.venv' / 'share'
+# Our messages as colcon installs them: with the type descriptions (.json) the build generates
+INSTALL_SHARE = REPO / 'ros2_ws' / 'install' / 'downstep_msgs' / 'share'
 
 
 def repo_share(package: str) -> str:
@@ -189,6 +193,197 @@ def test_cassie_state_schema_round_trips_values():
     assert list(decoded.applied_torque) == [float(i) for i in range(10)]
     assert decoded.pelvis_pose.position.z == 3.0 and decoded.mode == 2
     assert leading_stamp_ns(data) == 3 * 10**9 + 500  # and the cheap stamp read agrees
+
+
+# --- type hash ----------------------------------------------------------------------------
+
+
+def installed_share(package: str) -> str:
+    if package == 'downstep_msgs':
+        return str(INSTALL_SHARE / package)
+    return str(VENV_SHARE / package)
+
+
+def test_type_hash_is_read_from_the_installed_type_description():
+    source = MessageDefinitionSource(installed_share)
+    # REP 2011's hash of std_msgs/msg/Header (Jazzy)
+    assert source.type_hash('std_msgs/Header') == (
+        'RIHS01_f49fb3ae2cf070f793645ff749683ac6b06203e41c891e17701b1cb597ce6a01'
+    )
+    assert source.type_hash('rosgraph_msgs/msg/Clock').startswith('RIHS01_')
+
+
+@pytest.mark.parametrize(
+    'name', sorted(p.stem for p in (REPO / 'ros2_ws/src/downstep_msgs/msg').glob('*.msg'))
+)
+def test_type_hash_equals_the_hash_of_the_schema_text_computed_by_rosbags(name):
+    """Two independent sources agree: the hash rosidl installed for the type, and the RIHS01
+    that rosbags computes from the schema text a bag carries (what any reader can check)."""
+    from rosbags.typesys import get_types_from_msg, get_typestore
+    from rosbags.typesys.stores import Stores
+
+    source = MessageDefinitionSource(installed_share)
+    type_name = f'downstep_msgs/msg/{name}'
+    types = {}
+    for dependency, text in split_definition(source.full_text(type_name)).items():
+        types.update(get_types_from_msg(text, dependency or type_name))
+    store = get_typestore(Stores.EMPTY)
+    store.register(types)
+    assert store.hash_rihs01(type_name) == source.type_hash(type_name)
+
+
+def test_type_hash_errors_say_what_is_wrong(tmp_path):
+    share = fake_share(tmp_path, {'a/Root': 'int32 i\n'})
+    with pytest.raises(SchemaError, match='no type description'):
+        MessageDefinitionSource(share).type_hash('a/Root')
+    for content, needle in (
+        ('not json', 'no type hash'),
+        ('{"type_hashes": [{"type_name": "a/msg/Other", "hash_string": "x"}]}', 'no type hash'),
+        ('{"type_hashes": [{"type_name": "a/msg/Root", "hash_string": "RIHS01_ab"}]}', 'RIHS01'),
+    ):
+        (tmp_path / 'a' / 'msg' / 'Root.json').write_text(content)
+        with pytest.raises(SchemaError, match=needle):
+            MessageDefinitionSource(share).type_hash('a/Root')
+    good = 'RIHS01_' + '0123456789abcdef' * 4
+    (tmp_path / 'a' / 'msg' / 'Root.json').write_text(
+        json.dumps({'type_hashes': [{'type_name': 'a/msg/Root', 'hash_string': good}]})
+    )
+    assert MessageDefinitionSource(share).type_hash('a/msg/Root') == good
+
+
+def test_writer_records_the_type_hash_as_rosbag2_does(tmp_path):
+    bag = tmp_path / 'h.mcap'
+    writer = BagWriter(bag, definitions=MessageDefinitionSource(installed_share))
+    writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock', TopicQos(depth=1))
+    writer.add_topic('/given', 'std_msgs/msg/Header', type_hash='RIHS01_' + 'ab' * 32)
+    writer.close()
+    no_json = BagWriter(tmp_path / 'n.mcap', definitions=MessageDefinitionSource(repo_share))
+    no_json.add_topic('/state', 'downstep_msgs/msg/CassieState')  # the source tree: no .json
+    assert no_json.type_hash('/state') == ''
+    no_json.close()
+    with open(bag, 'rb') as f:
+        channels = {c.topic: c for c in make_reader(f).get_summary().channels.values()}
+    clock_hash = MessageDefinitionSource(installed_share).type_hash('rosgraph_msgs/msg/Clock')
+    assert channels['/clock'].metadata['topic_type_hash'] == clock_hash
+    assert 'offered_qos_profiles' in channels['/clock'].metadata
+    assert channels['/given'].metadata['topic_type_hash'] == 'RIHS01_' + 'ab' * 32
+
+
+# --- log clock -----------------------------------------------------------------------------
+
+
+class Sink:
+    """What a LogClock writes: (channel, data, log time, publish time, sequence)."""
+
+    def __init__(self):
+        self.rows = []
+
+    def __call__(self, channel_id, data, log_ns, publish_ns, sequence):
+        self.rows.append((channel_id, data, log_ns, publish_ns, sequence))
+
+    def log_times(self):
+        return [r[2] for r in self.rows]
+
+
+def test_log_time_is_the_latest_clock_and_never_goes_back():
+    sink = Sink()
+    clock = LogClock(sink)
+    wall = 1_700_000_000_000_000_000
+    clock.clock(1_000)
+    clock.message(1, b'a', wall + 1, wall + 1, 0)
+    clock.message(2, b'b', wall + 2, wall + 2, 0)  # any stamp: placed at the clock
+    clock.clock(1_500)
+    clock.message(1, b'c', wall + 3, wall + 3, 1)
+    clock.clock(1_200)  # a /clock that goes back does not move the log time back
+    clock.message(1, b'd', wall + 4, wall + 4, 2)
+    clock.clock(2_000)
+    clock.message(1, b'e', wall + 5, wall + 5, 3)
+    assert sink.log_times() == [1_000, 1_000, 1_500, 1_500, 2_000]
+    assert [r[3] for r in sink.rows] == [wall + k for k in range(1, 6)]  # receive time kept
+    facts = clock.facts()
+    assert facts['log_time'] == 'sim_clock' and facts['clock_regressions'] == 1
+    assert facts['clock_messages'] == 4 and facts['first_clock_ns'] == 1_000
+    assert (facts['receive_start_time_ns'], facts['receive_end_time_ns']) == (wall + 1, wall + 5)
+
+
+def test_messages_before_the_first_clock_are_written_at_its_time_in_receipt_order():
+    sink = Sink()
+    clock = LogClock(sink)
+    for k in range(3):
+        clock.message(k, bytes([k]), 100 + k, 100 + k, k)
+    assert sink.rows == []  # held
+    clock.clock(5_000)
+    clock.message(9, b'x', 200, 200, 0)
+    assert [r[0] for r in sink.rows] == [0, 1, 2, 9]
+    assert sink.log_times() == [5_000] * 4
+    clock.finish()
+    assert len(sink.rows) == 4 and clock.facts()['held_before_first_clock'] == 3
+
+
+def test_without_any_clock_the_bag_falls_back_to_the_receive_time():
+    sink = Sink()
+    clock = LogClock(sink)
+    clock.message(1, b'a', 100, 7, None)
+    clock.message(1, b'b', 105, 8, None)
+    clock.finish()
+    assert sink.log_times() == [100, 105] and [r[3] for r in sink.rows] == [7, 8]
+    assert clock.facts()['log_time'] == 'receive'
+    assert clock.facts()['log_time_fallback'] == 'no /clock received'
+    limited = LogClock(sink := Sink(), pending_limit=2)
+    for k in range(4):
+        limited.message(1, b'', 10 + k, 0, None)
+    limited.clock(99)  # too late: the bag is on the receive time for good
+    limited.message(1, b'', 20, 0, None)
+    assert sink.log_times() == [10, 11, 12, 13, 20]
+    assert 'more than 2 messages' in limited.facts()['log_time_fallback']
+
+
+def test_receive_mode_and_bad_arguments():
+    sink = Sink()
+    clock = LogClock(sink, 'receive')
+    clock.clock(5)
+    clock.message(1, b'a', 100, 100, None)
+    assert sink.log_times() == [100] and clock.facts()['log_time'] == 'receive'
+    assert clock.facts()['log_time_fallback'] is None
+    with pytest.raises(ValueError, match='accepted: clock, receive'):
+        LogClock(sink, 'header')
+    with pytest.raises(ValueError, match='pending_limit'):
+        LogClock(sink, pending_limit=-1)
+
+
+def test_a_bag_on_the_sim_clock_opens_in_rosbags_with_the_clock_span(tmp_path):
+    """Written through the LogClock as the recorder does, read by rosbags' AnyReader: every
+    message, and the timeline [start, end) = the span of /clock, not of the wall clock."""
+    from rosbags.highlevel import AnyReader
+
+    bag = tmp_path / 's.mcap'
+    writer = BagWriter(bag, definitions=MessageDefinitionSource(installed_share))
+    clock_id = writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock', TopicQos(depth=1))
+    header_id = writer.add_topic('/h', 'std_msgs/msg/Header')
+    log_clock = LogClock(writer.write)
+    wall0 = 1_700_000_000_000_000_000
+    header = b'\x00\x01\x00\x00' + struct.pack('<iI', 7, 0) + struct.pack('<I', 1) + b'\x00'
+    log_clock.message(header_id, header, wall0, wall0, 0)  # before the first /clock
+    for k in range(1, 101):  # 0.5 ms of sim time per tick, received 4 ms of wall time apart
+        t_sim = 2_000_000_000 + k * 500_000
+        clock_cdr = b'\x00\x01\x00\x00' + struct.pack('<iI', *divmod(t_sim, 10**9))
+        log_clock.clock(t_sim)
+        log_clock.message(clock_id, clock_cdr, wall0 + 4_000_000 * k, wall0 + 4_000_000 * k, k)
+        log_clock.message(header_id, header, wall0 + 4_000_000 * k + 1, 0, k)
+    log_clock.finish()
+    writer.close(**log_clock.facts())
+    with AnyReader([bag]) as reader:
+        assert reader.start_time == 2_000_500_000
+        assert reader.end_time - 1 == 2_050_000_000  # rosbags' end is exclusive
+        messages = list(reader.messages())
+        assert len(messages) == 201 == reader.message_count
+        times = [t for _, t, _ in messages]
+        assert times == sorted(times)
+        last = reader.deserialize(messages[-2][2], 'rosgraph_msgs/msg/Clock')
+        assert last.clock.sec * 10**9 + last.clock.nanosec == 2_050_000_000
+    saved = json.loads(counts_path(bag).read_text())
+    assert saved['log_time'] == 'sim_clock' and saved['held_before_first_clock'] == 1
+    assert saved['duration_s'] == pytest.approx(0.0495)
 
 
 # --- CDR stamp -----------------------------------------------------------------------------

@@ -8,7 +8,7 @@ from pathlib import Path
 from mcap.writer import CompressionType, Writer
 
 from .graph_topics import TopicQos
-from .schema import SCHEMA_ENCODING, MessageDefinitionSource, TypeName
+from .schema import SCHEMA_ENCODING, MessageDefinitionSource, SchemaError, TypeName
 
 PROFILE = 'ros2'
 MESSAGE_ENCODING = 'cdr'
@@ -52,6 +52,7 @@ class ChannelInfo:
     topic: str
     type_name: str
     channel_id: int
+    type_hash: str = ''  # RIHS01 hash in the channel metadata; '' if unknown
     count: int = 0
     sequence_gaps: int = 0  # messages missing by the publisher's sequence numbers [-]
     last_sequence: int | None = None
@@ -75,33 +76,33 @@ class BagSummary:
     extra: dict = field(default_factory=dict)
 
     def to_json(self) -> str:
-        return json.dumps(
-            {
-                'bag': self.bag,
-                'counts': self.counts,
-                'types': self.types,
-                'sequence_gaps': self.sequence_gaps,
-                'total': self.total,
-                'start_time_ns': self.start_time_ns,
-                'end_time_ns': self.end_time_ns,
-                'duration_s': (
-                    None
-                    if self.start_time_ns is None
-                    else (self.end_time_ns - self.start_time_ns) * 1e-9
-                ),
-                'compression': self.compression,
-                **self.extra,
-            },
-            indent=2,
-            sort_keys=False,
-        )
+        return json.dumps(self.to_dict(), indent=2, sort_keys=False)
+
+    def to_dict(self) -> dict:
+        return {
+            'bag': self.bag,
+            'counts': self.counts,
+            'types': self.types,
+            'sequence_gaps': self.sequence_gaps,
+            'total': self.total,
+            'start_time_ns': self.start_time_ns,
+            'end_time_ns': self.end_time_ns,
+            'duration_s': (
+                None
+                if self.start_time_ns is None
+                else (self.end_time_ns - self.start_time_ns) * 1e-9
+            ),
+            'compression': self.compression,
+            **self.extra,
+        }
 
 
 class BagWriter:
     """Writes serialized messages to a chunked, indexed MCAP with `ros2msg` schemas.
 
     One schema per message type (the complete definition from `MessageDefinitionSource`), one
-    channel per topic (with rosbag2's `offered_qos_profiles` metadata when the QoS is known).
+    channel per topic with rosbag2's metadata: `offered_qos_profiles` when the QoS is known and
+    `topic_type_hash` (RIHS01, '' if the type has no installed type description).
     `write` takes the CDR bytes as received: nothing is decoded or re-encoded.
     """
 
@@ -137,8 +138,19 @@ class BagWriter:
     def has_topic(self, topic: str) -> bool:
         return topic in self._channels
 
-    def add_topic(self, topic: str, type_name: str, qos: TopicQos | None = None) -> int:
-        """Register a topic (once) and return its channel id. The schema text is resolved now."""
+    def type_hash(self, topic: str) -> str:
+        """The type hash recorded for a topic ('' if unknown)."""
+        return self._channels[topic].type_hash
+
+    def add_topic(
+        self,
+        topic: str,
+        type_name: str,
+        qos: TopicQos | None = None,
+        type_hash: str | None = None,
+    ) -> int:
+        """Register a topic (once) and return its channel id. The schema text is resolved now;
+        the type hash too, from the installed type description, unless `type_hash` is given."""
         if topic in self._channels:
             info = self._channels[topic]
             if TypeName.parse(type_name).full != info.type_name:
@@ -152,14 +164,20 @@ class BagWriter:
             self._schema_ids[full] = self._writer.register_schema(
                 name=full, encoding=SCHEMA_ENCODING, data=text.encode()
             )
+        if type_hash is None:
+            try:
+                type_hash = self._definitions.type_hash(full)
+            except SchemaError:
+                type_hash = ''  # as rosbag2 writes an unknown hash
         metadata = {'offered_qos_profiles': qos.to_metadata()} if qos is not None else {}
+        metadata['topic_type_hash'] = type_hash
         channel_id = self._writer.register_channel(
             topic=topic,
             message_encoding=MESSAGE_ENCODING,
             schema_id=self._schema_ids[full],
             metadata=metadata,
         )
-        info = ChannelInfo(topic=topic, type_name=full, channel_id=channel_id)
+        info = ChannelInfo(topic=topic, type_name=full, channel_id=channel_id, type_hash=type_hash)
         self._channels[topic] = info
         self._by_id[channel_id] = info
         return channel_id
@@ -172,7 +190,8 @@ class BagWriter:
         publish_time_ns: int | None = None,
         sequence: int | None = None,
     ) -> None:
-        """Append one serialized message; log time is the receive time [ns since epoch].
+        """Append one serialized message at `log_time_ns` (the recorder's: the sim clock at
+        receipt, see log_clock.LogClock) [ns]; `publish_time_ns` defaults to it.
 
         `sequence` is the publisher's sequence number if known (else the channel's count):
         increments above one are counted as gaps. Once a sequence number goes back (several

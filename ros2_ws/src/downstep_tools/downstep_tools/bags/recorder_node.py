@@ -11,6 +11,7 @@ import time
 from downstep_tools.stopping import stop_on_signals
 
 from .bag_writer import COMPRESSIONS, BagWriter, counts_path
+from .log_clock import LOG_TIMES
 from .recorder import TopicSelection, fastdds_profile_xml
 from .recording import PUBLISH_TIMES, Recorder
 
@@ -20,9 +21,12 @@ indexed, compressed). Topics of the graph (GRAPH.md) are subscribed at start wit
 topics when a publisher shows up, with a QoS adapted to the publishers. SIGINT or SIGTERM (or
 --duration) closes the bag properly; the message counts per topic are printed and written to
 <bag>.counts.json, with the gaps in the publishers' sequence numbers (lost messages). log_time
-is the DDS receive time; publish_time the header stamp of stamped types (sim time in the graph;
-see --publish-time). For a complete bag start the recorder before the graph: a publisher that
-starts sending within ~0.3 s of matching the recorder can lose its first messages."""
+is the sim clock at receipt: the latest /clock received (subscribed for that even when not
+recorded), never decreasing; messages received before the first /clock are written at its time
+(without any /clock: at their receive time; see --log-time). publish_time is the wall receive
+time (see --publish-time). Channels carry rosbag2's offered_qos_profiles and topic_type_hash.
+For a complete bag start the recorder before the graph: a publisher that starts sending within
+~0.3 s of matching the recorder can lose its first messages."""
 
 
 def default_bag_path() -> Path:
@@ -90,11 +94,18 @@ def build_parser() -> argparse.ArgumentParser:
         help='how often the graph is searched for new topics (default 0.2 s)',
     )
     parser.add_argument(
+        '--log-time',
+        choices=LOG_TIMES,
+        default='clock',
+        help='MCAP log_time: the sim clock at receipt (latest /clock; default) or the '
+        'receive time (wall clock, for graphs without /clock)',
+    )
+    parser.add_argument(
         '--publish-time',
         choices=PUBLISH_TIMES,
-        default='header',
-        help='MCAP publish_time: header stamp of stamped types (default), '
-        "the publisher's source time, or the receive time",
+        default='receive',
+        help='MCAP publish_time: the receive time (wall clock; default), the header stamp '
+        "of stamped types, or the publisher's source time",
     )
     parser.add_argument(
         '--batch-delay',
@@ -173,6 +184,23 @@ def format_counts(counts: dict[str, int]) -> str:
     return '\n'.join(lines)
 
 
+def describe_time_axis(counts: dict) -> str:
+    """One line on the bag's timeline from its counts (log-time span against the wall span)."""
+    if counts.get('start_time_ns') is None:
+        return 'log time: no messages'
+    span_s = (counts['end_time_ns'] - counts['start_time_ns']) * 1e-9
+    kind = 'sim clock' if counts.get('log_time') == 'sim_clock' else 'receive time'
+    text = f'log time: {kind}, {span_s:.3f} s'
+    if counts.get('receive_start_time_ns') is not None:
+        wall_s = (counts['receive_end_time_ns'] - counts['receive_start_time_ns']) * 1e-9
+        text += f' (received over {wall_s:.3f} s of wall time)'
+    if counts.get('held_before_first_clock'):
+        text += f', {counts["held_before_first_clock"]} messages received before the first /clock'
+    if counts.get('clock_regressions'):
+        text += f', /clock went back {counts["clock_regressions"]} times'
+    return text
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     import rclpy
@@ -197,8 +225,10 @@ def main(argv: list[str] | None = None) -> int:
         args.selection,
         args.queue_depth,
         publish_time=args.publish_time,
+        log_time=args.log_time,
         log=lambda text: print(text, flush=True),
     )
+    time_facts = {}
     status = 0
     t_start = time.monotonic()
     try:
@@ -217,14 +247,19 @@ def main(argv: list[str] | None = None) -> int:
             if args.duration is not None and now - t_start >= args.duration:
                 stop['why'] = 'duration'
         # Take what the subscriptions already hold (received before the stop) before closing.
-        recorder.drain()
+        time_facts = recorder.finish()
     except Exception as exc:  # noqa: BLE001 - the bag must be closed whatever happened
         print(f'recorder: error: {exc!r}', file=sys.stderr, flush=True)
         status = 1
     finally:
+        if not time_facts:  # the loop failed: still write what waits for a /clock
+            recorder.log_clock.finish()
+            time_facts = recorder.log_clock.facts()
         recorder.destroy()
         summary = writer.close(
-            stopped_by=stop['why'], wall_duration_s=round(time.monotonic() - t_start, 3)
+            stopped_by=stop['why'],
+            wall_duration_s=round(time.monotonic() - t_start, 3),
+            **time_facts,
         )
         gaps = {t: n for t, n in summary.sequence_gaps.items() if n}  # None: several publishers
         print(
@@ -235,6 +270,7 @@ def main(argv: list[str] | None = None) -> int:
                 if gaps
                 else ''
             )
+            + f'recorder: {describe_time_axis(summary.to_dict())}\n'
             + f'recorder: counts in {counts_path(args.output)}',
             flush=True,
         )

@@ -1,14 +1,19 @@
 """The recorder's subscriptions: the graph's topics subscribed raw with their QoS, discovery of
-other topics, and the drain that hands every received message to the bag writer as received."""
+other topics, and the drain that hands every received message, in the order received, to the
+log clock and the bag writer."""
 
 from dataclasses import dataclass
+from operator import itemgetter
 import time
 
 from .bag_writer import BagWriter
 from .cdr import leading_stamp_ns
 from .graph_topics import GRAPH_TOPICS, TopicQos, adapt_qos
+from .log_clock import LogClock
 from .recorder import TopicSelection, compatible, subscription_qos
 from .schema import TypeName
+
+CLOCK_TOPIC = '/clock'
 
 
 @dataclass
@@ -19,15 +24,18 @@ class _Recorded:
     subscription: object
 
 
-PUBLISH_TIMES = ('header', 'source', 'receive')
+PUBLISH_TIMES = ('receive', 'header', 'source')
 
 
 class Recorder:
     """Owns the raw subscriptions of one node and feeds a BagWriter; `discover()` adds topics.
 
-    `spin_once` waits for messages and writes them: log_time = the DDS receive time,
-    publish_time = the header stamp of stamped types ('header'; other types: receive time),
-    the publisher's source time ('source') or the receive time ('receive').
+    `spin_once` waits for messages and writes them in the order received (DDS receive time,
+    across topics): log_time = the sim clock at receipt (`log_time` 'clock': the latest /clock
+    received, see log_clock.LogClock; /clock is subscribed for that even when not recorded) or
+    the receive time ('receive'); publish_time = the receive time (wall clock, 'receive'), the
+    header stamp of stamped types ('header'; other types: receive time) or the publisher's
+    source time ('source').
     """
 
     def __init__(
@@ -36,7 +44,8 @@ class Recorder:
         writer: BagWriter,
         selection: TopicSelection,
         depth: int,
-        publish_time: str = 'header',
+        publish_time: str = 'receive',
+        log_time: str = 'clock',
         log=print,
     ):
         if publish_time not in PUBLISH_TIMES:
@@ -45,11 +54,14 @@ class Recorder:
         self._drainer = SubscriptionDrainer(node.context)
         self._publish_time = publish_time
         self._writer = writer
+        self.log_clock = LogClock(writer.write, log_time)
         self._selection = selection
         self._depth = depth
         self._log = log
         self._recorded: dict[str, _Recorded] = {}
         self._skipped: set[str] = set()
+        self._hash_warned: set[str] = set()
+        self._clock_only = None  # the /clock subscription when /clock is not recorded
 
     @property
     def topics(self) -> list[str]:
@@ -61,10 +73,46 @@ class Recorder:
     def drain(self) -> int:
         return self._drainer.drain_all()
 
+    def finish(self) -> dict:
+        """Take what the subscriptions hold, write what waits for a /clock; the time facts."""
+        self._drainer.drain_all()
+        self.log_clock.finish()
+        if self.log_clock.fallback is not None:
+            self._log(
+                f'recorder: WARNING: log_time is the receive time (wall clock): '
+                f'{self.log_clock.fallback}'
+            )
+        return self.log_clock.facts()
+
     def subscribe_known(self) -> None:
         for topic in self._selection.known_up_front():
             spec = GRAPH_TOPICS[topic]
             self._subscribe(topic, spec.type_name, [])
+        if self.log_clock.mode == 'clock' and not self._selection.wants(CLOCK_TOPIC):
+            self._subscribe_clock_only()
+
+    def _subscribe_clock_only(self) -> None:
+        """/clock for the log time alone (not recorded): best effort, as rclpy's time source
+        subscribes, so that it matches any /clock publisher."""
+        from rosgraph_msgs.msg import Clock
+
+        from .conversions import qos_profile
+
+        self._clock_only = self._node.create_subscription(
+            Clock,
+            CLOCK_TOPIC,
+            _never_called,
+            qos_profile(TopicQos(reliable=False, depth=self._depth)),
+            raw=True,
+        )
+        clock = self.log_clock.clock
+
+        def on_clock(data: bytes, _info: dict) -> None:
+            t_ns = leading_stamp_ns(data)
+            if t_ns is not None:
+                clock(t_ns)
+
+        self._drainer.add(self._clock_only, on_clock)
 
     def discover(self) -> None:
         """Subscribe to new topics that have publishers; re-subscribe if a QoS is incompatible."""
@@ -80,10 +128,22 @@ class Recorder:
             if not infos:
                 continue
             offered = [topic_qos_of_endpoint(i.qos_profile) for i in infos]
+            hashes = {h for h in (str(i.topic_type_hash) for i in infos) if h != 'INVALID'}
             recorded = self._recorded.get(topic)
             if recorded is None:
-                self._subscribe(topic, types[0], offered)
-            elif recorded.type_name != types[0]:
+                self._subscribe(
+                    topic, types[0], offered, hashes.pop() if len(hashes) == 1 else None
+                )
+                continue
+            recorded_hash = self._writer.type_hash(topic)
+            if hashes - {recorded_hash} and topic not in self._hash_warned:
+                self._hash_warned.add(topic)
+                self._log(
+                    f'recorder: WARNING: {topic}: publishers offer type hash '
+                    f'{sorted(hashes)}, the bag records {recorded_hash or "none"} '
+                    '(another version of the message definition?)'
+                )
+            if recorded.type_name != types[0]:
                 self._skip(
                     topic,
                     f'publishers use type {types[0]}, recorded as '
@@ -103,7 +163,13 @@ class Recorder:
         self._skipped.add(topic)
         self._log(f'recorder: {topic} {why}')
 
-    def _subscribe(self, topic: str, type_name: str, offered: list[TopicQos]) -> None:
+    def _subscribe(
+        self,
+        topic: str,
+        type_name: str,
+        offered: list[TopicQos],
+        type_hash: str | None = None,
+    ) -> None:
         from .conversions import has_leading_stamp, message_class, qos_profile
 
         qos = subscription_qos(topic, offered, self._depth)
@@ -113,7 +179,7 @@ class Recorder:
             msg_class = message_class(type_name)
             # The channel metadata holds what the publishers offer, as rosbag2 writes it.
             offered_qos = adapt_qos(offered) if offered else GRAPH_TOPICS[topic].qos
-            channel_id = self._writer.add_topic(topic, type_name, offered_qos)
+            channel_id = self._writer.add_topic(topic, type_name, offered_qos, type_hash)
         except ValueError as exc:  # SchemaError is a ValueError
             self._skip(topic, f'cannot be recorded: {exc}')
             return
@@ -121,16 +187,20 @@ class Recorder:
             msg_class, topic, _never_called, qos_profile(qos), raw=True
         )
         stamped = self._publish_time == 'header' and has_leading_stamp(msg_class)
-        self._drainer.add(subscription, self._make_handler(channel_id, stamped))
+        self._drainer.add(
+            subscription, self._make_handler(channel_id, stamped, topic == CLOCK_TOPIC)
+        )
         self._recorded[topic] = _Recorded(topic, TypeName.parse(type_name).full, qos, subscription)
         self._log(
             f'recorder: recording {topic} [{type_name}] '
             f'{"reliable" if qos.reliable else "best_effort"}'
-            f'{", transient_local" if qos.transient_local else ""}, depth {qos.depth}'
+            f'{", transient_local" if qos.transient_local else ""}, depth {qos.depth}, '
+            f'type hash {self._writer.type_hash(topic) or "unknown"}'
         )
 
-    def _make_handler(self, channel_id: int, stamped: bool):
-        write = self._writer.write
+    def _make_handler(self, channel_id: int, stamped: bool, is_clock: bool):
+        message = self.log_clock.message
+        clock = self.log_clock.clock
         publish_time = self._publish_time
 
         def handle(data: bytes, info: dict) -> None:
@@ -142,7 +212,11 @@ class Recorder:
                 t_pub = info['source_timestamp'] or t_ns
             else:
                 t_pub = t_ns
-            write(channel_id, data, t_ns, t_pub, info['publication_sequence_number'])
+            if is_clock:
+                t_clock = leading_stamp_ns(data)  # rosgraph_msgs/Clock: a Time first
+                if t_clock is not None:
+                    clock(t_clock)
+            message(channel_id, data, t_ns, t_pub, info['publication_sequence_number'])
 
         return handle
 
@@ -151,6 +225,10 @@ class Recorder:
             self._drainer.remove(recorded.subscription)
             self._node.destroy_subscription(recorded.subscription)
         self._recorded.clear()
+        if self._clock_only is not None:
+            self._drainer.remove(self._clock_only)
+            self._node.destroy_subscription(self._clock_only)
+            self._clock_only = None
 
 
 def _never_called(_msg) -> None:
@@ -160,7 +238,8 @@ def _never_called(_msg) -> None:
 
 
 class SubscriptionDrainer:
-    """Waits on raw subscriptions and takes everything each one holds when it wakes.
+    """Waits on raw subscriptions and takes everything each one holds when it wakes; the
+    handlers get the batch in the order received (by DDS receive time, across subscriptions).
 
     Much cheaper than an executor at kHz rates on this machine: rclpy's EventsExecutor costs
     about 60 us per message (one wake-up per message); waiting, pausing `batch_delay_s` and
@@ -202,24 +281,27 @@ class SubscriptionDrainer:
             return 0
         if batch_delay_s > 0:
             time.sleep(batch_delay_s)
-        taken = 0
-        for pointer in ready:
-            taken += self._drain(*self._entries[pointer])
-        return taken
+        # All, not only the ready ones: what arrived meanwhile elsewhere is ordered in too.
+        return self._dispatch(list(self._entries.values()))
 
     def drain_all(self) -> int:
         """Take whatever every subscription holds now, without waiting."""
-        return sum(self._drain(sub, handler) for sub, handler in list(self._entries.values()))
+        return self._dispatch(list(self._entries.values()))
 
     @staticmethod
-    def _drain(subscription, handler) -> int:
-        taken = 0
-        msg_type = subscription.msg_type
-        handle = subscription.handle
-        with handle:
-            while True:
-                taken_msg = handle.take_message(msg_type, True)
-                if taken_msg is None:
-                    return taken
-                handler(*taken_msg)
-                taken += 1
+    def _dispatch(entries) -> int:
+        batch = []
+        for subscription, handler in entries:
+            msg_type = subscription.msg_type
+            handle = subscription.handle
+            with handle:
+                while True:
+                    taken_msg = handle.take_message(msg_type, True)
+                    if taken_msg is None:
+                        break
+                    data, info = taken_msg
+                    batch.append((info['received_timestamp'], handler, data, info))
+        batch.sort(key=itemgetter(0))  # stable: one subscription's order is kept on ties
+        for _, handler, data, info in batch:
+            handler(data, info)
+        return len(batch)

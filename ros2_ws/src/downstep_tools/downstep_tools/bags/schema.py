@@ -5,10 +5,16 @@ LocalMessageDefinitionSource writes it): the top-level .msg text first, then eve
 depth first in sorted order of the names as written in the referencing file, each once, preceded
 by a line of 80 '=' and a line 'MSG: <name>'. The .msg text is the file as installed in
 `<share>/<package>/msg/<Type>.msg`, comments included.
+
+The type hash (REP 2011, "RIHS01_" and the hex SHA-256 of the type description) is read from
+`<share>/<package>/msg/<Type>.json`, which rosidl_generator_type_description installs beside
+the .msg; it is the hash rclpy reports for an endpoint (`TopicEndpointInfo.topic_type_hash`)
+and the one rosbag2 writes as channel metadata `topic_type_hash`.
 """
 
 from collections.abc import Callable
 from dataclasses import dataclass
+import json
 from pathlib import Path
 import re
 
@@ -18,6 +24,7 @@ SCHEMA_ENCODING = 'ros2msg'
 # A field type at the start of a line ("geometry_msgs/Pose" in "geometry_msgs/Pose[] poses").
 _FIELD_TYPE_RE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
 _NAME_RE = re.compile(r'^[a-zA-Z][a-zA-Z0-9_]*$')
+TYPE_HASH_RE = re.compile(r'^RIHS01_[0-9a-f]{64}$')
 PRIMITIVE_TYPES = frozenset(
     {
         'bool',
@@ -96,19 +103,43 @@ class MessageDefinitionSource:
         self._max_depth = max_depth
         self._texts: dict[str, str] = {}
         self._full: dict[str, str] = {}
+        self._hashes: dict[str, str] = {}
+
+    def _path(self, parsed: 'TypeName', suffix: str) -> Path:
+        try:
+            share = self._share_directory(parsed.package)
+        except Exception as exc:  # ament raises PackageNotFoundError (a KeyError)
+            raise SchemaError(
+                f'package {parsed.package!r} of {parsed.full!r} not found in the ament '
+                'index: is the workspace sourced (scripts/env.sh)?'
+            ) from exc
+        return Path(share) / parsed.namespace / f'{parsed.name}{suffix}'
+
+    def type_hash(self, type_name: str) -> str:
+        """The RIHS01 type hash of one type, from its installed type description (.json)."""
+        parsed = TypeName.parse(type_name)
+        if parsed.full not in self._hashes:
+            path = self._path(parsed, '.json')
+            try:
+                hashes = json.loads(path.read_text())['type_hashes']
+                found = next(h['hash_string'] for h in hashes if h['type_name'] == parsed.full)
+            except OSError as exc:
+                raise SchemaError(f'no type description for {type_name!r} at {path}') from exc
+            except (ValueError, KeyError, TypeError, StopIteration) as exc:
+                raise SchemaError(
+                    f'{path} has no type hash of {parsed.full} (a type description JSON '
+                    'with "type_hashes" was expected)'
+                ) from exc
+            if not isinstance(found, str) or not TYPE_HASH_RE.match(found):
+                raise SchemaError(f'{path}: type hash {found!r} is not RIHS01_<64 hex digits>')
+            self._hashes[parsed.full] = found
+        return self._hashes[parsed.full]
 
     def msg_text(self, type_name: str) -> str:
         """The .msg file text of one type, as installed."""
         parsed = TypeName.parse(type_name)
         if parsed.full not in self._texts:
-            try:
-                share = self._share_directory(parsed.package)
-            except Exception as exc:  # ament raises PackageNotFoundError (a KeyError)
-                raise SchemaError(
-                    f'package {parsed.package!r} of {type_name!r} not found in the ament '
-                    'index: is the workspace sourced (scripts/env.sh)?'
-                ) from exc
-            path = Path(share) / parsed.namespace / f'{parsed.name}.msg'
+            path = self._path(parsed, '.msg')
             try:
                 self._texts[parsed.full] = path.read_text()
             except OSError as exc:

@@ -271,18 +271,21 @@ class SubscriptionDrainer:
             self._wait_set = _rclpy.WaitSet(
                 len(self._entries), 0, 0, 0, 0, 0, self._context.handle
             )
+        ready = self._wait(timeout_s)
+        if not ready:
+            return 0
+        if batch_delay_s > 0:
+            time.sleep(batch_delay_s)
+            ready = self._wait(0.0)  # with what arrived meanwhile on other subscriptions
+        return self._dispatch([self._entries[pointer] for pointer in ready])
+
+    def _wait(self, timeout_s: float) -> list:
         wait_set = self._wait_set
         wait_set.clear_entities()
         for subscription, _ in self._entries.values():
             wait_set.add_subscription(subscription.handle)
         wait_set.wait(int(timeout_s * 1e9))
-        ready = wait_set.get_ready_entities('subscription')
-        if not ready:
-            return 0
-        if batch_delay_s > 0:
-            time.sleep(batch_delay_s)
-        # All, not only the ready ones: what arrived meanwhile elsewhere is ordered in too.
-        return self._dispatch(list(self._entries.values()))
+        return wait_set.get_ready_entities('subscription')
 
     def drain_all(self) -> int:
         """Take whatever every subscription holds now, without waiting."""

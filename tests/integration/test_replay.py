@@ -10,7 +10,9 @@ import pytest
 REPLAY = REPO_ROOT / 'scripts' / 'replay_bag.sh'
 RATE_HZ = 2000.0
 TICKS = 2000  # 1 s of bag at 2 kHz
-T0_NS = 1_700_000_000_000_000_000  # log time of the first message [ns since epoch]
+T0_NS = 5_000_000_000  # log time (sim clock) of the first message [ns]
+WALL0_NS = 1_700_000_000_000_000_000  # publish time (wall receive time) of the first [ns]
+WALL_PER_SIM = 3.0  # the recorded run took 3 s of wall time per s of sim time [-]
 
 
 def _stamp(msg_stamp, tick: int) -> None:
@@ -26,7 +28,9 @@ def aligned(messages: list[bytes]) -> list[bytes]:
 
 def make_bag(path, ticks: int = TICKS) -> dict[str, list[bytes]]:
     """A bag of graph traffic (per-tick topics at 2 kHz, low rate, a latched announce), written
-    with the project's BagWriter; returns the CDR bytes per topic in log-time order."""
+    with the project's BagWriter as the recorder writes it (log time the sim clock, publish time
+    the wall receive time of a run slower than real time); returns the CDR bytes per topic in
+    log-time order."""
     from downstep_msgs.msg import CassieState, DownstepEvent, TorqueCommand
     from downstep_tools.bags.bag_writer import BagWriter
     from downstep_tools.bags.graph_topics import GRAPH_TOPICS
@@ -50,6 +54,7 @@ def make_bag(path, ticks: int = TICKS) -> dict[str, list[bytes]]:
     state.qvel = [0.2] * 32
     for tick in range(ticks):
         t_log = T0_NS + round(tick * 1e9 / RATE_HZ)
+        t_wall = WALL0_NS + round(WALL_PER_SIM * tick * 1e9 / RATE_HZ)
         _stamp(clock.clock, tick)
         _stamp(state.header.stamp, tick)
         _stamp(command.header.stamp, tick)
@@ -62,7 +67,7 @@ def make_bag(path, ticks: int = TICKS) -> dict[str, list[bytes]]:
             out.append(('/downstep/announce', event))
         for topic, msg in out:
             data = serialize_message(msg)
-            writer.write(channels[topic], data, t_log, t_log)
+            writer.write(channels[topic], data, t_log, t_wall)
             expected[topic].append(data)
     writer.close()
     return expected
@@ -126,9 +131,10 @@ def test_replayed_messages_arrive_with_the_same_counts_bytes_and_order(
         got = collector.received[topic]
         assert len(got) == len(messages), f'{topic}: {len(got)} received of {len(messages)}'
         assert aligned(got) == aligned(messages), f'{topic}: bytes or order differ'
-    # Paced by log time: the bag spans (TICKS - 1) / RATE_HZ s.
+    # Paced by log time (sim time): the bag spans (TICKS - 1) / RATE_HZ s of it, and 3 times
+    # that of publish time (wall time of the recorded run), which must not matter.
     span_s = (TICKS - 1) / RATE_HZ
-    assert collector.last_wall - collector.first_wall > 0.9 * span_s
+    assert 0.9 * span_s < collector.last_wall - collector.first_wall < 1.5 * span_s + 0.3
 
 
 @pytest.mark.ros

@@ -3,7 +3,8 @@
 `load(bag)` decodes the low-rate topics (state at 200 Hz, controller status, references, terrain,
 events) into numpy arrays; `downstep_facts(series)` derives what the summary and the figures
 report about the downstep (kind, depth, where and when the foot met it, detection, GRF, recovery).
-Times are sim seconds (header stamps).
+Times are sim seconds: the header stamps (a type without a header would get the bag's log
+time, which the recorder writes on the sim clock too: the latest /clock at receipt).
 """
 
 from __future__ import annotations

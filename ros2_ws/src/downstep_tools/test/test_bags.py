@@ -31,6 +31,7 @@ from downstep_tools.paths import REPO_ROOT
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as Ros2Writer
+import numpy as np
 import pytest
 
 REPO = REPO_ROOT
@@ -384,6 +385,94 @@ def test_a_bag_on_the_sim_clock_opens_in_rosbags_with_the_clock_span(tmp_path):
     saved = json.loads(counts_path(bag).read_text())
     assert saved['log_time'] == 'sim_clock' and saved['held_before_first_clock'] == 1
     assert saved['duration_s'] == pytest.approx(0.0495)
+
+
+def sim_run_bag(path: Path) -> dict:
+    """A bag as the recorder writes one of a run at a real-time factor of 1/4: /clock at 2 kHz,
+    and /cassie/state/low_rate at 200 Hz, through the LogClock (two states
+    arrive before the first /clock; the clock is stuck for a while, so several states share a
+    log time). Returns the sim times [ns] of the states and of the clock."""
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    source = MessageDefinitionSource(installed_share)
+    writer = BagWriter(path, definitions=source)
+    log_clock = LogClock(writer.write)
+
+    def encoder(type_name):
+        return serialize_dynamic(type_name, source.full_text(type_name))[type_name]
+
+    encode_clock = encoder('rosgraph_msgs/msg/Clock')
+    encode_state = encoder('downstep_msgs/msg/CassieState')
+    ids = {
+        topic: writer.add_topic(topic, GRAPH_TOPICS[topic].type_name, GRAPH_TOPICS[topic].qos)
+        for topic in ('/clock', '/cassie/state/low_rate')
+    }
+    wall = 1_700_000_000_000_000_000
+
+    def stamp(t_ns):
+        return {'sec': t_ns // 10**9, 'nanosec': t_ns % 10**9}
+
+    def state(t_ns, k):
+        data = encode_state({'header': {'stamp': stamp(t_ns)}, 'tick': k})
+        log_clock.message(ids['/cassie/state/low_rate'], data, wall, wall, k)
+
+    state(0, 0)  # the discovery re-publication, before the first /clock
+    state(0, 0)
+    clock_ns, state_ns = [], [0, 0]
+    for k in range(1, 2001):  # 1 s of sim time
+        t_ns = k * 500_000
+        wall += 2_000_000  # 4 times slower than real time
+        if not 800 < k < 900:  # /clock stuck: its reader is late
+            clock_ns.append(t_ns)
+            log_clock.clock(t_ns)
+            log_clock.message(ids['/clock'], encode_clock({'clock': stamp(t_ns)}), wall, wall, k)
+        if k % 10 == 0:
+            state(t_ns, k)
+            state_ns.append(t_ns)
+    log_clock.finish()
+    writer.close(**log_clock.facts())
+    return {'state_ns': state_ns, 'clock_ns': clock_ns}
+
+
+def test_series_time_axis_is_the_header_stamps_on_a_sim_clock_bag(tmp_path):
+    from downstep_tools import series
+
+    bag = tmp_path / 'run.mcap'
+    truth = sim_run_bag(bag)
+    s = series.load(bag)
+    assert np.array_equal(s.t, np.array(truth['state_ns']) * 1e-9)
+    with open(bag, 'rb') as f:
+        logs = [m.log_time for _, _, m in make_reader(f).iter_messages(['/cassie/state/low_rate'])]
+    assert logs[:2] == [truth['clock_ns'][0]] * 2 and logs == sorted(logs)
+    assert len(set(logs[80:91])) < len(logs[80:91])  # states sharing a log time keep order
+
+
+def test_trim_keeps_the_sim_timeline_and_the_channel_metadata(tmp_path):
+    from downstep_tools import trim
+    from rosbags.highlevel import AnyReader
+
+    bag, out = tmp_path / 'run.mcap', tmp_path / 'trimmed.mcap'
+    truth = sim_run_bag(bag)
+    assert trim.main([str(bag), str(out), '--exclude', '^/clock$']) == 0
+    with open(bag, 'rb') as f, open(out, 'rb') as g:
+        before, after = make_reader(f), make_reader(g)
+        old = {c.topic: c.metadata for c in before.get_summary().channels.values()}
+        new = {c.topic: c.metadata for c in after.get_summary().channels.values()}
+        kept = [(c.topic, m) for _, c, m in before.iter_messages() if c.topic != '/clock']
+        got = [(c.topic, m) for _, c, m in after.iter_messages()]
+    assert set(new) == {'/cassie/state/low_rate'}
+    for topic, metadata in new.items():
+        assert metadata == old[topic] and metadata['topic_type_hash'].startswith('RIHS01_')
+    assert [(t, m.log_time, m.publish_time, m.data) for t, m in got] == [
+        (t, m.log_time, m.publish_time, m.data) for t, m in kept
+    ]
+    with AnyReader([out]) as reader:
+        assert reader.start_time == truth['clock_ns'][0]
+        assert reader.end_time - 1 == truth['state_ns'][-1]
+        assert reader.message_count == len(truth['state_ns'])
+    with pytest.raises(SystemExit) as exit_info:
+        trim.main([str(bag), str(out)])  # exists
+    assert exit_info.value.code == 2
 
 
 # --- CDR stamp -----------------------------------------------------------------------------

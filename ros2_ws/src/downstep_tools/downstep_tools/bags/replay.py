@@ -1,4 +1,4 @@
-"""What a replay publishes and when: the bag's channels and the wall-clock pacing (no ROS)."""
+"""What a replay publishes and when: the bag's channels and the pacing by log time (no ROS)."""
 
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -54,8 +54,9 @@ def iter_bag_messages(
 
 @dataclass(frozen=True)
 class Pacer:
-    """Maps a bag's log time to the wall time (monotonic) it is replayed at:
-    t_wall = t_wall_start + (t_log - t_log_start) / rate; rate = inf means as fast as possible."""
+    """Maps a bag's log time (the sim clock in the recorder's bags) to the wall time (monotonic)
+    it is replayed at: t_wall = t_wall_start + (t_log - t_log_start) / rate, so rate 1 replays a
+    run in its sim time whatever its real-time factor was; rate = inf: as fast as possible."""
 
     t_log_start_ns: int
     t_wall_start_s: float

@@ -12,9 +12,10 @@ from .replay import Pacer, bag_channels, iter_bag_messages
 DESCRIPTION = """\
 Republish an MCAP bag through rclpy as serialized bytes (no decoding), /clock from the bag, so
 that nodes with use_sim_time (or a test) can consume it. Messages go out in log-time order,
-paced by log time / RATE. Each topic is published with the QoS recorded in the bag (else the
-graph's), with a deeper history (--queue-depth) so slow subscribers of reliable topics lose
-nothing. Stops at the end of the bag (or, with --loop, on SIGINT/SIGTERM)."""
+paced by log time / RATE (the recorder's log time is the sim clock: RATE 1 replays a run in its
+sim time, whatever its real-time factor was). Each topic is published with the QoS recorded in
+the bag (else the graph's), with a deeper history (--queue-depth) so slow subscribers of
+reliable topics lose nothing. Stops at the end of the bag (or, with --loop, on SIGINT/SIGTERM)."""
 
 
 def build_parser() -> argparse.ArgumentParser:

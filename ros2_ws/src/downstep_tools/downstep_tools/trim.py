@@ -26,9 +26,14 @@ def main(argv=None) -> int:
         help='regular expression on the topic name',
     )
     args = p.parse_args(argv)
+    if not args.bag.is_file():
+        p.error(f'bag {args.bag} not found')
     if args.output.exists():
         p.error(f'{args.output} exists')
-    rx = re.compile(args.exclude)
+    try:
+        rx = re.compile(args.exclude)
+    except re.error as exc:
+        p.error(f'--exclude {args.exclude!r} is not a regular expression: {exc}')
     schemas, channels = {}, {}
     with open(args.bag, 'rb') as f, open(args.output, 'wb') as g:
         reader = make_reader(f)

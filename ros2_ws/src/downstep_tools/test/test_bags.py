@@ -470,9 +470,14 @@ def test_trim_keeps_the_sim_timeline_and_the_channel_metadata(tmp_path):
         assert reader.start_time == truth['clock_ns'][0]
         assert reader.end_time - 1 == truth['state_ns'][-1]
         assert reader.message_count == len(truth['state_ns'])
-    with pytest.raises(SystemExit) as exit_info:
-        trim.main([str(bag), str(out)])  # exists
-    assert exit_info.value.code == 2
+    for argv in (
+        [str(bag), str(out)],  # the output exists
+        [str(tmp_path / 'none.mcap'), str(tmp_path / 'x.mcap')],
+        [str(bag), str(tmp_path / 'y.mcap'), '--exclude', '('],
+    ):
+        with pytest.raises(SystemExit) as exit_info:
+            trim.main(argv)
+        assert exit_info.value.code == 2
 
 
 # --- CDR stamp -----------------------------------------------------------------------------

@@ -39,6 +39,7 @@ target_link_libraries(_core PRIVATE "${MUJOCO_LIB}")
 set_target_properties(_core PROPERTIES BUILD_RPATH "${MUJOCO_DIR}" INSTALL_RPATH "${MUJOCO_DIR}")
 target_compile_definitions(_core PRIVATE DOWNSTEP_MUJOCO_VERSION="${MUJOCO_VERSION}")
 target_compile_options(_core PRIVATE -O2 -Wall -Wextra)
+include(cmake/osqp_embedded.cmake)  # OSQP's embedded solver (src/qp.cpp)
 
 ament_python_install_package(${PROJECT_NAME})
 install(TARGETS _core LIBRARY DESTINATION "${PYTHON_INSTALL_DIR}/${PROJECT_NAME}")

@@ -1,4 +1,8 @@
-"""OSQP 1.x wrapper for the dense TSC QP: one workspace per shape, values updated in place."""
+"""OSQP 1.x for the dense TSC QP: one workspace per shape, values updated in place.
+
+`DenseQPSolver` drives the osqp wheel's compiled solver from Python; `EmbeddedQPSolver` has the
+same interface over OSQP's generated embedded workspace in C++ (downstep_tsc_core.EmbeddedQP).
+"""
 
 from __future__ import annotations
 
@@ -114,3 +118,73 @@ class DenseQPSolver:
         else:
             x = None
         return QPResult(x, status, int(info.iter), dt, float(info.solve_time))
+
+
+class EmbeddedQPSolver:
+    """DenseQPSolver's interface over OSQP's embedded workspace (downstep_tsc_core, qp.cpp).
+
+    The workspace was generated from a fresh DenseQPSolver of the same shape, so both run the
+    same ADMM on the same data: same status, iterations and x (to rounding) for the same warm
+    start. Differences: no polishing (`polish=True` raises ValueError), and a lower bound
+    above its upper bound gives status 3 (primal infeasible, x None) where the wheel's update
+    refuses the bounds and solves the previous ones. Raises downstep_tsc_core.CoreUnavailable
+    when the compiled core is not built, ValueError for a shape without a generated workspace.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        m: int,
+        *,
+        max_iter=200,
+        eps_abs=1e-5,
+        eps_rel=1e-5,
+        rho=0.1,
+        polish=False,
+        accept_prim_res=1.0,
+    ):
+        import downstep_tsc_core
+
+        core = downstep_tsc_core.load()
+        sizes = {(nv, nc): k for k, nv, nc in core.embedded_qp_sizes()}
+        if (n, m) not in sizes:
+            raise ValueError(
+                f'no embedded OSQP workspace for n = {n}, m = {m}; generated (n, m): '
+                f'{sorted(sizes)} (tools/generate_osqp.py)'
+            )
+        self.n, self.m = n, m
+        self._qp = core.EmbeddedQP(
+            sizes[(n, m)],
+            max_iter=int(max_iter),
+            eps_abs=eps_abs,
+            eps_rel=eps_rel,
+            rho=rho,
+            polish=polish,
+            accept_prim_res=accept_prim_res,
+        )
+
+    def solve(self, P, q, A, lb, ub, x_warm: np.ndarray | None = None) -> QPResult:
+        """As DenseQPSolver.solve; `osqp_solve_time_s` is the C++ update + solve time."""
+        t0 = time.perf_counter()
+        x, status, iterations, _, t_solve = self._qp.solve(P, q, A, lb, ub, x_warm)
+        return QPResult(x, status, iterations, time.perf_counter() - t0, t_solve)
+
+
+class RecordingQPSolver:
+    """A solver of DenseQPSolver's interface that keeps a copy of every QP it is given.
+
+    For replaying a controller's QPs through other solvers (scripts/bench_qp.py, tests): each
+    call is (P, q, A, lb, ub, x_warm), in call order.
+    """
+
+    def __init__(self, solver):
+        self.solver = solver
+        self.n, self.m = solver.n, solver.m
+        self.calls: list[tuple] = []
+
+    def solve(self, P, q, A, lb, ub, x_warm: np.ndarray | None = None) -> QPResult:
+        """Record the data, then solve with the wrapped solver."""
+        xw = None if x_warm is None else np.array(x_warm, dtype=float)
+        data = (P, q, A, lb, ub)
+        self.calls.append(tuple(np.array(a, dtype=float) for a in data) + (xw,))
+        return self.solver.solve(P, q, A, lb, ub, x_warm)

@@ -44,7 +44,7 @@ target_include_directories(tsc_osqp
   PUBLIC "${OSQP_CODEGEN_SRC}/inc/public" "${OSQP_GEN_DIR}" src
   PRIVATE "${OSQP_CODEGEN_SRC}/inc/private")
 set_target_properties(tsc_osqp PROPERTIES POSITION_INDEPENDENT_CODE ON C_VISIBILITY_PRESET hidden)
-target_compile_options(tsc_osqp PRIVATE -O2)
+target_compile_options(tsc_osqp PRIVATE -O3)
 
 target_link_libraries(_core PRIVATE tsc_osqp)
 target_compile_definitions(_core PRIVATE DOWNSTEP_OSQP_VERSION="${OSQP_VERSION}")

@@ -48,7 +48,7 @@ struct WorkspaceSlot;  // qp.cpp: one generated workspace and which EmbeddedQP h
 // One embedded workspace's QP. The generated workspace is a set of C globals; several
 // EmbeddedQP of the same size may exist (two controllers in one process): each keeps its own
 // copy of the workspace's state and swaps it in when it solves after another one did (a copy
-// of a few kB, only on a change of owner). Solves of one size are serialised by a mutex.
+// of 18-24 kB, only on a change of owner). Solves of one size are serialised by a mutex.
 class EmbeddedQP {
  public:
   // Throws std::invalid_argument for an n_feet without a workspace or invalid settings.

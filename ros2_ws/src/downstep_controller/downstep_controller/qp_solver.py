@@ -15,6 +15,7 @@ from scipy import sparse
 
 STATUS_SOLVED = 1  # OSQP_SOLVED
 STATUS_SOLVED_INACCURATE = 2
+STATUS_PRIMAL_INFEASIBLE = 3
 STATUS_MAX_ITER = 7  # OSQP_MAX_ITER_REACHED in OSQP 1.x
 STATUS_EXCEPTION = -100  # our own: the formulation or the solver raised
 
@@ -91,13 +92,18 @@ class DenseQPSolver:
     def solve(self, P, q, A, lb, ub, x_warm: np.ndarray | None = None) -> QPResult:
         """Update the values of min 1/2 x'Px + q'x s.t. lb <= Ax <= ub; warm-start; solve.
 
-        Bounds beyond +-OSQP_INFTY are clipped to it (as osqp.OSQP.update does).
+        Bounds beyond +-OSQP_INFTY are clipped to it (as osqp.OSQP.update does). A lower bound
+        above its upper bound gives status 3 (primal infeasible) without a solve.
         """
         t0 = time.perf_counter()
         Px = np.take(P, self._p_flat)  # upper triangle, CSC order (take flattens in C order)
         Ax = np.asarray(A, dtype=float).ravel(order='F')
         np.maximum(lb, -self._infty, out=self._l)
         np.minimum(ub, self._infty, out=self._u)
+        if (self._l > self._u).any():
+            # The wheel's update refuses crossed bounds (it prints an error and keeps the
+            # previous ones, so the solve would answer another QP): an empty feasible set.
+            return QPResult(None, STATUS_PRIMAL_INFEASIBLE, 0, time.perf_counter() - t0, 0.0)
         s = self._ext
         s.update_data_vec(q, self._l, self._u)
         s.update_data_mat(Px, None, Ax, None)
@@ -125,9 +131,9 @@ class EmbeddedQPSolver:
 
     The workspace was generated from a fresh DenseQPSolver of the same shape, so both run the
     same ADMM on the same data: same status, iterations and x (to rounding) for the same warm
-    start. Differences: no polishing (`polish=True` raises ValueError), and a lower bound
-    above its upper bound gives status 3 (primal infeasible, x None) where the wheel's update
-    refuses the bounds and solves the previous ones. Raises downstep_tsc_core.CoreUnavailable
+    start. Differences: no polishing (`polish=True` raises ValueError). A lower bound above its
+    upper bound gives status 3 (primal infeasible, x None) in both. Raises
+    downstep_tsc_core.CoreUnavailableError
     when the compiled core is not built, ValueError for a shape without a generated workspace.
     """
 

@@ -9,7 +9,8 @@ Usage: scripts/test.sh [--no-lint] [--long] [PYTEST_ARGS...]
 
 Runs `ruff check` and `ruff format --check`, then pytest over
 ros2_ws/src/*/test and tests/. Tests marked `long` (the 60 s walking runs, minutes each) run
-only with --long. The 15 slowest tests are listed at the end. Extra arguments go to pytest (e.g. -k hlip, -x, -m "not ros").
+only with --long. The 15 slowest tests are listed at the end. Extra arguments
+go to pytest (e.g. -k hlip, -x, -m "not ros").
 Needs a set-up tree (scripts/setup.sh). Integration tests start nodes, each test on its own
 ROS_DOMAIN_ID, and stop every process they start.
 USAGE

@@ -46,3 +46,4 @@
     osqp_rho: 0.1  # initial ADMM step [-]
     osqp_polish: false  # [-]
     fallback_kd: 5.0  # fallback law joint damping [N m s/rad]
+    tsc_backend: compiled  # 'compiled' (C++, downstep_tsc_core) or 'python' (the reference formulation) [-]

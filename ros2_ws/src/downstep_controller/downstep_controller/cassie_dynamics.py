@@ -388,6 +388,13 @@ class CassieDynamics:
         np.matmul(Ph, self.pt_a.reshape(-1), out=self.jd_h_all)
         self._Y[-1] = self.C
 
+    def state_written(self) -> None:
+        """Reset the per-state caches after the compiled core wrote a state into this object's
+        MjData and arrays (downstep_controller.compiled_tsc: what update() computes)."""
+        self._D_valid = False
+        self._memo = {}
+        self._origin = self.data.subtree_com[self.idx.pelvis_body].copy()
+
     @property
     def D(self) -> np.ndarray:
         """Joint-space inertia (nv x nv, armature included) of the state of the last update."""

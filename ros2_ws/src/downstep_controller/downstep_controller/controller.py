@@ -4,7 +4,8 @@ Paper Sec. IV-B: time-based domain switching from the reference (STAND / SSP / D
 when the QP fails or the contact flags contradict the domain (early lift-off, delayed impact),
 a single-support QP is the backup; when every QP fails, a safe fallback law answers (the
 unconstrained minimiser of the same cost, clipped to the torque limits, plus joint damping),
-never the last torque.
+never the last torque. The formulation runs in C++ (`tsc_backend: compiled`, downstep_tsc_core,
+the default) or in Python (`tsc_backend: python`, the reference); both build the same QP.
 """
 
 from __future__ import annotations
@@ -20,6 +21,12 @@ import numpy as np
 from downstep_controller import tsc
 from downstep_controller.blas_threads import limit_blas_threads
 from downstep_controller.cassie_dynamics import CassieDynamics
+from downstep_controller.compiled_tsc import (
+    COM_XY_NONE,
+    COM_XY_TARGET,
+    COM_XY_ZERO_ACC,
+    CompiledFormulation,
+)
 from downstep_controller.params import ControllerParams
 from downstep_controller.qp_solver import STATUS_EXCEPTION, DenseQPSolver, QPResult
 
@@ -58,9 +65,14 @@ class TaskSpaceController:
     """The paper's contact-force-embedded TSC (Sec. IV-B) for Cassie, one QP over tau per tick."""
 
     def __init__(self, params: ControllerParams, model_path: str):
+        """`params.tsc_backend` 'compiled' needs the built downstep_tsc_core: a missing or
+        mismatched extension raises downstep_tsc_core.CoreUnavailable (no silent fallback)."""
         limit_blas_threads(1)
         self.params = params
         self.dyn = CassieDynamics(model_path)
+        self._compiled = None  # compiled_tsc.CompiledFormulation of self.dyn ('compiled')
+        if params.tsc_backend == 'compiled':
+            self._compiled = CompiledFormulation(self.dyn, params)
         nu = len(self.dyn.idx.actuated_dof)
         kw = dict(
             max_iter=params.osqp_max_iter,
@@ -149,13 +161,38 @@ class TaskSpaceController:
             old_down = obs.contact[int(ref.stance_leg)]
             self._old_off_ticks = 0 if old_down else self._old_off_ticks + 1
 
+    def _formulate(self, plan: _Plan, ref: ReferenceSample) -> tsc.QPMatrices:
+        """The plan's QP, from the Python formulation or the compiled one."""
+        p = self.params
+        grf = [ref.grf_z[0 if s == 'left' else 1] for s in plan.stance]
+        extra, w_cop = None, p.w_cop
+        if plan.domain == Domain.SSP:
+            # H-LIP stepping: a (nearly) passive stance ankle, the CoP left free
+            extra = {self._foot_actuator[plan.stance[0]]: p.w_stance_ankle}
+            w_cop = p.w_cop_ssp
+        if self._compiled is None:
+            outputs = self._outputs(plan, ref)
+            return tsc.formulate(self.dyn, outputs, plan.stance, grf, p, extra, w_cop)
+        com_xy, xy = COM_XY_NONE, None
+        if plan.domain == Domain.STAND:
+            com_xy, xy = COM_XY_TARGET, self._xy_target
+        elif plan.domain == Domain.DSP:
+            com_xy = COM_XY_ZERO_ACC
+        swing_ref = self._swing_ref(plan, ref) if plan.swing is not None else None
+        return self._compiled.formulate(
+            plan.stance, plan.swing, com_xy, xy, grf, ref, swing_ref, extra, w_cop
+        )
+
     # ------------------------------------------------------------------ tick
     def step(self, obs: Observation, ref: ReferenceSample) -> tuple[np.ndarray, ControllerStatus]:
         """Torques (10, actuator order, N m) and the status for one state tick."""
         t0 = time.perf_counter()
-        p, dyn = self.params, self.dyn
+        dyn = self.dyn
         status = ControllerStatus(stance_leg=ref.stance_leg, z_com_desired=ref.z_com)
-        dyn.update(obs.qpos, obs.qvel)
+        if self._compiled is None:
+            dyn.update(obs.qpos, obs.qvel)
+        else:
+            self._compiled.update(obs.qpos, obs.qvel)
         t1 = time.perf_counter()
         status.t_dynamics_s = t1 - t0
         dt = 0.0 if self._t_last is None else max(0.0, obs.t_s - self._t_last)
@@ -170,14 +207,7 @@ class TaskSpaceController:
         for plan in self._plans(obs, ref):
             ta = time.perf_counter()
             try:
-                outputs = self._outputs(plan, ref)
-                grf = [ref.grf_z[0 if s == 'left' else 1] for s in plan.stance]
-                extra, w_cop = None, p.w_cop
-                if plan.domain == Domain.SSP:
-                    # H-LIP stepping: a (nearly) passive stance ankle, the CoP left free
-                    extra = {self._foot_actuator[plan.stance[0]]: p.w_stance_ankle}
-                    w_cop = p.w_cop_ssp
-                qp = tsc.formulate(dyn, outputs, plan.stance, grf, p, extra, w_cop)
+                qp = self._formulate(plan, ref)
             except (np.linalg.LinAlgError, ValueError):
                 status.t_assembly_s += time.perf_counter() - ta
                 status.qp_status = STATUS_EXCEPTION

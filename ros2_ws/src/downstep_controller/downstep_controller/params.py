@@ -10,6 +10,7 @@ from pathlib import Path
 import yaml
 
 NODE_NAME = 'controller_node'
+TSC_BACKENDS = ('compiled', 'python')  # ControllerParams.tsc_backend
 
 
 @dataclass(frozen=True)
@@ -76,12 +77,17 @@ class ControllerParams:
     # Fallback law when every QP fails: joint damping on the actuated joints [N m s/rad]
     fallback_kd: float = 5.0
 
+    # Formulation backend: 'compiled' (C++, downstep_tsc_core) or 'python' (the reference) [-]
+    tsc_backend: str = 'compiled'
+
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
             if f.type in ('bool', bool):
                 if not isinstance(v, bool):
                     raise ValueError(f'{f.name} must be true or false, got {v!r}')
+                continue
+            if f.type in ('str', str):
                 continue
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
                 raise ValueError(f'{f.name} must be a finite number, got {v!r}')
@@ -93,6 +99,10 @@ class ControllerParams:
             raise ValueError(f'mu must be > 0, got {self.mu!r}')
         if int(self.liftoff_ticks) != self.liftoff_ticks:
             raise ValueError(f'liftoff_ticks must be an integer, got {self.liftoff_ticks!r}')
+        if self.tsc_backend not in TSC_BACKENDS:
+            raise ValueError(
+                f'tsc_backend must be one of {list(TSC_BACKENDS)}, got {self.tsc_backend!r}'
+            )
         if self.osqp_max_iter < 1 or int(self.osqp_max_iter) != self.osqp_max_iter:
             raise ValueError(f'osqp_max_iter must be an integer >= 1, got {self.osqp_max_iter!r}')
 

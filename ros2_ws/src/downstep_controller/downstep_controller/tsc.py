@@ -358,7 +358,7 @@ class QPMatrices:
     n_internal: int  # chain + spring rows at the start of F_h
     G: np.ndarray  # ydd_a = G tau + h
     h: np.ndarray
-    outputs: Outputs
+    outputs: Outputs | None  # None from the compiled backend (CompiledFormulation.outputs)
     stance_sides: tuple
     grf_bounds: np.ndarray  # n_feet x 2, band per stance foot [N]
 

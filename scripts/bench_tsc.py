@@ -8,6 +8,7 @@ the same tick's state, the planner at 200 Hz for --scenario walk) and times its 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 import json
 import os
 from pathlib import Path
@@ -15,7 +16,7 @@ import sys
 import time
 
 from cassie_mujoco_bridge.params import SimParams
-from downstep_controller.params import ControllerParams
+from downstep_controller.params import TSC_BACKENDS, ControllerParams
 from downstep_tools.loop import ClosedLoop, LoopParams
 import numpy as np
 
@@ -37,10 +38,18 @@ def main(argv=None) -> int:
     )
     ap.add_argument('--speed', type=float, default=0.4, help='walking speed [m/s] (walk only)')
     ap.add_argument('--duration', type=float, default=3.0, help='sim time [s]')
+    ap.add_argument(
+        '--tsc-backend',
+        choices=TSC_BACKENDS,
+        default=None,
+        help="the TSC formulation: 'compiled' (C++) or 'python' (default: the params' value)",
+    )
     ap.add_argument('--json', default=None, help='also write the figures to this JSON file')
     args = ap.parse_args(argv)
 
     params = ControllerParams.from_yaml(args.params) if args.params else ControllerParams()
+    if args.tsc_backend is not None:
+        params = replace(params, tsc_backend=args.tsc_backend)
     pp = None  # stand: no planner, the standing reference throughout
     if args.scenario == 'walk':
         from downstep_planner.params import PlannerParams
@@ -75,6 +84,7 @@ def main(argv=None) -> int:
 
     out = {
         'scenario': args.scenario,
+        'tsc_backend': params.tsc_backend,
         'sim_time_s': sim_time,
         'wall_time_s': wall,
         'real_time_factor': sim_time / wall,
@@ -94,7 +104,8 @@ def main(argv=None) -> int:
         'load_average': [load0, os.getloadavg()[0]],
     }
     print(
-        f'TSC time split over {n} ticks ({args.scenario}, {sim_time:.2f} s sim; load average '
+        f'TSC time split over {n} ticks ({args.scenario}, {params.tsc_backend} formulation, '
+        f'{sim_time:.2f} s sim; load average '
         f'{out["load_average"][0]:.2f} -> {out["load_average"][1]:.2f} on {os.cpu_count()} cores):'
     )
     for k in (

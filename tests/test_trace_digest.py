@@ -1,9 +1,12 @@
 """The deterministic one-process loop gives the same trace as the recorded digests.
 
 Each digest is the sha256 of qpos and qvel at every 200 Hz sample of `scripts/sim_downstep.py
---pipelined` (flat walking, planned and unplanned 10 cm at 0.6 m/s). A refactor must leave them
-unchanged; a change of behaviour changes them and is re-recorded with the bench beside it:
-`python tests/test_trace_digest.py --write`.
+--pipelined` (flat walking, planned and unplanned 10 cm at 0.6 m/s), one set per TSC backend
+(`tsc_backend`): the Python formulation's (trace_digests.json) and the compiled one's
+(trace_digests_compiled.json). The two backends build the same QP to rounding (1e-13), and
+rounding differences grow over seconds of walking, so each has its own set. A refactor must
+leave them unchanged; a change of behaviour changes them and is re-recorded with the bench
+beside it: `python tests/test_trace_digest.py --write [python|compiled ...]`.
 """
 
 from __future__ import annotations
@@ -17,7 +20,10 @@ import tempfile
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-DIGESTS = ROOT / 'tests' / 'data' / 'trace_digests.json'
+DIGESTS = {
+    'python': ROOT / 'tests' / 'data' / 'trace_digests.json',
+    'compiled': ROOT / 'tests' / 'data' / 'trace_digests_compiled.json',
+}
 RUNS = {
     'flat': ['--scenario', 'flat', '--duration', '4'],
     'planned': ['--scenario', 'planned', '--height', '0.10', '--at', '5.0', '--duration', '6'],
@@ -25,14 +31,15 @@ RUNS = {
 }
 
 
-def run_digests() -> dict[str, str]:
-    """The three runs side by side (two cores); scenario -> state sha256."""
+def run_digests(backend: str) -> dict[str, str]:
+    """The three runs of one TSC backend side by side (two cores); scenario -> state sha256."""
     with tempfile.TemporaryDirectory() as tmp:
         procs = {}
         for name, extra in RUNS.items():
             out = Path(tmp) / f'{name}.json'
             cmd = [sys.executable, str(ROOT / 'scripts' / 'sim_downstep.py'), '--speed', '0.6']
             cmd += ['--pipelined', '--quiet', '--json', str(out), *extra]
+            cmd += ['--controller-param', f'tsc_backend={backend}']
             procs[name] = (
                 subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT),
                 out,
@@ -46,17 +53,26 @@ def run_digests() -> dict[str, str]:
 
 
 @pytest.mark.slow
-def test_one_process_trace_is_unchanged():
-    expected = json.loads(DIGESTS.read_text())['digests']
-    got = run_digests()
+@pytest.mark.parametrize('backend', list(DIGESTS))
+def test_one_process_trace_is_unchanged(backend):
+    expected = json.loads(DIGESTS[backend].read_text())['digests']
+    got = run_digests(backend)
     changed = [name for name in expected if got[name] != expected[name]]
-    assert not changed, f'trace changed for {changed}: {got}'
+    assert not changed, f'{backend} trace changed for {changed}: {got}'
 
 
 if __name__ == '__main__':
-    if sys.argv[1:] != ['--write']:
-        sys.exit('usage: python tests/test_trace_digest.py --write  (re-records the digests)')
-    data = json.loads(DIGESTS.read_text())
-    data['digests'] = run_digests()
-    DIGESTS.write_text(json.dumps(data, indent=1) + '\n')
-    print(json.dumps(data['digests'], indent=1))
+    backends = sys.argv[2:] or list(DIGESTS)
+    if sys.argv[1:2] != ['--write'] or not set(backends) <= set(DIGESTS):
+        sys.exit(
+            'usage: python tests/test_trace_digest.py --write [python|compiled ...]  '
+            '(re-records the digests of the backends given, default both)'
+        )
+    for backend in backends:
+        data = json.loads(DIGESTS[backend].read_text()) if DIGESTS[backend].exists() else {}
+        data['about'] = json.loads(DIGESTS['python'].read_text())['about'] + (
+            f' Backend: tsc_backend={backend}.' if backend != 'python' else ''
+        )
+        data['digests'] = run_digests(backend)
+        DIGESTS[backend].write_text(json.dumps(data, indent=1) + '\n')
+        print(backend, json.dumps(data['digests'], indent=1))

@@ -79,6 +79,14 @@ def dynamics_tables(dyn: CassieDynamics) -> dict:
     }
 
 
+class _StanceIndex(dict):
+    """Stance sides -> their indices (0 left, 1 right), built once per tuple."""
+
+    def __missing__(self, sides):
+        value = self[sides] = [SIDE_INDEX[side] for side in sides]
+        return value
+
+
 class CompiledFormulation:
     """CassieDynamics.update + outputs + tsc.formulate of one CassieDynamics, in C++.
 
@@ -113,6 +121,7 @@ class CompiledFormulation:
             )
         self._n_internal = dyn.n_internal
         self._xy_none = (0.0, 0.0)
+        self._stance_index = _StanceIndex()
 
     def update(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """The state's terms (CassieDynamics.update and the elimination of both feet)."""
@@ -140,8 +149,7 @@ class CompiledFormulation:
         """
         p = self.params
         s = ref if swing_ref is None else swing_ref
-        ps, vs, a_s = s.p_swing, s.v_swing, s.a_swing
-        values = (
+        values = [
             ref.z_com,
             ref.dz_com,
             ref.ddz_com,
@@ -149,23 +157,16 @@ class CompiledFormulation:
             ref.pelvis_pitch,
             ref.heading,
             s.swing_foot_pitch,
-            ps[0],
-            ps[1],
-            ps[2],
-            vs[0],
-            vs[1],
-            vs[2],
-            a_s[0],
-            a_s[1],
-            a_s[2],
-        )
+        ]
+        for v in (s.p_swing, s.v_swing, s.a_swing):
+            values += v.tolist() if isinstance(v, np.ndarray) else v
         extra_i, extra_w = -1, 0.0
         if w_tau_extra:
             if len(w_tau_extra) != 1:
                 raise ValueError(f'one extra torque weight at most, got {w_tau_extra}')
             ((extra_i, extra_w),) = w_tau_extra.items()
         P, q, A, lb, ub, a0, A_tau, f0, F_tau, G, h, bounds = self._core.formulate(
-            [SIDE_INDEX[side] for side in stance_sides],
+            self._stance_index[stance_sides],
             -1 if swing_side is None else SIDE_INDEX[swing_side],
             com_xy,
             self._xy_none if xy_target is None else (xy_target[0], xy_target[1]),

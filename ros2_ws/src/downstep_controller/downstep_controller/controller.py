@@ -30,6 +30,8 @@ from downstep_controller.compiled_tsc import (
 from downstep_controller.params import ControllerParams
 from downstep_controller.qp_solver import STATUS_EXCEPTION, DenseQPSolver, QPResult
 
+_NAN2 = np.full(2, np.nan)
+
 
 @dataclass
 class ControllerStatus:
@@ -45,9 +47,9 @@ class ControllerStatus:
     t_assembly_s: float = 0.0  # outputs + formulate, all attempts [s]
     backup_in_use: bool = False
     fallback_in_use: bool = False
-    grf_z: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # QP GRF L, R [N]
-    grf_lower: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # band [N]
-    grf_upper: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # band [N]
+    grf_z: np.ndarray = field(default_factory=_NAN2.copy)  # QP GRF L, R [N]
+    grf_lower: np.ndarray = field(default_factory=_NAN2.copy)  # band [N]
+    grf_upper: np.ndarray = field(default_factory=_NAN2.copy)  # band [N]
     z_com_desired: float = np.nan  # [m]
     z_com_actual: float = np.nan  # [m]
     attempts: int = 0  # QPs tried this tick
@@ -83,6 +85,8 @@ class TaskSpaceController:
         )
         # one workspace per number of stance feet (fixed dense sparsity each)
         self._solvers = {n: DenseQPSolver(nu, nu + tsc.ROWS_PER_FOOT * n, **kw) for n in (1, 2)}
+        self._tau_max = self.dyn.idx.torque_limit
+        self._tau_min = -self._tau_max
         self._x_warm = np.zeros(nu)  # OSQP warm start: the last solution of a QP [N m]
         # actuator index of each foot motor (ACTUATOR_NAMES order)
         self._foot_actuator = {side: ACTUATOR_NAMES.index(f'{side}-foot') for side in SIDES}
@@ -164,7 +168,8 @@ class TaskSpaceController:
     def _formulate(self, plan: _Plan, ref: ReferenceSample) -> tsc.QPMatrices:
         """The plan's QP, from the Python formulation or the compiled one."""
         p = self.params
-        grf = [ref.grf_z[0 if s == 'left' else 1] for s in plan.stance]
+        grf_l, grf_r = ref.grf_z
+        grf = [grf_l if s == 'left' else grf_r for s in plan.stance]
         extra, w_cop = None, p.w_cop
         if plan.domain == Domain.SSP:
             # H-LIP stepping: a (nearly) passive stance ankle, the CoP left free
@@ -233,7 +238,7 @@ class TaskSpaceController:
             status.domain = ref.domain
         else:
             tau = tau + self._spring_damping(obs, swing, stance)
-        tau = np.clip(tau, -dyn.idx.torque_limit, dyn.idx.torque_limit)
+        tau = np.minimum(np.maximum(tau, self._tau_min), self._tau_max)  # = np.clip, cheaper
         status.z_com_actual = float(dyn.data.subtree_com[dyn.idx.pelvis_body, 2])
         status.tick_time_s = time.perf_counter() - t0
         return tau, status
@@ -278,14 +283,15 @@ class TaskSpaceController:
             self._last_swing[ref.stance_leg.other.side] = np.array(ref.p_swing, dtype=float)
 
     def _report_grf(self, status: ControllerStatus, qp: tsc.QPMatrices, tau: np.ndarray) -> None:
-        Fc = qp.contact_forces(tau)
+        Fc = qp.contact_forces(tau).tolist()  # per stance foot, CONTACT_ROWS_PER_FOOT forces
+        grf = [0.0, 0.0]
+        bounds = qp.grf_bounds.tolist()
         for k, side in enumerate(qp.stance_sides):
             i = 0 if side == 'left' else 1
-            status.grf_z[i] = Fc[k, tsc.F1_Z] + Fc[k, tsc.F2_Z]
-            status.grf_lower[i], status.grf_upper[i] = qp.grf_bounds[k]
-        for i in range(2):
-            if np.isnan(status.grf_z[i]):
-                status.grf_z[i] = 0.0
+            fz = Fc[k][tsc.F1_Z] + Fc[k][tsc.F2_Z]
+            grf[i] = 0.0 if fz != fz else fz  # NaN: 0
+            status.grf_lower[i], status.grf_upper[i] = bounds[k]
+        status.grf_z[:] = grf
 
     def _fallback(self, obs: Observation) -> np.ndarray:
         """Safe law: unconstrained minimiser of this tick's cost (clipped) plus joint damping.

@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 
 
-class CoreUnavailable(ImportError):
+class CoreUnavailable(ImportError):  # noqa: N818 (the name the controller and docs use)
     """The compiled core cannot be used: not built, or built against another MuJoCo."""
 
 
@@ -28,7 +28,8 @@ def load(module: str = 'downstep_tsc_core._core'):
         core = importlib.import_module(module)
     except ImportError as exc:
         raise CoreUnavailable(
-            f'the compiled TSC core ({module}) is not built or cannot be loaded ({exc}); {_REBUILD}'
+            f'the compiled TSC core ({module}) is not built or cannot be loaded ({exc}); '
+            f'{_REBUILD}'
         ) from exc
     built = getattr(core, 'MUJOCO_VERSION_BUILT', None)
     linked = core.mujoco_version_linked() if hasattr(core, 'mujoco_version_linked') else None

@@ -306,7 +306,7 @@ void Formulation::formulate(const Plan& plan, const PlanReference& ref, QP& out)
   out.ub.assign(m, 0.0);
   out.grf_bounds.assign(2 * nf, 0.0);
   for (int a = 0; a < nu; ++a) {
-    out.A[a * nu + a] = 1.0;
+    out.A[a * m + a] = 1.0;
     out.lb[a] = -t_.torque_limit[a];
     out.ub[a] = t_.torque_limit[a];
   }
@@ -338,7 +338,7 @@ void Formulation::formulate(const Plan& plan, const PlanReference& ref, QP& out)
                                       f1z[a] + f2z[a]};
       for (int r = 0; r < kRowsPerFoot; ++r) {
         if (a < nu) {
-          out.A[(r0 + r) * nu + a] = v[r];
+          out.A[a * m + r0 + r] = v[r];
         } else {
           out.lb[r0 + r] = lo[r] - v[r];
           out.ub[r0 + r] = hi[r] - v[r];
@@ -408,14 +408,11 @@ py::array_t<double> to_array(const std::vector<double>& v, std::vector<py::ssize
   return a;
 }
 
-// A of the QP (m x nu, row-major in the core) as a Fortran-ordered array: OSQP's CSC values of
-// a dense matrix are its column-major ravel.
+// A column-major matrix (the QP's A) as a Fortran-ordered array: OSQP's CSC values of a dense
+// matrix are its column-major ravel, so qp_solver passes it on without a copy.
 py::array_t<double> to_fortran(const std::vector<double>& v, py::ssize_t rows, py::ssize_t cols) {
   py::array_t<double, py::array::f_style> a({rows, cols});
-  double* o = a.mutable_data();
-  for (py::ssize_t i = 0; i < rows; ++i) {
-    for (py::ssize_t j = 0; j < cols; ++j) o[j * rows + i] = v[i * cols + j];
-  }
+  std::memcpy(a.mutable_data(), v.data(), v.size() * sizeof(double));
   return a;
 }
 

@@ -78,10 +78,11 @@ struct Plan {
   double w_cop = 0.0;                      // CoP centring weight [1/N^2]
 };
 
-// One plan's QP over tau (tsc.QPMatrices' layout, all row-major; A has m = nu + 9 n_feet rows).
+// One plan's QP over tau (tsc.QPMatrices' layout, row-major except A, which is column-major as
+// OSQP takes a dense matrix's CSC values; A has m = nu + 9 n_feet rows).
 struct QP {
   int nu = 0, m = 0, nh = 0, ny = 0;
-  std::vector<double> P, q, A, lb, ub;     // P nu x nu, A m x nu
+  std::vector<double> P, q, A, lb, ub;     // P nu x nu (symmetric), A m x nu column-major
   std::vector<double> a0, A_tau;           // qdd = a0 + A_tau tau (nv, nv x nu)
   std::vector<double> f0, F_tau;           // F_h = f0 + F_tau tau (nh, nh x nu)
   std::vector<double> G, h;                // ydd_a = G tau + h (ny x nu, ny)

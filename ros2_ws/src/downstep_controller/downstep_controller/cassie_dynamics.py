@@ -388,6 +388,48 @@ class CassieDynamics:
         np.matmul(Ph, self.pt_a.reshape(-1), out=self.jd_h_all)
         self._Y[-1] = self.C
 
+    # ------------------------------------------------------------------ compiled backend
+    def index_tables(self) -> dict:
+        """The index tables of this model as the compiled core takes them (compiled_tsc): the
+        point table (bodies, local points, offsets, the dofs moving each body), the rotation
+        bodies, the closed-chain point pairs per leg (tarsus body of a planar loop, else -1),
+        spring and actuated dofs, the feet's points and bodies, torque limits, pelvis, mass."""
+        chains = []
+        for side, leg in zip(SIDES, self._chain_pairs, strict=True):
+            tarsus = int(self.tarsus_body[side])
+            chains.append([[int(a), int(b), tarsus if planar else -1] for a, b, planar in leg])
+        return {
+            'point_body': [int(b) for b in self.point_body],
+            'point_local': self._pt_local[:, :, 0].tolist(),
+            'point_offset': self._pt_offset.tolist(),
+            'point_dofs': [np.flatnonzero(mk).tolist() for mk in self._pt_mask[:, 0, :]],
+            'rot_body': [int(b) for b in self._rot_bodies],
+            'rot_dofs': [np.flatnonzero(mk).tolist() for mk in self._rot_mask[:, 0, :]],
+            'chains': chains,
+            'spring_dof': [int(k) for k in self.idx.spring_dof],
+            'toe_point': [self.point_index[(s, 'toe')] for s in SIDES],
+            'heel_point': [self.point_index[(s, 'heel')] for s in SIDES],
+            'center_point': [self.point_index[(s, 'center')] for s in SIDES],
+            'foot_body': [int(self.foot_body[s]) for s in SIDES],
+            'actuated_dof': [int(k) for k in self.idx.actuated_dof],
+            'torque_limit': [float(x) for x in self.idx.torque_limit],
+            'pelvis_body': int(self.idx.pelvis_body),
+            'total_mass': float(self.total_mass),
+        }
+
+    def state_arrays(self) -> dict:
+        """The arrays update() writes, which the compiled core writes instead: the point table
+        (pt_p, pt_J, pt_a), rot_J, Y = [J_h (both feet); B^T; C], jd_h = Jdot_h qd, C."""
+        return {
+            'pt_p': self.pt_p,
+            'pt_J': self.pt_J,
+            'pt_a': self.pt_a,
+            'rot_J': self.rot_J,
+            'Y': self._Y,
+            'jd_h': self.jd_h_all,
+            'C': self.C,
+        }
+
     def state_written(self) -> None:
         """Reset the per-state caches after the compiled core wrote a state into this object's
         MjData and arrays (downstep_controller.compiled_tsc: what update() computes)."""

@@ -4,10 +4,11 @@
 `tsc.com_outputs`, `tsc.swing_outputs` and `tsc.formulate` compute (paper Sec. IV-B: the
 outputs, the exact elimination of (qdd, F_h), the cost and the constraints over tau) in two
 calls per tick: `update` once per state, `formulate` once per plan. It works on the
-CassieDynamics' own MjModel/MjData and writes its point table, rotation Jacobians, J_h,
-Jdot_h qd and C into the CassieDynamics' arrays, so that Python code reading `dyn` afterwards
-(the backup plan's swing reference, the status) sees this tick's state. The index tables are
-CassieDynamics'; the C++ side resolves no names.
+CassieDynamics' own MjModel/MjData and writes the point table, rotation Jacobians, J_h,
+Jdot_h qd and C into the CassieDynamics' arrays (`CassieDynamics.state_arrays`), so that
+Python code reading `dyn` afterwards (the backup plan's swing reference, the status) sees this
+tick's state. The index tables are CassieDynamics' (`index_tables`); the C++ side resolves no
+names.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ SIDE_INDEX = {'left': 0, 'right': 1}
 COM_XY_NONE, COM_XY_TARGET, COM_XY_ZERO_ACC = 0, 1, 2  # the plan's horizontal CoM rows
 
 # ControllerParams fields the compiled formulation reads (fixed at construction)
-_PARAMS = (
+FORMULATION_PARAMS = (
     'kp_pelvis_rot',
     'kd_pelvis_rot',
     'w_pelvis_rot',
@@ -53,32 +54,6 @@ _PARAMS = (
 )
 
 
-def dynamics_tables(dyn: CassieDynamics) -> dict:
-    """The index tables of a CassieDynamics, as the compiled core's constructor takes them."""
-    chains = []
-    for side, leg in zip(('left', 'right'), dyn._chain_pairs, strict=True):
-        tarsus = int(dyn.tarsus_body[side])
-        chains.append([[int(a), int(b), tarsus if planar else -1] for a, b, planar in leg])
-    return {
-        'point_body': [int(b) for b in dyn.point_body],
-        'point_local': dyn._pt_local[:, :, 0].tolist(),
-        'point_offset': dyn._pt_offset.tolist(),
-        'point_dofs': [np.flatnonzero(mk).tolist() for mk in dyn._pt_mask[:, 0, :]],
-        'rot_body': [int(b) for b in dyn._rot_bodies],
-        'rot_dofs': [np.flatnonzero(mk).tolist() for mk in dyn._rot_mask[:, 0, :]],
-        'chains': chains,
-        'spring_dof': [int(k) for k in dyn.idx.spring_dof],
-        'toe_point': [dyn.point_index[(s, 'toe')] for s in SIDE_INDEX],
-        'heel_point': [dyn.point_index[(s, 'heel')] for s in SIDE_INDEX],
-        'center_point': [dyn.point_index[(s, 'center')] for s in SIDE_INDEX],
-        'foot_body': [int(dyn.foot_body[s]) for s in SIDE_INDEX],
-        'actuated_dof': [int(k) for k in dyn.idx.actuated_dof],
-        'torque_limit': [float(x) for x in dyn.idx.torque_limit],
-        'pelvis_body': int(dyn.idx.pelvis_body),
-        'total_mass': float(dyn.total_mass),
-    }
-
-
 class _StanceIndex(dict):
     """Stance sides -> their indices (0 left, 1 right), built once per tuple."""
 
@@ -101,17 +76,12 @@ class CompiledFormulation:
             core = downstep_tsc_core.load()
         self.dyn, self.params = dyn, params
         p = dataclasses.asdict(params)
-        buffers = {
-            'pt_p': dyn.pt_p,
-            'pt_J': dyn.pt_J,
-            'pt_a': dyn.pt_a,
-            'rot_J': dyn.rot_J,
-            'Y': dyn._Y,
-            'jd_h': dyn.jd_h_all,
-            'C': dyn.C,
-        }
         self._core = core.Formulation(
-            dyn.model, dyn.data, dynamics_tables(dyn), {k: p[k] for k in _PARAMS}, buffers
+            dyn.model,
+            dyn.data,
+            dyn.index_tables(),
+            {k: p[k] for k in FORMULATION_PARAMS},
+            dyn.state_arrays(),
         )
         if (self._core.n_holonomic, self._core.n_internal) != (dyn.n_holonomic, dyn.n_internal):
             raise ValueError(

@@ -16,6 +16,7 @@ from downstep_controller.compiled_tsc import (
     COM_XY_NONE,
     COM_XY_TARGET,
     COM_XY_ZERO_ACC,
+    FORMULATION_PARAMS,
     CompiledFormulation,
 )
 from downstep_controller.controller import TaskSpaceController, _Plan
@@ -235,10 +236,13 @@ def test_bad_input_is_a_clear_error(model_path, compiled):
     fresh.update(np.full(dyn.model.nq, np.nan), v)
     with pytest.raises(ValueError, match='rank deficient'):
         fresh.formulate(('left',), 'right', COM_XY_NONE, None, [1.0], ref)
-    buffers = dict(pt_p=np.zeros((2, 3)), pt_J=dyn.pt_J, pt_a=dyn.pt_a, rot_J=dyn.rot_J)
-    buffers.update(Y=dyn._Y, jd_h=dyn.jd_h_all, C=dyn.C)
-    from downstep_controller.compiled_tsc import _PARAMS, dynamics_tables
-
-    params = {k: getattr(PARAMS, k) for k in _PARAMS}
+    buffers = {**dyn.state_arrays(), 'pt_p': np.zeros((2, 3))}
+    params = {k: getattr(PARAMS, k) for k in FORMULATION_PARAMS}
     with pytest.raises(ValueError, match='buffer pt_p must be .* shape 14 x 3'):
-        CORE.Formulation(dyn.model, dyn.data, dynamics_tables(dyn), params, buffers)
+        CORE.Formulation(dyn.model, dyn.data, dyn.index_tables(), params, buffers)
+    with pytest.raises(ValueError, match='buffer C must be a float64'):
+        CORE.Formulation(dyn.model, dyn.data, dyn.index_tables(), params,
+                         {**dyn.state_arrays(), 'C': np.zeros(32, dtype=np.float32)})  # fmt: skip
+    with pytest.raises(ValueError, match='missing entry kd_contact'):
+        del params['kd_contact']
+        CORE.Formulation(dyn.model, dyn.data, dyn.index_tables(), params, dyn.state_arrays())

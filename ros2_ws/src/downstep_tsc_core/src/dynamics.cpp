@@ -36,6 +36,10 @@ Formulation::Formulation(const mjModel* m, mjData* d, Tables tables, Params para
   n_chain_rows_ = r;
   n_internal_ = r + static_cast<int>(t_.spring_dof.size());
   nh_ = n_internal_ + 2 * kContactRowsPerFoot;
+  if (nh_ > kMaxHolonomicRows) {
+    throw std::invalid_argument("more than " + std::to_string(kMaxHolonomicRows) +
+                                " holonomic rows");
+  }
   auto check_body = [m](int b, const char* what) {
     if (b < 0 || b >= m->nbody) throw std::invalid_argument(std::string("bad body id: ") + what);
   };

@@ -218,7 +218,7 @@ void Formulation::formulate(const Plan& plan, const PlanReference& ref, QP& out)
   const int nv = nv_, nu = nu_, nc = nu + 1, ni = n_internal_;
   const int nh = ni + kContactRowsPerFoot * nf;
   const int ny = out.ny;
-  int sel[64];
+  int sel[kMaxHolonomicRows];
   for (int i = 0; i < ni; ++i) sel[i] = i;
   for (int k = 0; k < nf; ++k) {
     for (int r = 0; r < kContactRowsPerFoot; ++r) {
@@ -226,7 +226,7 @@ void Formulation::formulate(const Plan& plan, const PlanReference& ref, QP& out)
     }
   }
   // Schur complement of the plan's rows and its solve: x = [F_tau | f0] (nh x nc)
-  double L[64 * 64];
+  double L[kMaxHolonomicRows * kMaxHolonomicRows];
   std::vector<double> x(nh * nc);
   for (int i = 0; i < nh; ++i) {
     for (int j = 0; j < nh; ++j) L[i * nh + j] = L_all_[sel[i] * nh_ + sel[j]];
@@ -489,14 +489,14 @@ class PyFormulation {
     s.jd_h = shared_buffer(buffers, "jd_h", {nh});
     s.C = shared_buffer(buffers, "C", {nv});
     core_ = std::make_unique<Formulation>(m, d, std::move(t), p, s);
+    nq_ = m->nq;
+    nv_ = m->nv;
   }
 
   void update(Array qpos, Array qvel) {
-    const auto* m = reinterpret_cast<const mjModel*>(model_.attr("_address").cast<std::uintptr_t>());
-    if (qpos.ndim() != 1 || qpos.shape(0) != m->nq || qvel.ndim() != 1 ||
-        qvel.shape(0) != m->nv) {
-      throw py::value_error("update: qpos must have nq = " + std::to_string(m->nq) +
-                            " and qvel nv = " + std::to_string(m->nv) + " entries");
+    if (qpos.ndim() != 1 || qpos.shape(0) != nq_ || qvel.ndim() != 1 || qvel.shape(0) != nv_) {
+      throw py::value_error("update: qpos must have nq = " + std::to_string(nq_) +
+                            " and qvel nv = " + std::to_string(nv_) + " entries");
     }
     core_->update(qpos.data(), qvel.data());
   }
@@ -575,6 +575,7 @@ class PyFormulation {
   py::object model_, data_;
   py::dict buffers_;
   std::unique_ptr<Formulation> core_;
+  py::ssize_t nq_ = 0, nv_ = 0;
   QP last_;
 };
 

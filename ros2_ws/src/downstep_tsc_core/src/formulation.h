@@ -13,6 +13,7 @@ namespace downstep_tsc_core {
 constexpr int kContactRowsPerFoot = 5;  // toe: line, lateral, z; heel: lateral, z
 constexpr int kRowsPerFoot = 9;         // constraint rows per stance foot (tsc.contact_selection)
 constexpr int kMaxOutputs = 11;         // pelvis 3 + CoM xy 2 + z 1 + swing pos 3, pitch, yaw
+constexpr int kMaxHolonomicRows = 48;   // bound of the chains + springs + both feet (24 here)
 
 // One closed-chain connect of a leg: its two points (rows of the point table) and, for the
 // planar foot loop, the tarsus whose x, y axes carry the 2 rows (-1: 3 world rows).

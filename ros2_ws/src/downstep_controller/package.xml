@@ -10,6 +10,7 @@
   <exec_depend>downstep_msgs</exec_depend>
   <exec_depend>cassie_description</exec_depend>
   <exec_depend>downstep_common</exec_depend>
+  <exec_depend>downstep_tsc_core</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <test_depend>python3-pytest</test_depend>

@@ -240,9 +240,9 @@ def test_bad_input_is_a_clear_error(model_path, compiled):
     params = {k: getattr(PARAMS, k) for k in FORMULATION_PARAMS}
     with pytest.raises(ValueError, match='buffer pt_p must be .* shape 14 x 3'):
         CORE.Formulation(dyn.model, dyn.data, dyn.index_tables(), params, buffers)
+    single = {**dyn.state_arrays(), 'C': np.zeros(32, dtype=np.float32)}
     with pytest.raises(ValueError, match='buffer C must be a float64'):
-        CORE.Formulation(dyn.model, dyn.data, dyn.index_tables(), params,
-                         {**dyn.state_arrays(), 'C': np.zeros(32, dtype=np.float32)})  # fmt: skip
+        CORE.Formulation(dyn.model, dyn.data, dyn.index_tables(), params, single)
     with pytest.raises(ValueError, match='missing entry kd_contact'):
         del params['kd_contact']
         CORE.Formulation(dyn.model, dyn.data, dyn.index_tables(), params, dyn.state_arrays())

@@ -4,7 +4,8 @@ Paper Sec. IV-B: time-based domain switching from the reference (STAND / SSP / D
 when the QP fails or the contact flags contradict the domain (early lift-off, delayed impact),
 a single-support QP is the backup; when every QP fails, a safe fallback law answers (the
 unconstrained minimiser of the same cost, clipped to the torque limits, plus joint damping),
-never the last torque.
+never the last torque. The formulation runs in C++ (`tsc_backend: compiled`, downstep_tsc_core,
+the default) or in Python (`tsc_backend: python`, the reference); both build the same QP.
 """
 
 from __future__ import annotations
@@ -20,8 +21,16 @@ import numpy as np
 from downstep_controller import tsc
 from downstep_controller.blas_threads import limit_blas_threads
 from downstep_controller.cassie_dynamics import CassieDynamics
+from downstep_controller.compiled_tsc import (
+    COM_XY_NONE,
+    COM_XY_TARGET,
+    COM_XY_ZERO_ACC,
+    CompiledFormulation,
+)
 from downstep_controller.params import ControllerParams
 from downstep_controller.qp_solver import STATUS_EXCEPTION, DenseQPSolver, QPResult
+
+_NAN2 = np.full(2, np.nan)
 
 
 @dataclass
@@ -38,9 +47,9 @@ class ControllerStatus:
     t_assembly_s: float = 0.0  # outputs + formulate, all attempts [s]
     backup_in_use: bool = False
     fallback_in_use: bool = False
-    grf_z: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # QP GRF L, R [N]
-    grf_lower: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # band [N]
-    grf_upper: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))  # band [N]
+    grf_z: np.ndarray = field(default_factory=_NAN2.copy)  # QP GRF L, R [N]
+    grf_lower: np.ndarray = field(default_factory=_NAN2.copy)  # band [N]
+    grf_upper: np.ndarray = field(default_factory=_NAN2.copy)  # band [N]
     z_com_desired: float = np.nan  # [m]
     z_com_actual: float = np.nan  # [m]
     attempts: int = 0  # QPs tried this tick
@@ -58,9 +67,14 @@ class TaskSpaceController:
     """The paper's contact-force-embedded TSC (Sec. IV-B) for Cassie, one QP over tau per tick."""
 
     def __init__(self, params: ControllerParams, model_path: str):
+        """`params.tsc_backend` 'compiled' needs the built downstep_tsc_core: a missing or
+        mismatched extension raises downstep_tsc_core.CoreUnavailableError (no silent fallback)."""
         limit_blas_threads(1)
         self.params = params
         self.dyn = CassieDynamics(model_path)
+        self._compiled = None  # compiled_tsc.CompiledFormulation of self.dyn ('compiled')
+        if params.tsc_backend == 'compiled':
+            self._compiled = CompiledFormulation(self.dyn, params)
         nu = len(self.dyn.idx.actuated_dof)
         kw = dict(
             max_iter=params.osqp_max_iter,
@@ -71,6 +85,8 @@ class TaskSpaceController:
         )
         # one workspace per number of stance feet (fixed dense sparsity each)
         self._solvers = {n: DenseQPSolver(nu, nu + tsc.ROWS_PER_FOOT * n, **kw) for n in (1, 2)}
+        self._tau_max = self.dyn.idx.torque_limit
+        self._tau_min = -self._tau_max
         self._x_warm = np.zeros(nu)  # OSQP warm start: the last solution of a QP [N m]
         # actuator index of each foot motor (ACTUATOR_NAMES order)
         self._foot_actuator = {side: ACTUATOR_NAMES.index(f'{side}-foot') for side in SIDES}
@@ -149,13 +165,39 @@ class TaskSpaceController:
             old_down = obs.contact[int(ref.stance_leg)]
             self._old_off_ticks = 0 if old_down else self._old_off_ticks + 1
 
+    def _formulate(self, plan: _Plan, ref: ReferenceSample) -> tsc.QPMatrices:
+        """The plan's QP, from the Python formulation or the compiled one."""
+        p = self.params
+        grf_l, grf_r = ref.grf_z
+        grf = [grf_l if s == 'left' else grf_r for s in plan.stance]
+        extra, w_cop = None, p.w_cop
+        if plan.domain == Domain.SSP:
+            # H-LIP stepping: a (nearly) passive stance ankle, the CoP left free
+            extra = {self._foot_actuator[plan.stance[0]]: p.w_stance_ankle}
+            w_cop = p.w_cop_ssp
+        if self._compiled is None:
+            outputs = self._outputs(plan, ref)
+            return tsc.formulate(self.dyn, outputs, plan.stance, grf, p, extra, w_cop)
+        com_xy, xy = COM_XY_NONE, None
+        if plan.domain == Domain.STAND:
+            com_xy, xy = COM_XY_TARGET, self._xy_target
+        elif plan.domain == Domain.DSP:
+            com_xy = COM_XY_ZERO_ACC
+        swing_ref = self._swing_ref(plan, ref) if plan.swing is not None else None
+        return self._compiled.formulate(
+            plan.stance, plan.swing, com_xy, xy, grf, ref, swing_ref, extra, w_cop
+        )
+
     # ------------------------------------------------------------------ tick
     def step(self, obs: Observation, ref: ReferenceSample) -> tuple[np.ndarray, ControllerStatus]:
         """Torques (10, actuator order, N m) and the status for one state tick."""
         t0 = time.perf_counter()
-        p, dyn = self.params, self.dyn
+        dyn = self.dyn
         status = ControllerStatus(stance_leg=ref.stance_leg, z_com_desired=ref.z_com)
-        dyn.update(obs.qpos, obs.qvel)
+        if self._compiled is None:
+            dyn.update(obs.qpos, obs.qvel)
+        else:
+            self._compiled.update(obs.qpos, obs.qvel)
         t1 = time.perf_counter()
         status.t_dynamics_s = t1 - t0
         dt = 0.0 if self._t_last is None else max(0.0, obs.t_s - self._t_last)
@@ -170,14 +212,7 @@ class TaskSpaceController:
         for plan in self._plans(obs, ref):
             ta = time.perf_counter()
             try:
-                outputs = self._outputs(plan, ref)
-                grf = [ref.grf_z[0 if s == 'left' else 1] for s in plan.stance]
-                extra, w_cop = None, p.w_cop
-                if plan.domain == Domain.SSP:
-                    # H-LIP stepping: a (nearly) passive stance ankle, the CoP left free
-                    extra = {self._foot_actuator[plan.stance[0]]: p.w_stance_ankle}
-                    w_cop = p.w_cop_ssp
-                qp = tsc.formulate(dyn, outputs, plan.stance, grf, p, extra, w_cop)
+                qp = self._formulate(plan, ref)
             except (np.linalg.LinAlgError, ValueError):
                 status.t_assembly_s += time.perf_counter() - ta
                 status.qp_status = STATUS_EXCEPTION
@@ -203,7 +238,7 @@ class TaskSpaceController:
             status.domain = ref.domain
         else:
             tau = tau + self._spring_damping(obs, swing, stance)
-        tau = np.clip(tau, -dyn.idx.torque_limit, dyn.idx.torque_limit)
+        tau = np.minimum(np.maximum(tau, self._tau_min), self._tau_max)  # = np.clip, cheaper
         status.z_com_actual = float(dyn.data.subtree_com[dyn.idx.pelvis_body, 2])
         status.tick_time_s = time.perf_counter() - t0
         return tau, status
@@ -248,14 +283,15 @@ class TaskSpaceController:
             self._last_swing[ref.stance_leg.other.side] = np.array(ref.p_swing, dtype=float)
 
     def _report_grf(self, status: ControllerStatus, qp: tsc.QPMatrices, tau: np.ndarray) -> None:
-        Fc = qp.contact_forces(tau)
+        Fc = qp.contact_forces(tau).tolist()  # per stance foot, CONTACT_ROWS_PER_FOOT forces
+        grf = [0.0, 0.0]
+        bounds = qp.grf_bounds.tolist()
         for k, side in enumerate(qp.stance_sides):
             i = 0 if side == 'left' else 1
-            status.grf_z[i] = Fc[k, tsc.F1_Z] + Fc[k, tsc.F2_Z]
-            status.grf_lower[i], status.grf_upper[i] = qp.grf_bounds[k]
-        for i in range(2):
-            if np.isnan(status.grf_z[i]):
-                status.grf_z[i] = 0.0
+            fz = Fc[k][tsc.F1_Z] + Fc[k][tsc.F2_Z]
+            grf[i] = 0.0 if fz != fz else fz  # NaN: 0
+            status.grf_lower[i], status.grf_upper[i] = bounds[k]
+        status.grf_z[:] = grf
 
     def _fallback(self, obs: Observation) -> np.ndarray:
         """Safe law: unconstrained minimiser of this tick's cost (clipped) plus joint damping.

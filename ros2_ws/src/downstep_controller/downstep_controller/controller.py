@@ -28,7 +28,12 @@ from downstep_controller.compiled_tsc import (
     CompiledFormulation,
 )
 from downstep_controller.params import ControllerParams
-from downstep_controller.qp_solver import STATUS_EXCEPTION, DenseQPSolver, QPResult
+from downstep_controller.qp_solver import (
+    STATUS_EXCEPTION,
+    DenseQPSolver,
+    EmbeddedQPSolver,
+    QPResult,
+)
 
 _NAN2 = np.full(2, np.nan)
 
@@ -83,8 +88,11 @@ class TaskSpaceController:
             rho=params.osqp_rho,
             polish=params.osqp_polish,
         )
-        # one workspace per number of stance feet (fixed dense sparsity each)
-        self._solvers = {n: DenseQPSolver(nu, nu + tsc.ROWS_PER_FOOT * n, **kw) for n in (1, 2)}
+        # one workspace per number of stance feet (fixed dense sparsity each): OSQP's embedded
+        # solver compiled into downstep_tsc_core for the compiled backend (the same ADMM as the
+        # wheel's, no polishing), the wheel's for the python one
+        solver = EmbeddedQPSolver if self._compiled is not None else DenseQPSolver
+        self._solvers = {n: solver(nu, nu + tsc.ROWS_PER_FOOT * n, **kw) for n in (1, 2)}
         self._tau_max = self.dyn.idx.torque_limit
         self._tau_min = -self._tau_max
         self._x_warm = np.zeros(nu)  # OSQP warm start: the last solution of a QP [N m]

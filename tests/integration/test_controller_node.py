@@ -33,7 +33,7 @@ from downstep_msgs.msg import (  # noqa: E402
     PlannerReference,
     TorqueCommand,
 )
-from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -59,7 +59,15 @@ class LockstepSim:
         self.cdr = CdrWriter(self.sim.dt, self.sim.model.nq, self.sim.model.nv)
         n = test_node.node
         self.pub_state = n.create_publisher(CassieState, '/cassie/state', qos(1))
-        self.pub_ref = n.create_publisher(PlannerReference, '/planner/reference', qos(10))
+        self.pub_ref = n.create_publisher(  # transient local, as the planner's (GRAPH.md)
+            PlannerReference,
+            '/planner/reference',
+            QoSProfile(
+                depth=10,
+                reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL,
+            ),
+        )
         self.commands: list[TorqueCommand] = []
         self.status: list[ControllerStatus] = []
         n.create_subscription(TorqueCommand, '/cassie/torque_command', self.on_command, qos(2))

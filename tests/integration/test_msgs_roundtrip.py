@@ -12,6 +12,7 @@ EXPECTED_TYPES = {
     'DownstepEvent',
     'TerrainState',
     'PlannerReference',
+    'PlannerAck',
     'ControllerStatus',
 }
 

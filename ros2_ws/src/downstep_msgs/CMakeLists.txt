@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/DownstepEvent.msg"
   "msg/TerrainState.msg"
   "msg/PlannerReference.msg"
+  "msg/PlannerAck.msg"
   "msg/ControllerStatus.msg"
   DEPENDENCIES std_msgs geometry_msgs
 )

@@ -3,7 +3,7 @@
 <package format="3">
   <name>downstep_msgs</name>
   <version>0.1.0</version>
-  <description>Interfaces of the Cassie downstep graph: robot state, torque command, downstep events, planner references, controller status.</description>
+  <description>Interfaces of the Cassie downstep graph: robot state, torque command, downstep events, planner references and their acknowledgement, controller status.</description>
   <maintainer email="engineering@downstep-robotics.dev">Downstep Robotics</maintainer>
   <license>MIT</license>
 

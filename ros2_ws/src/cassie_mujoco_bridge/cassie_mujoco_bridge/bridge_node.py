@@ -2,8 +2,10 @@
 
 /clock and /cassie/state every tick (CDR bytes), the low-rate state and the ground-truth topics
 at their rates, the terrain and the downstep events; /cassie/torque_command (bytes),
-/cassie/release and /downstep/inject come in. When to step (lockstep strict or pipelined,
-realtime, watchdog, which commands count) is decided by `scheduler.Scheduler`.
+/cassie/release, /downstep/inject and (with wait_for_planner) /planner/ack come in. When to
+step (lockstep strict or pipelined, with or without the planner, realtime, watchdog, which
+commands count) is decided by `scheduler.Scheduler`; realtime's deadline books are
+`deadlines.DeadlineBook`.
 """
 
 from __future__ import annotations
@@ -12,7 +14,13 @@ import sys
 import time
 
 from downstep_common import cdr, ros
-from downstep_msgs.msg import CassieState, DownstepEvent, TerrainState, TorqueCommand
+from downstep_msgs.msg import (
+    CassieState,
+    DownstepEvent,
+    PlannerAck,
+    TerrainState,
+    TorqueCommand,
+)
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -69,23 +77,38 @@ class BridgeNode(Node):
         self.create_subscription(
             TorqueCommand, '/cassie/torque_command', self.on_command, lockstep, raw=True
         )
+        if self.sched.wait_planner:
+            self.create_subscription(
+                PlannerAck, '/planner/ack', self.on_planner_ack, ros.DEFAULT_QOS
+            )
+        elif p.wait_for_planner:
+            self.log.info('wait_for_planner is unused in realtime mode (free-running)')
         self.create_subscription(Empty, '/cassie/release', self.on_release, ros.SINGLE_QOS)
         self.create_subscription(
             DownstepEvent, '/downstep/inject', self.on_inject, ros.DEFAULT_QOS
         )
-        self.stats = RunStats(p.stats_path, p.mode, self.sched.latency, self.sched.stats)
+        self.stats = RunStats(
+            p.stats_path,
+            p.mode,
+            self.sched.latency,
+            self.sched.stats,
+            self.sched.deadlines,
+            self.sched.wait_planner,
+        )
         self.terrain_version = -1
         self.mj_warnings: dict[str, int] = {}
         self.publish_tick()
 
-    def step(self, torque, n: int = 1) -> None:
-        """Step n ticks: release when due, step, handle terrain changes, publish."""
-        sim = self.sim
+    def step(self, n: int = 1) -> None:
+        """Step n ticks, each with the scheduler's torque for it: release when due, step,
+        handle terrain changes, publish."""
+        sim, sched = self.sim, self.sched
         for _ in range(n):
             if sim.held and 0.0 <= self.p.release_after_s <= sim.t_s:
                 sim.release()
                 self.log.info(f'pelvis released at t = {sim.t_s:.4f} s (release_after_s)')
-            sim.step(torque)
+            sched.before_step(sim.tick, time.monotonic())
+            sim.step(sched.torque)
             self.stats.steps.mark()
             for ch in sim.pop_terrain_changes():
                 self.on_terrain_change(ch)
@@ -95,7 +118,7 @@ class BridgeNode(Node):
         sim, fill, k = self.sim, self.fill, self.sim.tick
         obs = sim.observation()
         self.pub_clock.publish(self.cdr.clock_bytes(k))
-        state = self.cdr.state_bytes(obs)
+        state = self.cdr.state_bytes(obs, self.sched.planner_tick, self.sched.planner_references)
         self.pub_state.publish(state)
         self.force_peak.add(obs.wrench_feet_in_world[:, 2])
         if k % self.n_low == 0:
@@ -135,7 +158,13 @@ class BridgeNode(Node):
             )
         if d.first:
             self.log.info(f'first command (tick {tick}); stepping')
-        self.step(self.sched.torque, d.steps)
+        self.step(d.steps)
+
+    def on_planner_ack(self, msg: PlannerAck) -> None:
+        steps = self.sched.on_planner_answer(
+            msg.tick, msg.references_published, time.monotonic(), self.sim.tick
+        )
+        self.step(steps)
 
     def on_release(self, _msg: Empty) -> None:
         if self.sim.held:
@@ -169,7 +198,15 @@ class BridgeNode(Node):
         """Discovery re-publication, watchdog, and wall-clock stepping (realtime, damping)."""
         d = self.sched.poll(now, self.sim.tick)
         if d.republish:
-            self.publish_tick()  # discovery: state k again until the first command
+            self.publish_tick()  # discovery: state k again until the first command (or answer)
+        if d.planner_timeout_s is not None:
+            self.sched.stats['planner_timeouts'] += 1
+            self.log.error(
+                f'no answer from the planner to the low-rate state of tick {self.sim.tick} for '
+                f'{d.planner_timeout_s:.1f} s (planner_timeout_s {self.p.planner_timeout_s} s; '
+                'wait_for_planner is on: is planner_node running on this domain?): stopping'
+            )
+            raise SystemExit(1)
         if d.watchdog_s is not None:
             self.sim.set_damping(True)
             self.log.warn(
@@ -177,7 +214,7 @@ class BridgeNode(Node):
                 f'{self.sched.watchdog_s} s) at t = {self.sim.t_s:.4f} s: damping mode, '
                 'commands ignored until a fresh one arrives'
             )
-        self.step(self.sched.torque, d.steps)
+        self.step(d.steps)
 
     def timeout_s(self, now: float) -> float:
         """How long spin_once may block before poll() has work."""

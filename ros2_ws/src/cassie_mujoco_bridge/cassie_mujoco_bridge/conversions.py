@@ -84,7 +84,11 @@ class MessageFiller:
         set_stamp(self.clock.clock, tick * self.dt_ns)
         return self.clock
 
-    def fill_state(self, o: CassieObservation) -> CassieState:
+    def fill_state(
+        self, o: CassieObservation, planner_tick: int = -1, planner_references: int = -1
+    ) -> CassieState:
+        """The CassieState of `o` through rclpy's message (the slow path; the node publishes
+        `CdrWriter.state_bytes`), with the planner answer the bridge confirmed."""
         m = self.state
         set_stamp(m.header.stamp, o.tick * self.dt_ns)
         m.tick = o.tick
@@ -110,6 +114,7 @@ class MessageFiller:
         m.applied_torque = o.applied_torque
         m.mode = o.mode
         _point(m.angular_momentum, v[49:52])
+        m.planner_tick, m.planner_references = planner_tick, planner_references
         return m
 
     def fill_odom(self, o: CassieObservation) -> Odometry:
@@ -166,8 +171,12 @@ class MessageFiller:
 class CdrWriter(StateWriter):
     """The codec's StateWriter (downstep_common.cdr) fed from the simulator's observation."""
 
-    def state_bytes(self, o: CassieObservation) -> bytes:
-        return self.pack(o.tick, o.flat, o.contact, o.mode)
+    def state_bytes(
+        self, o: CassieObservation, planner_tick: int = -1, planner_references: int = -1
+    ) -> bytes:
+        """The CassieState of `o`, carrying the planner answer the bridge confirmed (-1, -1:
+        not gated)."""
+        return self.pack(o.tick, o.flat, o.contact, o.mode, planner_tick, planner_references)
 
 
 def announce_event(section: Section, t_ns: int) -> DownstepEvent:

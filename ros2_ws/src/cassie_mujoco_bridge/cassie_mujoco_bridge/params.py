@@ -122,6 +122,11 @@ class BridgeParams:
     # 0 = strict lockstep; 1 = pipelined (state k is published, then tick k is stepped with the
     # command of state k - 1, so simulator and controller compute in parallel). Realtime: unused.
     command_latency_ticks: int = 0  # [ticks]
+    # lockstep: step past a low-rate tick only once the planner answered that state
+    # (/planner/ack), so the controller evaluates the same references whatever the load; the
+    # graph's scripts set it, runs without a planner leave it off. Realtime: unused.
+    wait_for_planner: bool = False  # [-]
+    planner_timeout_s: float = 30.0  # wait_for_planner: no answer this long -> exit 1 [s wall]
     stats_path: str = ''  # at exit, write the run's statistics (JSON) here; '' = do not [-]
     sim: SimParams = field(default_factory=SimParams)
     terrain: TerrainParams = field(default_factory=TerrainParams)
@@ -138,6 +143,7 @@ class BridgeParams:
         _positive('watchdog_realtime_s', self.watchdog_realtime_s)
         _positive('watchdog_lockstep_s', self.watchdog_lockstep_s)
         _positive('discovery_period_s', self.discovery_period_s)
+        _positive('planner_timeout_s', self.planner_timeout_s)
         if self.realtime_max_catchup_ticks < 1:
             raise ValueError(
                 'realtime_max_catchup_ticks must be an integer >= 1, got '

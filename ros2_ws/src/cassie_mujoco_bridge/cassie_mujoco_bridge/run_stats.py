@@ -1,6 +1,8 @@
 """The bridge's run statistics: wall time per stepped tick, the summary line, the JSON record.
 
-Pure (no ROS). `scripts/bench_loop.py` reads the JSON that `write_stats` writes at exit.
+Pure (no ROS). `scripts/bench_loop.py` and the run summary (`downstep_tools.summary`) read the
+JSON that `write_stats` writes at exit; in realtime mode it holds the deadline books
+(`deadlines.DeadlineBook.record`: on-time fraction, missed ticks, worst lateness).
 """
 
 from __future__ import annotations
@@ -40,8 +42,16 @@ class StepTimes:
         )
 
 
-def summary_line(ticks: int, sim_s: float, wall_s: float, step_stats: dict, counts: dict) -> str:
-    """One log line: ticks, sim and wall time, real-time factor, per-tick times, counters."""
+def summary_line(
+    ticks: int,
+    sim_s: float,
+    wall_s: float,
+    step_stats: dict,
+    counts: dict,
+    deadlines: dict | None = None,
+) -> str:
+    """One log line: ticks, sim and wall time, real-time factor, per-tick times, counters, and
+    in realtime mode the deadline books."""
     per_tick = (
         f'; per tick {step_stats["tick_wall_median_us"]:.0f} us median, '
         f'{step_stats["tick_wall_p99_us"]:.0f} us p99'
@@ -52,6 +62,17 @@ def summary_line(ticks: int, sim_s: float, wall_s: float, step_stats: dict, coun
         f'{ticks} ticks, sim {sim_s:.3f} s in {wall_s:.2f} s wall '
         f'({sim_s / wall_s if wall_s > 0 else 0.0:.2f}x real time){per_tick}; '
         + ', '.join(f'{k} {v}' for k, v in counts.items())
+        + (deadline_line(deadlines) if deadlines is not None else '')
+    )
+
+
+def deadline_line(d: dict) -> str:
+    """The deadline books in words: '; deadlines: 99.95 % on time (3 of 6000 missed, ...)'."""
+    if not d.get('deadline_ticks'):
+        return '; deadlines: no tick stepped on the wall clock'
+    return (
+        f'; deadlines: {100.0 * d["on_time_fraction"]:.2f} % on time ({d["missed_ticks"]} of '
+        f'{d["deadline_ticks"]} missed, worst lateness {d["worst_lateness_ms"]:.2f} ms)'
     )
 
 
@@ -66,25 +87,41 @@ def write_stats(path: str, **record) -> None:
 class RunStats:
     """What the bridge reports about a run: step times, the scheduler's counters, wall time."""
 
-    def __init__(self, stats_path: str, mode: str, latency: int, counts: dict) -> None:
+    def __init__(
+        self,
+        stats_path: str,
+        mode: str,
+        latency: int,
+        counts: dict,
+        deadlines=None,
+        wait_for_planner: bool = False,
+    ) -> None:
         self.stats_path, self.mode, self.latency = stats_path, mode, latency
         self.counts = counts  # the scheduler's counters (a live dict)
+        self.deadlines = deadlines  # realtime: the scheduler's DeadlineBook, else None
+        self.wait_for_planner = wait_for_planner
         self.steps = StepTimes()
         self.t_wall0 = time.monotonic()
 
     def summary(self, ticks: int, sim_s: float, dt_s: float) -> str:
-        wall = time.monotonic() - self.t_wall0
-        return summary_line(ticks, sim_s, wall, self.steps.stats(dt_s), self.counts)
+        now = time.monotonic()
+        books = self.deadlines.record(now) if self.deadlines is not None else None
+        return summary_line(
+            ticks, sim_s, now - self.t_wall0, self.steps.stats(dt_s), self.counts, books
+        )
 
     def write(self, ticks: int, sim_s: float, dt_s: float) -> None:
         """The run's statistics as JSON at stats_path (for scripts/bench_loop.py)."""
+        now = time.monotonic()
         write_stats(
             self.stats_path,
             mode=self.mode,
             command_latency_ticks=self.latency,
+            wait_for_planner=self.wait_for_planner,
             ticks=ticks,
             sim_time_s=sim_s,
-            wall_s=time.monotonic() - self.t_wall0,
+            wall_s=now - self.t_wall0,
             **self.steps.stats(dt_s),
             **self.counts,
+            **(self.deadlines.record(now) if self.deadlines is not None else {}),
         )

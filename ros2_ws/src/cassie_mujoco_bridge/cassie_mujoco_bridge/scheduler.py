@@ -13,9 +13,20 @@ any of the last L + 1 states and makes its tick the base, so tick k needs the co
 max(base, k - L); the command in hand then steps every tick it is needed for (two at a
 pipelined restart).
 
+Lockstep with the planner (`wait_for_planner`): a low-rate tick k (k a multiple of the
+low-rate decimation) is stepped only once the planner's answer to state k (/planner/ack: its
+tick and the count of references published so far) is in hand, as the command is; stepping tick
+k takes that answer as the confirmed one, which every later state carries (`planner_tick`,
+`planner_references`) until the next low-rate tick is stepped. So state j carries the answer to
+the last low-rate tick before j, whatever the machine load, and the controller evaluates exactly
+the references that answer counted. While the bridge waits for the planner it re-publishes the
+current state every `discovery_period_s` (a planner that joined late gets it); the command
+watchdog does not run, and no answer for `planner_timeout_s` is an error (the node stops).
+
 Realtime: the first command starts a wall clock of one tick per dt; each poll steps the ticks
 that are due with the latest command (at most `realtime_max_catchup_ticks` at once; further
-behind is an overrun and the clock restarts from now).
+behind is an overrun and the clock restarts from now). Every stepped tick goes into the
+`deadlines.DeadlineBook` (on time, missed, lateness). The planner is not waited for.
 
 Watchdog: no accepted command for `watchdog_lockstep_s` (lockstep) or `watchdog_realtime_s`
 (realtime) of wall time -> damping: the simulation is stepped on the wall clock with the
@@ -30,6 +41,7 @@ import math
 
 import numpy as np
 
+from .deadlines import DeadlineBook
 from .params import BridgeParams
 
 STAT_NAMES = (
@@ -39,6 +51,8 @@ STAT_NAMES = (
     'stale_ticks',  # realtime: ... older than the previous one (more than one tick of delay)
     'overruns',  # realtime/damping: more than realtime_max_catchup_ticks behind the clock
     'watchdog_trips',  # times damping mode was entered
+    'planner_waits',  # wait_for_planner: times a command was in hand before the planner's answer
+    'planner_timeouts',  # wait_for_planner: no answer for planner_timeout_s (the node stops)
 )
 
 
@@ -60,6 +74,7 @@ class PollDecision:
     republish: bool = False  # discovery: publish the current state again [-]
     watchdog_s: float | None = None  # the watchdog tripped: wall time since a command [s]
     steps: int = 0  # ticks to step now with `Scheduler.torque` (realtime, damping) [-]
+    planner_timeout_s: float | None = None  # no planner answer this long: stop, error [s]
 
 
 class Scheduler:
@@ -77,18 +92,49 @@ class Scheduler:
         self.got_command = False
         self.torque: np.ndarray | None = None  # latest accepted command's torques [N m]
         self.torque_tick = -1  # the state that command answers [-]
+        self._held: dict[int, np.ndarray] = {}  # lockstep: accepted commands for later ticks
         self.base_tick = 0  # lockstep: tick k needs the command of max(base_tick, k - L)
         self.resync = True  # lockstep: the next command in range restarts the pipeline
         self.t_last_command = math.inf  # wall time of the last accepted command [s]
         self.t_last_publish = -math.inf  # wall time of the last state publication [s]
         self.t_next = math.nan  # wall time of the next tick on the wall clock [s]
         self.stats = dict.fromkeys(STAT_NAMES, 0)
+        # lockstep with the planner
+        self.n_low = p.decimation('low_rate_hz')  # ticks between low-rate states [-]
+        self.wait_planner = p.wait_for_planner and self.lockstep
+        self.planner_timeout_s = p.planner_timeout_s
+        self.ack_tick, self.ack_references = -1, 0  # the latest planner answer received
+        # the answer confirmed at the last low-rate tick stepped, carried by every state [-]
+        self.planner_tick, self.planner_references = (-1, 0) if self.wait_planner else (-1, -1)
+        self.t_blocked = math.nan  # wall time the bridge began waiting for the planner [s]
+        # realtime: the due time of each tick granted by poll, in order, and the books
+        self._due: list[float] = []
+        self.deadlines = DeadlineBook(dt_s) if not self.lockstep else None
 
     # --- queries ---------------------------------------------------------------------------
 
     def needed_tick(self, sim_tick: int) -> int:
         """Lockstep: the state whose command steps tick `sim_tick`."""
         return max(self.base_tick, sim_tick - self.latency)
+
+    def planner_ready(self, sim_tick: int) -> bool:
+        """Tick `sim_tick` may be stepped as far as the planner is concerned."""
+        return not self.wait_planner or sim_tick % self.n_low != 0 or self.ack_tick >= sim_tick
+
+    def blocked_on_planner(self, sim_tick: int) -> bool:
+        """Lockstep holds the command for tick `sim_tick` and waits for the planner only."""
+        return (
+            self.wait_planner
+            and self.got_command
+            and not self.damping
+            and not self.resync
+            and (
+                self.torque_tick == self.needed_tick(sim_tick)
+                or self.needed_tick(sim_tick) in self._held
+            )
+            and not self.planner_ready(sim_tick)
+            and not self.stop_due(sim_tick)
+        )
 
     def stop_due(self, sim_tick: int) -> bool:
         """max_sim_time_s (when >= 0) is reached at tick `sim_tick`."""
@@ -130,7 +176,14 @@ class Scheduler:
             if self.resync and sim_tick - self.latency <= tick <= sim_tick:
                 self.base_tick = int(tick)
                 self.resync = False
-            if tick != self.needed_tick(sim_tick):
+            need = self.needed_tick(sim_tick)
+            if tick != need:
+                if need < tick <= sim_tick and not self.resync and tick not in self._held:
+                    # pipelined, the step of tick `need` waits for the planner: the next
+                    # command is kept for the tick after it
+                    self._held[int(tick)] = torque
+                    self.t_last_command = now
+                    return CommandDecision(accepted=True, left_damping=left_damping)
                 self.stats['ignored_commands'] += 1  # duplicate or stale answer
                 return CommandDecision(accepted=False, left_damping=left_damping)
         first = not self.got_command
@@ -140,17 +193,58 @@ class Scheduler:
                 self.t_next = now
         self.t_last_command = now
         self.torque, self.torque_tick = torque, int(tick)
-        steps = self._lockstep_steps(sim_tick) if self.lockstep else 0
+        steps = 0
+        if self.lockstep:
+            steps = self._lockstep_steps(sim_tick)
+            if self._note_block(sim_tick + steps, now):
+                self.stats['planner_waits'] += 1
         return CommandDecision(accepted=True, left_damping=left_damping, first=first, steps=steps)
+
+    def on_planner_answer(self, tick: int, references: int, now: float, sim_tick: int) -> int:
+        """The planner answered low-rate state `tick`, having published `references` references
+        so far; returns the ticks to step now with `Scheduler.torque` (lockstep)."""
+        if tick <= self.ack_tick:
+            return 0  # a repeated answer (the state was re-published)
+        self.ack_tick, self.ack_references = int(tick), int(references)
+        if not self.wait_planner or self.damping or not self.got_command or self.resync:
+            return 0
+        was_blocked = not math.isnan(self.t_blocked)
+        steps = self._lockstep_steps(sim_tick) if self.torque_tick >= 0 else 0
+        self._note_block(sim_tick + steps, now)
+        if was_blocked and steps:
+            self.t_last_command = now  # the command watchdog restarts with the stepping
+        return steps
+
+    def before_step(self, sim_tick: int, now: float) -> None:
+        """The node steps tick `sim_tick` now: the planner answer it confirms (a low-rate tick),
+        and realtime's books (the due time granted by `poll`)."""
+        if sim_tick % self.n_low == 0 and self.wait_planner:
+            self.planner_tick, self.planner_references = self.ack_tick, self.ack_references
+        if self._held and not self.damping:
+            need = self.needed_tick(sim_tick)
+            if self.torque_tick != need and need in self._held:
+                self.torque, self.torque_tick = self._held.pop(need), need
+            for stale in [t for t in self._held if t <= self.torque_tick]:
+                del self._held[stale]
+        if self.deadlines is not None and self._due:
+            command = -1 if self.damping else self.torque_tick
+            self.deadlines.step(sim_tick, command, self._due.pop(0), now)
 
     def poll(self, now: float, sim_tick: int) -> PollDecision:
         """Discovery, watchdog, and wall-clock stepping (realtime, or damping) at `now`."""
         if not self.got_command:
             return PollDecision(republish=now - self.t_last_publish >= self.discovery_period_s)
+        if not math.isnan(self.t_blocked):  # waiting for the planner's answer, not a command
+            waited = now - self.t_blocked
+            return PollDecision(
+                republish=now - self.t_last_publish >= self.discovery_period_s,
+                planner_timeout_s=waited if waited > self.planner_timeout_s else None,
+            )
         tripped = None
         if not self.damping and now - self.t_last_command > self.watchdog_s:
             self.damping = True
             self.resync = True
+            self._held.clear()
             self.stats['watchdog_trips'] += 1
             tripped = now - self.t_last_command
             self.t_next = now
@@ -165,6 +259,8 @@ class Scheduler:
                 self.stats['late_ticks'] += 1
                 if self.torque_tick < k - 1:
                     self.stats['stale_ticks'] += 1
+            if self.deadlines is not None:
+                self._due.append(self.t_next)
             self.t_next += self.dt_s
             n += 1
         if now - self.t_next > self.max_catchup * self.dt_s:
@@ -175,11 +271,26 @@ class Scheduler:
     # --- internals -------------------------------------------------------------------------
 
     def _lockstep_steps(self, sim_tick: int) -> int:
-        """Ticks the command in hand steps from `sim_tick`: one; two at a pipelined (re)start
-        (the state before does not exist or went unanswered), which is why the state topic has
-        a depth of 1 + L (a controller that has not taken state k + 1 yet when state k + 2
-        comes must not lose it)."""
+        """Ticks the command in hand (and a held next one) steps from `sim_tick`: one; two at a
+        pipelined (re)start (the state before does not exist or went unanswered) or after a
+        pipelined wait for the planner (the next command came meanwhile), which is why the
+        state topic has a depth of 1 + L (a controller that has not taken state k + 1 yet when
+        state k + 2 comes must not lose it). `before_step` puts the held command in hand."""
         k = sim_tick
-        while self.torque_tick == self.needed_tick(k) and not self.stop_due(k):
+        while (
+            (self.torque_tick == self.needed_tick(k) or self.needed_tick(k) in self._held)
+            and not self.stop_due(k)
+            and self.planner_ready(k)
+        ):
             k += 1
         return k - sim_tick
+
+    def _note_block(self, sim_tick: int, now: float) -> bool:
+        """Start or end the wait for the planner at tick `sim_tick`; True when it starts."""
+        if self.blocked_on_planner(sim_tick):
+            if math.isnan(self.t_blocked):
+                self.t_blocked = now
+                return True
+            return False
+        self.t_blocked = math.nan
+        return False

@@ -15,6 +15,8 @@
     realtime_max_catchup_ticks: 20  # realtime: most ticks stepped back to back when late [-]
     max_sim_time_s: -1.0         # stop the node at this sim time; < 0 = until SIGINT/SIGTERM [s]
     command_latency_ticks: 0     # lockstep: 0 = strict; 1 = pipelined (tick k uses command k-1)
+    wait_for_planner: false      # lockstep: step past a low-rate tick once the planner answered it
+    planner_timeout_s: 30.0      # wait_for_planner: no planner answer this long -> exit 1 [s wall]
     stats_path: ''               # write the run's statistics (JSON) here at exit; '' = do not
     sim:
       model_path: ''             # '' or 'project' = models/scene.xml, 'reference' = Menagerie, or a path

@@ -41,12 +41,13 @@ def test_cdr_state_equals_rclpy_serialization(sim):
     )
     cdr = CdrWriter(sim.dt, sim.model.nq, sim.model.nv)
     o = sim.observation()
-    msg = fill.fill_state(o)
-    ours = cdr.state_bytes(o)
+    msg = fill.fill_state(o, 1230, 7)
+    ours = cdr.state_bytes(o, 1230, 7)
     theirs = serialize_message(msg)
     assert len(ours) == len(theirs)
     back = deserialize_message(ours, CassieState)
     assert back == msg  # every field, bit for bit
+    assert (back.planner_tick, back.planner_references) == (1230, 7)
     # and the values are the observation's (not merely self-consistent)
     assert back.tick == o.tick and back.header.frame_id == 'world'
     assert back.header.stamp.sec * 10**9 + back.header.stamp.nanosec == o.tick * 500_000

@@ -159,3 +159,199 @@ def test_bad_commands_are_counted_and_change_nothing():
     d = p.command(0, 1.0, torque=None)
     assert d.bad and not d.accepted and p.tick == 0 and not p.sched.got_command
     assert p.sched.stats['bad_commands'] == 1 and p.sched.t_last_command == math.inf
+
+
+# --- lockstep with the planner (wait_for_planner) --------------------------------------------
+
+N_LOW = 10  # 200 Hz low-rate states at 2 kHz
+
+
+class PlannedPlant(Plant):
+    """The plant with the planner's answers, and the planner answer each state carries."""
+
+    def __init__(self, sched: Scheduler):
+        super().__init__(sched)
+        self.carried = {0: (sched.planner_tick, sched.planner_references)}
+
+    def _advance(self, steps: int, now: float = 0.0) -> None:
+        for _ in range(steps):
+            self.sched.before_step(self.tick, now)
+            self.stepped.append(self.sched.torque_tick)  # the command this tick applies
+            self.tick += 1
+            self.carried[self.tick] = (self.sched.planner_tick, self.sched.planner_references)
+
+    def command(self, tick, now, torque=TAU):
+        d = self.sched.on_command(tick, torque, now, self.tick)
+        self._advance(d.steps, now)
+        return d
+
+    def answer(self, tick, references, now):
+        steps = self.sched.on_planner_answer(tick, references, now, self.tick)
+        self._advance(steps, now)
+        return steps
+
+    def poll(self, now):
+        d = self.sched.poll(now, self.tick)
+        self._advance(d.steps, now)
+        return d
+
+
+def planned(**params) -> PlannedPlant:
+    return PlannedPlant(Scheduler(BridgeParams(wait_for_planner=True, **params), DT))
+
+
+@pytest.mark.parametrize('latency', [0, 1])
+def test_a_low_rate_tick_waits_for_the_planner_in_any_order(latency):
+    """Whether the command or the planner's answer comes first, tick k (a low-rate tick) is
+    stepped once both are in hand, and every state carries the answer to the last low-rate
+    tick before it: the same stream whatever the arrival order."""
+    streams = []
+    for planner_first in (False, True):
+        p = planned(command_latency_ticks=latency)
+        assert p.carried[0] == (-1, 0)  # gated from the start: no reference yet
+        refs = 0
+        t = 1.0
+        while p.tick < 3 * N_LOW + 1:
+            k = p.tick
+            low = k % N_LOW == 0 and p.sched.ack_tick < k
+            cmd_tick = p.sched.needed_tick(k) if p.sched.got_command else k
+            if low and planner_first:
+                refs += k // N_LOW % 2  # one reference every other low-rate state
+                assert p.answer(k, refs, t) == 0  # no command yet
+            d = p.command(cmd_tick, t)
+            if low and not planner_first:
+                assert d.accepted and d.steps == 0 and p.tick == k  # waits for the planner
+                assert p.sched.blocked_on_planner(k)
+                refs += k // N_LOW % 2
+                assert p.answer(k, refs, t + 1e-4) >= 1
+            t += 1e-3
+        for j, carried in p.carried.items():
+            last_low = (j - 1) // N_LOW * N_LOW if j > 0 else -1
+            expected_refs = sum(m // N_LOW % 2 for m in range(0, last_low + 1, N_LOW))
+            assert carried == ((last_low, expected_refs) if j > 0 else (-1, 0)), j
+        streams.append((p.stepped, p.carried))
+        assert p.sched.stats['planner_waits'] == (0 if planner_first else 4)
+    assert streams[0] == streams[1]
+
+
+def test_pipelined_the_next_command_during_a_wait_for_the_planner_is_kept():
+    """L = 1: tick 10 waits for the planner with command 9 in hand; the controller answers
+    state 10 meanwhile. The answer arrives: ticks 10 and 11 are stepped with commands 9, 10."""
+    p = planned(command_latency_ticks=1)
+    p.answer(0, 1, 1.0)
+    p.command(0, 1.0)
+    for k in range(1, 10):
+        assert p.command(k, 1.0 + k * 1e-3).steps == (0 if k == 9 else 1)
+    assert p.tick == 10 and p.sched.blocked_on_planner(10)
+    d = p.command(10, 1.02)  # the answer to state 10 before the planner's
+    assert d.accepted and d.steps == 0 and p.sched.stats['ignored_commands'] == 0
+    assert p.answer(10, 1, 1.03) == 2 and p.tick == 12
+    assert p.stepped == [0, 0, *range(1, 11)]
+    assert p.command(11, 1.04).steps == 1 and p.stepped[-1] == 11
+
+
+def test_without_wait_for_planner_nothing_waits_and_states_are_not_gated():
+    p = PlannedPlant(Scheduler(BridgeParams(), DT))
+    for k in range(25):
+        assert p.command(k, 1.0 + k * 1e-3).steps == 1
+    assert p.tick == 25 and set(p.carried.values()) == {(-1, -1)}
+
+
+def test_realtime_ignores_wait_for_planner():
+    s = Scheduler(BridgeParams(mode='realtime', wait_for_planner=True), DT)
+    assert not s.wait_planner and (s.planner_tick, s.planner_references) == (-1, -1)
+
+
+def test_waiting_for_the_planner_republishes_and_times_out_not_the_command_watchdog():
+    p = planned(planner_timeout_s=5.0, watchdog_lockstep_s=2.0)
+    p.sched.published(1.0)
+    d = p.command(0, 1.0)
+    assert d.accepted and d.steps == 0 and p.sched.blocked_on_planner(0)
+    d = p.poll(1.05)
+    assert not d.republish and d.planner_timeout_s is None
+    d = p.poll(1.11)
+    assert d.republish and d.planner_timeout_s is None  # a late planner gets state 0
+    p.sched.published(1.11)
+    d = p.poll(4.0)  # 3 s without a new command: not the command watchdog's business
+    assert d.watchdog_s is None and not p.sched.damping and d.planner_timeout_s is None
+    assert p.poll(6.5).planner_timeout_s == pytest.approx(5.5)
+    # an answer ends the wait, and the command watchdog starts afresh
+    p2 = planned(planner_timeout_s=5.0, watchdog_lockstep_s=2.0)
+    p2.command(0, 1.0)
+    assert p2.answer(0, 1, 4.0) == 1 and p2.tick == 1 and not p2.sched.blocked_on_planner(1)
+    assert p2.poll(5.9).watchdog_s is None
+    assert p2.poll(6.1).watchdog_s == pytest.approx(2.1)
+
+
+def test_repeated_planner_answers_are_ignored():
+    p = planned()
+    p.command(0, 1.0)
+    assert p.answer(0, 2, 1.0) == 1
+    assert p.answer(0, 2, 1.1) == 0 and p.tick == 1
+
+
+# --- realtime deadlines ----------------------------------------------------------------------
+
+
+def rt_plant(**params) -> PlannedPlant:
+    return PlannedPlant(Scheduler(BridgeParams(mode='realtime', **params), DT))
+
+
+def test_realtime_books_every_tick_on_time_or_missed():
+    p = rt_plant(watchdog_realtime_s=1.0)
+    t0 = 10.0
+    p.command(0, t0)
+    p.poll(t0)  # tick 0 due at t0, stepped at t0 with command 0: on time
+    p.command(1, t0 + 0.2 * DT)
+    p.poll(t0 + 1.1 * DT)  # tick 1 due at t0 + dt, command 1 in hand: on time
+    # tick 2: the command of state 2 is late; the step applies command 1
+    p.poll(t0 + 2.05 * DT)
+    p.command(2, t0 + 2.5 * DT)
+    p.poll(t0 + 3.1 * DT)  # tick 3 with command 2: tick 3 missed, tick 2 answered late
+    books = p.sched.deadlines.record(t0 + 3.2 * DT)
+    assert books['on_time_ticks'] == 2 and books['missed_ticks'] == 2
+    assert books['deadline_ticks'] == p.tick == 4
+    # tick 2's deadline was t0 + 3 dt; command 2 was applied at t0 + 3.1 dt
+    # tick 3 is pending (no answer applied yet): lower bound t_end - (t0 + 4 dt) < 0
+    assert books['unanswered_ticks'] == 1
+    assert books['worst_lateness_ms'] == pytest.approx(1e3 * 0.1 * DT)
+    assert books['on_time_fraction'] == pytest.approx(0.5)
+
+
+def test_realtime_a_step_after_the_next_deadline_is_missed_even_with_its_command():
+    p = rt_plant(watchdog_realtime_s=1.0)
+    p.command(0, 1.0)
+    p.poll(1.0)
+    p.command(1, 1.0 + 0.1 * DT)
+    # the bridge comes back 3.5 dt late: ticks 1..3 are due; tick 1 has its command but is
+    # stepped 2.5 dt after its deadline, ticks 2 and 3 apply command 1
+    assert p.poll(1.0 + 4.5 * DT).steps == 4
+    books = p.sched.deadlines.record(1.0 + 4.5 * DT)
+    assert books['on_time_ticks'] == 1 and books['missed_ticks'] == 4
+    assert books['worst_lateness_ms'] == pytest.approx(1e3 * 2.5 * DT)
+    assert books['unanswered_ticks'] == 3
+
+
+def test_realtime_overrun_is_booked_not_hidden():
+    p = rt_plant(realtime_max_catchup_ticks=20, watchdog_realtime_s=10.0)
+    p.command(0, 1.0)
+    d = p.poll(2.0)  # one second behind: 20 ticks, each booked against its own deadline
+    assert d.steps == 20 and p.sched.stats['overruns'] == 1
+    books = p.sched.deadlines.record(2.0)
+    assert books['deadline_ticks'] == 20 and books['on_time_ticks'] == 0
+    assert books['worst_lateness_ms'] == pytest.approx(1e3 * (1.0 - DT))  # tick 0's deadline
+
+
+def test_realtime_damping_ticks_are_missed():
+    p = rt_plant(watchdog_realtime_s=0.05)
+    p.command(0, 1.0)
+    p.poll(1.0)
+    d = p.poll(1.06)  # watchdog: damping, the ticks apply no command
+    assert p.sched.damping and d.steps >= 1
+    books = p.sched.deadlines.record(1.06)
+    assert books['on_time_ticks'] == 1 and books['missed_ticks'] == books['deadline_ticks'] - 1
+    assert books['missed_ticks'] >= 1
+
+
+def test_lockstep_keeps_no_deadline_books():
+    assert Scheduler(BridgeParams(), DT).deadlines is None

@@ -28,6 +28,7 @@ N_TORQUE = 10  # TorqueCommand.torque and CassieState.applied_torque are float64
 _U32 = struct.Struct('<I')
 _U64 = struct.Struct('<Q')
 _STAMP = struct.Struct('<iI')
+_PLANNER = struct.Struct('<qq')
 
 # The flat state vector the writer packs from (one float64 vector per tick, the simulator's
 # observation; qpos and qvel follow at STATE_FLAT_QPOS). Orientation w x y z (the message's
@@ -102,6 +103,7 @@ def state_layout(n_frame: int, nq: int, nv: int) -> Layout:
     lay.add('torque', f'{N_TORQUE}d', 8 * N_TORQUE, 8)
     lay.add('mode', 'B', 1)
     lay.add('angmom', '3d', 24, 8)
+    lay.add('planner', 'qq', 16, 8)  # planner_tick, planner_references
     return lay
 
 
@@ -128,9 +130,18 @@ class StateWriter:
         sec, nsec = divmod(tick * self.dt_ns, 1_000_000_000)
         return self.clock.pack(ENCAPSULATION, sec, nsec)
 
-    def pack(self, tick: int, flat: np.ndarray, contact, mode: int) -> bytes:
+    def pack(
+        self,
+        tick: int,
+        flat: np.ndarray,
+        contact,
+        mode: int,
+        planner_tick: int = -1,
+        planner_references: int = -1,
+    ) -> bytes:
         """CassieState of tick `tick` (stamp tick * dt) from the flat vector (STATE_FLAT, then
-        qpos, qvel), the contact flags (left, right) and the mode."""
+        qpos, qvel), the contact flags (left, right), the mode and the planner answer the bridge
+        confirmed (-1, -1: not gated)."""
         sec, nsec = divmod(tick * self.dt_ns, 1_000_000_000)
         v = flat.tolist()
         q0 = STATE_FLAT_QPOS + self.nq
@@ -159,6 +170,8 @@ class StateWriter:
             *v[39:49],
             mode,
             *v[49:52],
+            planner_tick,
+            planner_references,
         )
 
 
@@ -241,6 +254,11 @@ class StateDecoder:
             tick=_U64.unpack_from(raw, lay['tick'])[0],
             mode=raw[lay['mode']],
         )
+
+    def planner_gate(self, raw: bytes) -> tuple[int, int]:
+        """(planner_tick, planner_references) of a serialized CassieState: the planner answer
+        the bridge confirmed, (-1, -1) when the controller is not gated."""
+        return _PLANNER.unpack_from(raw, self.layout(raw)['planner'])
 
     @staticmethod
     def stamp_and_tick(raw: bytes) -> tuple[int, int, int]:

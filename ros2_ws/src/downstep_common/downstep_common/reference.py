@@ -290,3 +290,44 @@ class ReferenceBuffer:
             if ref.t_step_start <= t and (best is None or idx > best.step_index):
                 best = ref
         return best if best is not None else self._stand
+
+
+class ReferenceGate:
+    """Which received references the controller uses at a state: lockstep with the planner.
+
+    The planner numbers its references (`sequence` 1, 2, ...); a state carries the count the
+    bridge confirmed (CassieState.planner_references, GRAPH.md "The lockstep protocol"). At a
+    state with count n >= 0 the buffer holds exactly references 1..n: `ready(n)` says whether
+    they all arrived (else the controller queues the state), `release(n)` moves them into the
+    buffer in sequence order. n < 0 (not gated: realtime, or no planner in lockstep) releases
+    everything received. A reference with sequence 0 (not numbered, e.g. published by a test
+    tool) goes to the buffer on arrival.
+    """
+
+    def __init__(self, buffer: ReferenceBuffer) -> None:
+        self.buffer = buffer
+        self.released = 0  # highest sequence moved into the buffer [-]
+        self._pending: dict[int, StepReference] = {}  # sequence -> reference, not yet released
+
+    def add(self, ref: StepReference, sequence: int) -> None:
+        if sequence <= 0:
+            self.buffer.add(ref)
+        elif sequence > self.released:
+            self._pending[sequence] = ref
+
+    def ready(self, n: int) -> bool:
+        """References 1..n are all in hand (always for n < 0)."""
+        return n < 0 or all(s in self._pending for s in range(self.released + 1, n + 1))
+
+    def missing(self, n: int) -> list[int]:
+        """The sequence numbers of 1..n not received yet."""
+        return [s for s in range(self.released + 1, n + 1) if s not in self._pending]
+
+    def release(self, n: int) -> None:
+        """Move references up to n (every pending one for n < 0) into the buffer, in order."""
+        last = max(self._pending, default=0) if n < 0 else n
+        for s in range(self.released + 1, last + 1):
+            ref = self._pending.pop(s, None)
+            if ref is not None:
+                self.buffer.add(ref)
+        self.released = max(self.released, last)

@@ -48,7 +48,7 @@ def same_bytes_but_padding(ours: bytes, theirs: bytes, layout: cdr.Layout) -> bo
     )
 
 
-def message_of(flat, contact, mode, tick, nq=NQ, frame_id='world'):
+def message_of(flat, contact, mode, tick, nq=NQ, frame_id='world', planner=(-1, -1)):
     """The CassieState rclpy would publish for the same values (filled field by field)."""
     f, q0 = cdr.STATE_FLAT, cdr.STATE_FLAT_QPOS
     m = CassieState()
@@ -75,6 +75,7 @@ def message_of(flat, contact, mode, tick, nq=NQ, frame_id='world'):
     m.applied_torque = flat[f['torque']]
     m.mode = mode
     _xyz(m.angular_momentum, flat[f['angmom']])
+    m.planner_tick, m.planner_references = planner
     return m
 
 
@@ -84,20 +85,25 @@ def test_state_writer_bytes_equal_rclpy_serialisation(frame_id, nq, nv):
     rng = np.random.default_rng(nq + len(frame_id))
     flat, contact, mode, tick = random_state(rng, nq, nv)
     writer = cdr.StateWriter(DT_S, nq, nv, frame_id)
-    ours = writer.pack(tick, flat, contact, mode)
-    msg = message_of(flat, contact, mode, tick, nq, frame_id)
+    planner = (tick - 7, 2**40 + 3)  # the planner answer the bridge confirmed
+    ours = writer.pack(tick, flat, contact, mode, *planner)
+    msg = message_of(flat, contact, mode, tick, nq, frame_id, planner)
     assert same_bytes_but_padding(ours, serialize_message(msg), writer.layout)
     assert deserialize_message(ours, CassieState) == msg  # every field, bit for bit
+    # not gated: the defaults
+    ungated = deserialize_message(writer.pack(tick, flat, contact, mode), CassieState)
+    assert (ungated.planner_tick, ungated.planner_references) == (-1, -1)
 
 
 @pytest.mark.parametrize('frame_id', ['world', '', 'a-much-longer-frame'])
 def test_state_decoder_reads_what_rclpy_serialised(frame_id):
     rng = np.random.default_rng(3)
     flat, _, _, tick = random_state(rng)
-    msg = message_of(flat, (True, False), 2, tick, frame_id=frame_id)
+    msg = message_of(flat, (True, False), 2, tick, frame_id=frame_id, planner=(tick - 3, 17))
     raw = serialize_message(msg)
     dec = cdr.StateDecoder()
     obs = dec.decode(raw)
+    assert dec.planner_gate(raw) == (tick - 3, 17)
     assert obs.tick == msg.tick and obs.mode == msg.mode
     assert obs.t_s == msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
     np.testing.assert_array_equal(obs.qpos, msg.qpos)
@@ -114,9 +120,11 @@ def test_state_decoder_reads_what_rclpy_serialised(frame_id):
     )
     # a cached layout is re-checked: another shape decodes afresh
     flat2, contact2, mode2, _ = random_state(rng, 7, 6)
-    obs2 = dec.decode(cdr.StateWriter(DT_S, 7, 6).pack(5, flat2, contact2, mode2))
+    raw2 = cdr.StateWriter(DT_S, 7, 6).pack(5, flat2, contact2, mode2, 0, 2)
+    obs2 = dec.decode(raw2)
     np.testing.assert_array_equal(obs2.qvel, flat2[cdr.STATE_FLAT_QPOS + 7 :])
     assert obs2.contact.tolist() == list(contact2) and obs2.tick == 5
+    assert dec.planner_gate(raw2) == (0, 2)
 
 
 def test_state_decoder_rejects_what_is_not_a_state():

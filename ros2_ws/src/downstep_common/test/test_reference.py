@@ -1,10 +1,12 @@
-"""StepReference evaluation: domains, C1 Hermite knots, swing derivatives, the reference buffer."""
+"""StepReference evaluation: domains, C1 Hermite knots, swing derivatives, the reference buffer
+and its gate (lockstep with the planner)."""
 
 from downstep_common.bezier import bezier_fit
 from downstep_common.reference import (
     MODE_STAND,
     MODE_WALK,
     ReferenceBuffer,
+    ReferenceGate,
     StepReference,
     evaluate,
 )
@@ -141,3 +143,37 @@ def test_validate_rejects_bad_arrays():
     r.z_com = r.z_com[:2]
     with pytest.raises(ValueError, match='z_com'):
         r.validate()
+
+
+def test_gate_releases_exactly_the_confirmed_references_whatever_the_arrival_order():
+    """The buffer at a state holds references 1..n of the state's count, never a later one,
+    whichever order they arrived in; a state waits (ready False) until they all did."""
+    refs = {i: walk_ref(i, 10.0 + 0.45 * i) for i in (1, 2, 3)}
+    for order in ((1, 2, 3), (3, 1, 2), (2, 3, 1)):
+        gate = ReferenceGate(ReferenceBuffer())
+        assert gate.ready(0)
+        gate.add(refs[order[0]], order[0])
+        gate.add(refs[order[1]], order[1])
+        held = sorted(order[:2])
+        assert gate.ready(held[-1]) == (held == list(range(1, held[-1] + 1)))
+        assert gate.missing(3) == [s for s in (1, 2, 3) if s not in held]
+        gate.add(refs[order[2]], order[2])
+        assert gate.ready(2) and gate.ready(3)
+        gate.release(2)  # the state confirmed 2 of them: step 3 is not active yet
+        assert gate.buffer.active(20.0) is refs[2]
+        gate.release(3)
+        assert gate.buffer.active(20.0) is refs[3]
+        assert gate.released == 3 and gate.ready(3)
+
+
+def test_gate_not_gated_and_unnumbered_references_go_straight_through():
+    gate = ReferenceGate(ReferenceBuffer())
+    a, b = walk_ref(1, 10.0), walk_ref(2, 10.45)
+    gate.add(a, 0)  # not numbered: on arrival
+    assert gate.buffer.active(20.0) is a
+    gate.add(b, 7)
+    assert gate.ready(-1) and not gate.ready(7)
+    gate.release(-1)  # not gated: everything received
+    assert gate.buffer.active(20.0) is b and gate.released == 7
+    gate.add(walk_ref(1, 10.0), 5)  # older than what was released: dropped
+    assert gate.buffer.active(20.0) is b

@@ -3,15 +3,22 @@
 Subscribes /cassie/state (CDR bytes, decoded by downstep_common.cdr.StateDecoder) and
 /planner/reference (kept in a downstep_common.reference.ReferenceBuffer, the active one
 evaluated every tick); publishes /cassie/torque_command (the tick of the state it answers) and
-/controller/status, both as CDR bytes. Before the first reference it stands (CoM over the middle
-of the feet at its start height); when the core raises or returns a non-finite torque, the
-tick is still answered, with joint damping (zero torque if the state cannot be decoded).
+/controller/status, both as CDR bytes. Lockstep with the planner (GRAPH.md): a state carries
+the count of planner references the bridge confirmed; the buffer holds exactly those
+(downstep_common.reference.ReferenceGate), and a state whose references have not all arrived
+is queued until they have (states are answered in order). A state of the tick answered last
+(re-published by a waiting bridge) gets the same command again, without a second solve, so
+the controller's answers depend on the states alone. Before the first reference it stands (CoM
+over the middle of the feet at its start height); when the core raises or returns a non-finite
+torque, the tick is still answered, with joint damping (zero torque if the state cannot be
+decoded).
 Parameters: every field of ControllerParams and ControllerNodeParams (config/controller.yaml
 lists them with their defaults; `--ros-args --params-file` / `-p` override them).
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import replace
 import math
 import sys
@@ -19,9 +26,9 @@ import time
 
 from cassie_description import model_paths
 from downstep_common import cdr, reference_msg
-from downstep_common.reference import ReferenceBuffer, evaluate
+from downstep_common.reference import ReferenceBuffer, ReferenceGate, evaluate
 from downstep_common.ros import (
-    DEFAULT_QOS,
+    LATCHED_QOS,
     LOCKSTEP_PEER_QOS,
     STATUS_QOS,
     declare_parameters,
@@ -35,6 +42,8 @@ from rclpy.node import Node
 from downstep_controller.controller import ControllerStatus, TaskSpaceController
 from downstep_controller.params import ControllerNodeParams, ControllerParams
 from downstep_controller.standing import StandingReference
+
+REFERENCE_WAIT_WARN_S = 1.0  # a state queued this long for its references is an error [s wall]
 
 
 class ControllerNode(Node):
@@ -58,6 +67,11 @@ class ControllerNode(Node):
         self.cmd = cdr.CommandWriter()
         self.status = cdr.StatusWriter()
         self.buffer = ReferenceBuffer()
+        self.gate = ReferenceGate(self.buffer)
+        self.queue: deque[bytes] = deque()  # states waiting for their references
+        self.t_queued = math.nan  # wall time the oldest queued state came [s]
+        self.n_queued = 0  # states that had to wait for references [-]
+        self._last_cmd: tuple[int, bytes] | None = None  # (tick, command bytes) answered last
         self.standing = StandingReference()  # until the first reference arrives
         # depth 2 both ways (GRAPH.md): a pipelined bridge publishes two states back to back
         # when its pipeline starts, and answering state k + 1 before it took command k must
@@ -70,7 +84,7 @@ class ControllerNode(Node):
             CassieState, '/cassie/state', self.on_state, LOCKSTEP_PEER_QOS, raw=True
         )
         self.create_subscription(
-            PlannerReference, '/planner/reference', self.on_reference, DEFAULT_QOS
+            PlannerReference, '/planner/reference', self.on_reference, LATCHED_QOS
         )
         self._dq = self.ctl.dyn.idx.actuated_dof
         self.n_ticks = 0
@@ -96,10 +110,27 @@ class ControllerNode(Node):
                 f'first reference (step {ref.step_index}, mode {ref.mode}) at '
                 f't = {ref.stamp:.4f} s'
             )
-        self.buffer.add(ref)
+        self.gate.add(ref, msg.sequence)
         self.n_references += 1
+        while self.queue and self.gate.ready(self.decoder.planner_gate(self.queue[0])[1]):
+            self.answer(self.queue.popleft())
+        self.t_queued = time.monotonic() if self.queue else math.nan
 
     def on_state(self, raw: bytes) -> None:
+        try:
+            n_refs = self.decoder.planner_gate(raw)[1]
+        except Exception:  # unreadable: answer() says so
+            n_refs = -1
+        if self.queue or not self.gate.ready(n_refs):
+            if not self.queue:
+                self.t_queued = time.monotonic()
+            self.queue.append(raw)
+            self.n_queued += 1
+            return
+        self.answer(raw)
+
+    def answer(self, raw: bytes) -> None:
+        """Answer one state (its references are in hand) with a command and a status."""
         t0 = time.perf_counter()
         try:
             sec, nsec, tick = self.decoder.stamp_and_tick(raw)
@@ -109,8 +140,12 @@ class ControllerNode(Node):
                 f'unreadable /cassie/state ({len(raw)} bytes): {e}', throttle_duration_sec=1.0
             )
             return
+        if self._last_cmd is not None and self._last_cmd[0] == tick:
+            self.pub_cmd.publish(self._last_cmd[1])  # the same state again: the same answer
+            return
         obs = None
         try:
+            self.gate.release(self.decoder.planner_gate(raw)[1])
             obs = self.decoder.decode(raw)
             tau, status = self.compute(obs)
         except Exception as e:  # never leave a tick unanswered: joint damping (or zero)
@@ -124,7 +159,9 @@ class ControllerNode(Node):
                 np.zeros(cdr.N_TORQUE) if obs is None else -self.p.fallback_kd * obs.qvel[self._dq]
             )
             status = ControllerStatus(fallback_in_use=True)
-        self.pub_cmd.publish(self.cmd.pack(sec, nsec, tick, tau.tolist()))
+        cmd = self.cmd.pack(sec, nsec, tick, tau.tolist())
+        self.pub_cmd.publish(cmd)
+        self._last_cmd = (tick, cmd)
         dt = time.perf_counter() - t0
         self.pub_status.publish(self.status.pack(sec, nsec, tick, status, tick_time_s=dt))
         if self.n_ticks == 0:
@@ -151,6 +188,19 @@ class ControllerNode(Node):
             self.n_fallback += 1
         return tau, status
 
+    def after_spin(self, now: float) -> bool:
+        """Say loudly when a state has waited for its references too long."""
+        if self.queue and now - self.t_queued > REFERENCE_WAIT_WARN_S:
+            n = self.decoder.planner_gate(self.queue[0])[1]
+            self.log.error(
+                f'state {self.decoder.stamp_and_tick(self.queue[0])[2]} has waited '
+                f'{now - self.t_queued:.1f} s for planner references {self.gate.missing(n)} '
+                f'(the bridge confirmed {n}; {len(self.queue)} states queued): is the '
+                '/planner/reference path down?',
+                throttle_duration_sec=2.0,
+            )
+        return True
+
     def summary(self) -> str:
         n = min(self.n_ticks, len(self._tick_times))
         t = self._tick_times[:n] * 1e6
@@ -162,7 +212,8 @@ class ControllerNode(Node):
         return (
             f'{self.n_ticks} ticks answered (last {self.last_tick}), {self.n_references} '
             f'references, {self.n_standing} standing ticks before the first, '
-            f'{self.n_fallback} fallback, {self.n_errors} errors; {timing}'
+            f'{self.n_fallback} fallback, {self.n_errors} errors, {self.n_queued} states waited '
+            f'for references; {timing}'
         )
 
     def periodic_summary(self) -> str | None:

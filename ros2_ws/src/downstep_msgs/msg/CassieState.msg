@@ -28,3 +28,11 @@ uint8 MODE_DAMPING = 2                 # watchdog: safe damping mode, commands i
 uint8 mode                             # one of MODE_* [-]
 
 geometry_msgs/Vector3 angular_momentum # whole-body (centroidal) angular momentum about the CoM, world frame [kg m^2/s]
+
+# Lockstep with the planner (GRAPH.md, "The lockstep protocol"): the planner's answer
+# (downstep_msgs/PlannerAck) the bridge held when it stepped past the last low-rate tick before
+# this state. The controller evaluates exactly the first planner_references references
+# (PlannerReference.sequence 1 .. planner_references), waiting for any not yet received.
+int64 planner_tick                     # the low-rate tick that answer is for; -1 = none yet [-]
+int64 planner_references               # references that answer counted; -1 = not gated (no
+                                       # planner in lockstep: use every reference on arrival) [-]

@@ -4,6 +4,9 @@
 # Time-parameterised curves use the step clock tau = t - t_step_start [s].
 
 std_msgs/Header header                 # stamp = sim time the reference was computed
+uint64 state_tick                      # tick of the low-rate CassieState this reference answers [-]
+uint64 sequence                        # 1, 2, ...: the planner's count of published references,
+                                       # this one included; 0 = not counted (used on arrival) [-]
 uint32 step_index                      # index of the current step since walking started [-]
 uint8 LEG_LEFT = 0
 uint8 LEG_RIGHT = 1

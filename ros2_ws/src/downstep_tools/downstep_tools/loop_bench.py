@@ -1,4 +1,5 @@
-"""The loop bench: real-time factor of the lockstep graph, separate processes against composed."""
+"""The loop bench: real-time factor of the lockstep graph, separate processes against composed;
+and realtime mode's deadline books (on-time fraction, missed ticks, worst lateness)."""
 
 from __future__ import annotations
 
@@ -15,12 +16,15 @@ import time
 from downstep_tools import graph
 from downstep_tools.launch import REPO_ROOT, ProcessGroup
 
-CONFIGS = {
+CONFIGS = {  # name: (composed, command_latency_ticks; None = realtime mode)
     'separate-strict': (False, 0),
     'separate-pipelined': (False, 1),
     'composed-strict': (True, 0),
     'composed-pipelined': (True, 1),
+    'separate-realtime': (False, None),
+    'composed-realtime': (True, None),
 }
+LOCKSTEP_CONFIGS = [name for name, (_, latency) in CONFIGS.items() if latency is not None]
 DESCRIPTION = """\
 Closed-loop real-time factor of the lockstep graph: separate processes vs composed, strict vs
 pipelined lockstep (command_latency_ticks 0 / 1), side by side in one run.
@@ -33,7 +37,16 @@ callback time (median, p99) comes from its log. Configurations are interleaved o
 so that they share the machine's load; the load average is printed. Before the graph runs, the
 TSC's per-tick time split (dynamics, assembly, OSQP; scripts/bench_tsc.py, one process) is
 measured in the same run (--no-tsc-split to skip it). Needs `source scripts/env.sh`.
+
+The realtime configurations (not run by default) step on the wall clock at 2 kHz and report
+the bridge's deadline books: the fraction of ticks on time (the command answering state k
+applied by the step of tick k, before tick k + 1's deadline), the missed ticks and the worst
+lateness. The realtime benchmark, 60 s walking with the recorder on:
+
+  scripts/bench_loop.py --configs separate-realtime --walk 0.5 --duration 60 --record \
+      --no-tsc-split
 """
+ON_TIME_TARGET = 0.999  # the realtime benchmark's target on-time fraction [-]
 _CALLBACK = re.compile(r'callback median (\d+) us, p99 (\d+) us')
 
 
@@ -49,8 +62,13 @@ def parse_args(argv=None) -> argparse.Namespace:
         '--configs',
         nargs='+',
         choices=sorted(CONFIGS),
-        default=list(CONFIGS),
-        help='configurations to run (default: all four)',
+        default=LOCKSTEP_CONFIGS,
+        help='configurations to run (default: the four lockstep ones)',
+    )
+    p.add_argument(
+        '--record',
+        action='store_true',
+        help='run the recorder (all topics, as run_downstep.sh does) beside the graph',
     )
     p.add_argument(
         '--walk',
@@ -71,12 +89,14 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
-def node_params(args, stats: Path, latency: int) -> dict:
+def node_params(args, stats: Path, latency: int | None) -> dict:
+    """The nodes' parameters of one run; `latency` None = realtime mode."""
     walk = args.walk is not None
     return {
         'bridge_node': {
-            'mode': 'lockstep',
-            'command_latency_ticks': latency,
+            **graph.RUN_PARAMS['bridge_node'],
+            'mode': 'lockstep' if latency is not None else 'realtime',
+            'command_latency_ticks': latency or 0,
             'release_after_s': args.release_after,
             'max_sim_time_s': args.duration,
             'stats_path': str(stats),
@@ -86,11 +106,11 @@ def node_params(args, stats: Path, latency: int) -> dict:
             'vx_mps': args.walk if walk else 0.0,
             't_walk_start_s': 1.5 if walk else 1e9,
         },
-        'controller_node': {'use_sim_time': True},
+        'controller_node': dict(graph.RUN_PARAMS['controller_node']),  # as run_downstep.sh
     }
 
 
-def run_one(name: str, composed: bool, latency: int, args, work: Path, domain: int) -> dict:
+def run_one(name: str, composed: bool, latency: int | None, args, work: Path, domain: int) -> dict:
     run_dir = work / f'{name}-{domain}'
     stats = run_dir / 'bridge_stats.json'
     env = dict(
@@ -103,6 +123,19 @@ def run_one(name: str, composed: bool, latency: int, args, work: Path, domain: i
     group = ProcessGroup(log_dir=run_dir, env=env)
     params = node_params(args, stats, latency)
     try:
+        if args.record:
+            group.start(
+                'recorder',
+                [
+                    sys.executable,
+                    '-m',
+                    'downstep_tools.bags.recorder_node',
+                    '--all',
+                    '--output',
+                    run_dir / 'bench.mcap',
+                ],
+            )
+            time.sleep(1.0)  # the recorder discovers topics as they appear
         if composed:
             main = group.start('composed', graph.composed_command(params))
             logs = {'controller': main}
@@ -115,7 +148,7 @@ def run_one(name: str, composed: bool, latency: int, args, work: Path, domain: i
             logs = {'controller': controller}
         deadline = time.monotonic() + args.timeout
         while main.alive() and time.monotonic() < deadline:
-            if any(p is not main for p in group.dead()):
+            if any(p is not main and p.name != 'recorder' for p in group.dead()):
                 break
             time.sleep(0.1)
     finally:
@@ -124,6 +157,7 @@ def run_one(name: str, composed: bool, latency: int, args, work: Path, domain: i
         'config': name,
         'composed': composed,
         'command_latency_ticks': latency,
+        'recorder': args.record,
         'exit_codes': codes,
     }
     if stats.is_file():
@@ -135,6 +169,28 @@ def run_one(name: str, composed: bool, latency: int, args, work: Path, domain: i
         result['controller_callback_median_us'] = float(m[-1][0])
         result['controller_callback_p99_us'] = float(m[-1][1])
     return result
+
+
+def realtime_table(results: list[dict]) -> str:
+    """The deadline books of the realtime runs."""
+    head = (
+        f'{"configuration":<20} {"on time":>9} {"missed":>8} {"of ticks":>9} '
+        f'{"worst late":>11} {"mean late":>10}  (lateness of missed ticks, ms)'
+    )
+    rows = [head, '-' * len(head)]
+    for r in results:
+        if 'error' in r:
+            rows.append(f'{r["config"]:<20} {r["error"]}')
+            continue
+        frac = r.get('on_time_fraction')
+        rows.append(
+            f'{r["config"]:<20} '
+            f'{(100.0 * frac if frac is not None else float("nan")):>8.2f}% '
+            f'{r.get("missed_ticks", -1):>8} {r.get("deadline_ticks", -1):>9} '
+            f'{r.get("worst_lateness_ms", float("nan")):>11.2f} '
+            f'{r.get("mean_lateness_missed_ms", float("nan")):>10.2f}'
+        )
+    return '\n'.join(rows)
 
 
 def table(results: list[dict]) -> str:
@@ -191,17 +247,29 @@ def main(argv=None) -> int:
                 results.append(r)
                 print(
                     f'[bench_loop] {name} (repeat {rep}): RTF '
-                    f'{r.get("stepping_rtf", float("nan")):.3f}',
+                    f'{r.get("stepping_rtf", float("nan")):.3f}'
+                    + (
+                        f', {100.0 * r["on_time_fraction"]:.2f} % of ticks on time'
+                        if r.get('on_time_fraction') is not None
+                        else ''
+                    ),
                     flush=True,
                 )
     load1 = os.getloadavg()
     what = f'walking at {args.walk} m/s' if args.walk is not None else 'standing'
     print(
-        f'\nLockstep graph, real TaskSpaceController {what}, {args.duration} s of sim time per '
-        f'run, {args.repeats} repeat(s); load average {load0[0]:.2f} -> {load1[0]:.2f} on '
-        f'{os.cpu_count()} cores'
+        f'\nThe graph, real TaskSpaceController {what}, {args.duration} s of sim time per '
+        f'run, {args.repeats} repeat(s), recorder {"on" if args.record else "off"}; load '
+        f'average {load0[0]:.2f} -> {load1[0]:.2f} on {os.cpu_count()} cores'
     )
     print(table(results))
+    realtime = [r for r in results if r.get('command_latency_ticks') is None]
+    if realtime:
+        print(
+            f'\nRealtime deadlines (a tick is on time when the command answering its state is '
+            f"applied before the next tick's deadline; target {100 * ON_TIME_TARGET:.1f} %):"
+        )
+        print(realtime_table(realtime))
     if args.json:
         args.json.write_text(
             json.dumps(dict(load_before=load0, load_after=load1, results=results), indent=2)

@@ -60,7 +60,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument(
         '--bag', type=Path, default=None, help='MCAP file to write (default runs/<stamp>)'
     )
-    p.add_argument('--realtime', action='store_true', help='bridge steps on the wall clock')
+    p.add_argument(
+        '--realtime',
+        action='store_true',
+        help='bridge steps on the wall clock (free-running); the summary reports the on-time '
+        'fraction, the missed deadlines and the worst lateness',
+    )
     p.add_argument(
         '--no-force-embedding',
         action='store_true',
@@ -170,6 +175,11 @@ def default_bag(scenario: str) -> Path:
     return REPO_ROOT / 'runs' / f'{stamp}-{scenario}' / f'{scenario}.mcap'
 
 
+def bridge_stats_path(bag: Path) -> Path:
+    """The bridge's statistics file of a run (its stats_path): beside the bag."""
+    return bag.with_name(f'{bag.stem}-bridge_stats.json')
+
+
 def sim_end_time(args) -> float:
     start = args.release_after if args.stand else args.walk_start
     return start + args.duration
@@ -237,7 +247,9 @@ def main(argv=None) -> int:
         )
         time.sleep(1.0)  # the recorder discovers topics as they appear
         bridge_params = {
+            **graph.RUN_PARAMS['bridge_node'],
             'mode': 'realtime' if args.realtime else 'lockstep',
+            'stats_path': str(bridge_stats_path(bag)),
             'release_after_s': args.release_after,
             'command_latency_ticks': 1 if args.pipelined else 0,
             # automatic placement centres the section on the next foothold: tell the bridge
@@ -308,6 +320,7 @@ def main(argv=None) -> int:
         wall_s=wall_s,
         stand=args.stand,
         t_end_s=sim_end_time(args),
+        bridge_stats=bridge_stats_path(bag),
     )
     summary['outcome'] = outcome
     summary_path = bag.with_suffix('.json')

@@ -1,7 +1,11 @@
-"""Summary of a run from its MCAP bag alone: fall, distance, speed, touchdowns, TSC, downstep.
+"""Summary of a run from its MCAP bag: fall, distance, speed, touchdowns, TSC, downstep; and from
+the bridge's statistics file, how it stepped (realtime: the deadline books).
 
-Reads only standard readers' output (mcap + mcap_ros2 decoding with the schemas in the bag), so
-it judges the run from the recorded ground truth, never from the controller's own belief.
+The robot's figures come only from standard readers' output (mcap + mcap_ros2 decoding with the
+schemas in the bag), so it judges the run from the recorded ground truth, never from the
+controller's own belief. The stepping figures are the bridge's own (its stats_path JSON,
+`cassie_mujoco_bridge.run_stats`): in realtime mode the on-time fraction, the missed ticks and
+the worst lateness (`cassie_mujoco_bridge.deadlines`).
 """
 
 from __future__ import annotations
@@ -44,9 +48,11 @@ def summarise(
     wall_s: float,
     stand: bool = False,
     t_end_s: float = math.inf,
+    bridge_stats: Path | None = None,
 ) -> dict:
     """The run's figures from its bag, over sim time [start, t_end_s]: what the bag holds after
-    the run's end (the graph shutting down) is not part of the run."""
+    the run's end (the graph shutting down) is not part of the run; with `bridge_stats` (the
+    bridge's statistics JSON) its stepping figures too (`stepping_figures`)."""
     data = read_topics(
         bag,
         {
@@ -63,6 +69,8 @@ def summarise(
         'wall_time_s': wall_s,
         'bag': str(bag),
     }
+    if bridge_stats is not None:
+        summary.update(stepping_figures(bridge_stats))
     if not odom:
         summary.update(fell=True, error='no /cassie/odom in the bag', sim_time_s=0.0)
         return summary
@@ -128,6 +136,31 @@ def summarise(
     return summary
 
 
+DEADLINE_KEYS = (
+    'deadline_ticks',
+    'on_time_ticks',
+    'missed_ticks',
+    'unanswered_ticks',
+    'on_time_fraction',
+    'worst_lateness_ms',
+    'mean_lateness_missed_ms',
+)
+
+
+def stepping_figures(path: Path) -> dict:
+    """The bridge's statistics (`bridge`: its JSON as written) and, in realtime mode, its
+    deadline books (`deadlines`); `bridge` None when the file is missing (the bridge did not
+    exit cleanly), which a realtime summary says rather than leaving the books out."""
+    path = Path(path)
+    if not path.is_file():
+        return {'bridge': None, 'bridge_stats_path': str(path)}
+    stats = json.loads(path.read_text())
+    out: dict = {'bridge': stats, 'bridge_stats_path': str(path)}
+    if stats.get('mode') == 'realtime':
+        out['deadlines'] = {k: stats.get(k) for k in DEADLINE_KEYS}
+    return out
+
+
 def recorder_counts(bag: Path) -> dict:
     """The recorder's per-topic counts and sequence gaps from <bag>.counts.json (if written)."""
     path = Path(str(bag) + '.counts.json')
@@ -150,7 +183,27 @@ def one_line(s: dict) -> str:
         f' m/s (cmd {s.get("speed_command_mps", 0):.2f}), touchdowns {s.get("touchdowns", 0)}, '
         f'TSC solve median/p99 {s.get("tsc_solve_time_median_us", math.nan):.0f}/'
         f'{s.get("tsc_solve_time_p99_us", math.nan):.0f} us, QP failures '
-        f'{s.get("qp_failures", "n/a")}' + _downstep_line(s.get('downstep'))
+        f'{s.get("qp_failures", "n/a")}' + _stepping_line(s) + _downstep_line(s.get('downstep'))
+    )
+
+
+def _stepping_line(s: dict) -> str:
+    """'; realtime: 99.95 % of ticks on time (3 of 6000 missed, worst lateness 1.20 ms)'; for a
+    realtime run without the bridge's statistics, that the books are missing."""
+    if 'bridge' not in s:
+        return ''
+    bridge = s['bridge']
+    if bridge is None:
+        return '; bridge statistics missing (deadlines unknown)'
+    if bridge.get('mode') != 'realtime':
+        return ''
+    d = s.get('deadlines') or {}
+    if not d.get('deadline_ticks'):
+        return '; realtime: no tick stepped on the wall clock'
+    return (
+        f'; realtime: {100.0 * d["on_time_fraction"]:.2f} % of ticks on time '
+        f'({d["missed_ticks"]} of {d["deadline_ticks"]} missed, worst lateness '
+        f'{d["worst_lateness_ms"]:.2f} ms)'
     )
 
 

@@ -87,7 +87,12 @@ GRAPH_TOPICS: dict[str, TopicSpec] = {
             TopicQos(depth=10, transient_local=True),
         ),
         TopicSpec('/downstep/terrain', 'downstep_msgs/msg/TerrainState', _RELIABLE_10),
-        TopicSpec('/planner/reference', 'downstep_msgs/msg/PlannerReference', _RELIABLE_10),
+        TopicSpec(
+            '/planner/reference',
+            'downstep_msgs/msg/PlannerReference',
+            TopicQos(depth=10, transient_local=True),
+        ),
+        TopicSpec('/planner/ack', 'downstep_msgs/msg/PlannerAck', _RELIABLE_10),
         TopicSpec(
             '/controller/status',
             'downstep_msgs/msg/ControllerStatus',

@@ -1,0 +1,48 @@
+"""The run summary's stepping figures: the bridge's statistics file, realtime's deadline books."""
+
+import json
+
+from cassie_mujoco_bridge.deadlines import DeadlineBook
+from cassie_mujoco_bridge.run_stats import RunStats
+from downstep_tools import summary
+
+DT = 0.0005
+
+
+def write_realtime_stats(path, misses: int) -> None:
+    """A realtime run's statistics as the bridge writes them: 100 ticks, `misses` of them
+    stepped with the previous command (the command of their state came too late)."""
+    book = DeadlineBook(DT)
+    for k in range(100):
+        due = 1.0 + k * DT
+        book.step(k, k - 1 if k < misses else k, due, due + 0.1 * DT)
+    stats = RunStats(str(path), 'realtime', 0, {'late_ticks': misses}, book)
+    stats.write(100, 100 * DT, DT)
+
+
+def test_realtime_summary_reports_the_deadline_books(tmp_path):
+    path = tmp_path / 'bridge_stats.json'
+    write_realtime_stats(path, misses=3)
+    figures = summary.stepping_figures(path)
+    d = figures['deadlines']
+    assert d['deadline_ticks'] == 100 and d['missed_ticks'] == 3 and d['on_time_ticks'] == 97
+    assert d['on_time_fraction'] == 0.97
+    # each late command was applied at the next tick's step, 0.1 dt after its deadline
+    assert abs(d['worst_lateness_ms'] - 0.1 * DT * 1e3) < 1e-9
+    line = summary._stepping_line(figures)
+    assert '97.00 % of ticks on time (3 of 100 missed' in line
+    assert json.loads(path.read_text())['late_ticks'] == 3
+
+
+def test_a_missing_statistics_file_is_said_not_hidden(tmp_path):
+    figures = summary.stepping_figures(tmp_path / 'none.json')
+    assert figures['bridge'] is None
+    assert 'bridge statistics missing' in summary._stepping_line(figures)
+
+
+def test_lockstep_summary_has_no_deadline_books(tmp_path):
+    path = tmp_path / 'lockstep.json'
+    RunStats(str(path), 'lockstep', 1, {'planner_waits': 4}, None, True).write(10, 0.005, DT)
+    figures = summary.stepping_figures(path)
+    assert 'deadlines' not in figures and figures['bridge']['wait_for_planner'] is True
+    assert summary._stepping_line(figures) == ''

@@ -12,6 +12,7 @@ on failure.
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 import signal
@@ -332,8 +333,9 @@ def test_watchdog_damps_when_commands_stop_and_a_fresh_command_resumes(graph):
     assert bridge.stop() == 0
 
 
-def test_realtime_mode_follows_the_wall_clock(graph):
-    bridge, ctl = graph('mode:=realtime', 'watchdog_realtime_s:=0.5')
+def test_realtime_mode_follows_the_wall_clock(graph, tmp_path):
+    stats = tmp_path / 'realtime.json'
+    bridge, ctl = graph('mode:=realtime', 'watchdog_realtime_s:=0.5', f'stats_path:={stats}')
     assert ctl.spin_until(lambda: ctl.last_tick() >= 1, 60.0, bridge)
     t0, k0 = time.monotonic(), ctl.last_tick()
     ctl.spin_until(lambda: False, 2.0, bridge)
@@ -345,6 +347,17 @@ def test_realtime_mode_follows_the_wall_clock(graph):
     assert bridge.stop(first=signal.SIGTERM) == 0  # SIGTERM ends it cleanly too
     assert 'signal SIGTERM: shutting down' in bridge.output()
     assert 'late_ticks' in bridge.output()
+    # the deadline books: every stepped tick is booked, on time or missed
+    books = json.loads(stats.read_text())
+    assert books['deadline_ticks'] == books['stepped_ticks'] == books['ticks'] > 0
+    assert books['on_time_ticks'] + books['missed_ticks'] == books['deadline_ticks']
+    assert books['missed_ticks'] >= books['late_ticks']  # an older command: a miss
+    assert '% on time (' in bridge.output()
+    print(
+        f'\nrealtime against the test-process controller: '
+        f'{100 * books["on_time_fraction"]:.1f} % of {books["deadline_ticks"]} ticks on time, '
+        f'worst lateness {books["worst_lateness_ms"]:.2f} ms'
+    )
 
 
 def test_release_topic_releases_the_pelvis(graph):

@@ -83,9 +83,10 @@ class ControllerNode(Node):
         self.create_subscription(
             CassieState, '/cassie/state', self.on_state, LOCKSTEP_PEER_QOS, raw=True
         )
-        self.create_subscription(
+        self.sub_ref = self.create_subscription(
             PlannerReference, '/planner/reference', self.on_reference, LATCHED_QOS
         )
+        self._planner_matched = False  # a /planner/reference publisher was matched once
         self._dq = self.ctl.dyn.idx.actuated_dof
         self.n_ticks = 0
         self.n_references = 0
@@ -112,22 +113,37 @@ class ControllerNode(Node):
             )
         self.gate.add(ref, msg.sequence)
         self.n_references += 1
-        while self.queue and self.gate.ready(self.decoder.planner_gate(self.queue[0])[1]):
-            self.answer(self.queue.popleft())
-        self.t_queued = time.monotonic() if self.queue else math.nan
+        self.drain()
 
     def on_state(self, raw: bytes) -> None:
-        try:
-            n_refs = self.decoder.planner_gate(raw)[1]
-        except Exception:  # unreadable: answer() says so
-            n_refs = -1
-        if self.queue or not self.gate.ready(n_refs):
+        if self.queue or not self.references_ready(raw):
             if not self.queue:
                 self.t_queued = time.monotonic()
             self.queue.append(raw)
             self.n_queued += 1
             return
         self.answer(raw)
+
+    def references_ready(self, raw: bytes) -> bool:
+        """The references this state may use are all in hand. A gated state (lockstep with the
+        planner) also waits until the planner's publisher was matched once: at the start the
+        planner answers the bridge's first state before this node may have discovered it (the
+        references then come from the transient-local history)."""
+        try:
+            n_refs = self.decoder.planner_gate(raw)[1]
+        except Exception:  # unreadable: answer() says so
+            return True
+        if n_refs >= 0 and not self._planner_matched:
+            self._planner_matched = self.sub_ref.get_publisher_count() > 0
+            if not self._planner_matched:
+                return False
+        return self.gate.ready(n_refs)
+
+    def drain(self) -> None:
+        """Answer the queued states whose references are in hand, in order."""
+        while self.queue and self.references_ready(self.queue[0]):
+            self.answer(self.queue.popleft())
+        self.t_queued = time.monotonic() if self.queue else math.nan
 
     def answer(self, raw: bytes) -> None:
         """Answer one state (its references are in hand) with a command and a status."""
@@ -189,9 +205,24 @@ class ControllerNode(Node):
         return tau, status
 
     def after_spin(self, now: float) -> bool:
-        """Say loudly when a state has waited for its references too long."""
-        if self.queue and now - self.t_queued > REFERENCE_WAIT_WARN_S:
-            n = self.decoder.planner_gate(self.queue[0])[1]
+        """Answer what can be answered (the planner's publisher may have been matched); say
+        loudly when a state has waited for its references too long."""
+        if self.queue:
+            t_queued = self.t_queued
+            self.drain()
+            if self.queue:
+                self.t_queued = t_queued  # still the same wait
+        if not self.queue or now - self.t_queued <= REFERENCE_WAIT_WARN_S:
+            return True
+        n = self.decoder.planner_gate(self.queue[0])[1]
+        if not self._planner_matched:
+            self.log.warn(
+                f'state {self.decoder.stamp_and_tick(self.queue[0])[2]} waits for the planner: '
+                'no /planner/reference publisher matched yet (the state is gated: the bridge '
+                'runs with wait_for_planner)',
+                throttle_duration_sec=5.0,
+            )
+        else:
             self.log.error(
                 f'state {self.decoder.stamp_and_tick(self.queue[0])[2]} has waited '
                 f'{now - self.t_queued:.1f} s for planner references {self.gate.missing(n)} '

@@ -66,6 +66,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         help='configurations to run (default: the four lockstep ones)',
     )
     p.add_argument(
+        '--no-wait-for-planner',
+        action='store_true',
+        help='lockstep without waiting for the planner (bridge wait_for_planner false: not '
+        'reproducible; to measure what the wait costs)',
+    )
+    p.add_argument(
         '--record',
         action='store_true',
         help='run the recorder (all topics, as run_downstep.sh does) beside the graph',
@@ -95,6 +101,7 @@ def node_params(args, stats: Path, latency: int | None) -> dict:
     return {
         'bridge_node': {
             **graph.RUN_PARAMS['bridge_node'],
+            **({'wait_for_planner': False} if args.no_wait_for_planner else {}),
             'mode': 'lockstep' if latency is not None else 'realtime',
             'command_latency_ticks': latency or 0,
             'release_after_s': args.release_after,
@@ -259,11 +266,12 @@ def main(argv=None) -> int:
     what = f'walking at {args.walk} m/s' if args.walk is not None else 'standing'
     print(
         f'\nThe graph, real TaskSpaceController {what}, {args.duration} s of sim time per '
-        f'run, {args.repeats} repeat(s), recorder {"on" if args.record else "off"}; load '
-        f'average {load0[0]:.2f} -> {load1[0]:.2f} on {os.cpu_count()} cores'
+        f'run, {args.repeats} repeat(s), recorder {"on" if args.record else "off"}, lockstep '
+        f'{"without" if args.no_wait_for_planner else "with"} the planner; load average '
+        f'{load0[0]:.2f} -> {load1[0]:.2f} on {os.cpu_count()} cores'
     )
     print(table(results))
-    realtime = [r for r in results if r.get('command_latency_ticks') is None]
+    realtime = [r for r in results if CONFIGS[r['config']][1] is None]
     if realtime:
         print(
             f'\nRealtime deadlines (a tick is on time when the command answering its state is '

@@ -24,7 +24,6 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
@@ -159,12 +158,6 @@ def overrides(node: Node) -> set[str]:
     rclpy has no public accessor for them; this is the one place that reads its private table.
     """
     return set(getattr(node, '_parameter_overrides', {}))
-
-
-def sim_time_by_default(node: Node) -> None:
-    """use_sim_time true unless the node was started with a value for it."""
-    if 'use_sim_time' not in overrides(node):
-        node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
 
 
 def declare_parameters(node: Node, *defaults):

@@ -99,12 +99,3 @@ def test_qos_profiles():
     assert ros.STATUS_QOS.reliability == ReliabilityPolicy.BEST_EFFORT
     assert [ros.lockstep_qos(n).depth for n in (0, 1)] == [1, 2]
     assert ros.DEFAULT_QOS.depth == 10 and ros.DEFAULT_QOS.durability == DurabilityPolicy.VOLATILE
-
-
-def test_sim_time_by_default_unless_given(make_node):
-    node = make_node()
-    ros.sim_time_by_default(node)
-    assert node.get_parameter('use_sim_time').value is True
-    node = make_node(Parameter('use_sim_time', value=False))
-    ros.sim_time_by_default(node)
-    assert node.get_parameter('use_sim_time').value is False

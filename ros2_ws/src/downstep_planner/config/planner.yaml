@@ -1,7 +1,7 @@
 # planner_node parameters (downstep_planner.params.PlannerParams; units in the comments).
 /**:
   ros__parameters:
-    use_sim_time: true
+    use_sim_time: false  # the planner's time is each state's stamp; no /clock subscription [-]
     mass_kg: 33.312  # total robot mass [kg]
     g_mps2: 9.81  # gravity [m/s^2]
     foot_height_m: 0.02  # foot point (capsule centre) above ground at contact [m]

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import sys
 
-from downstep_common import reference_msg, ros
+from downstep_common import reference_msg
 from downstep_common.ros import DEFAULT_QOS, LATCHED_QOS, declare_parameters, run_node
 from downstep_msgs.msg import CassieState, DownstepEvent, PlannerAck, PlannerReference
 from rclpy.node import Node
@@ -30,7 +30,6 @@ class PlannerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(self.NODE_NAME)
-        ros.sim_time_by_default(self)
         self.p = declare_parameters(self, PlannerParams())
         self.planner = Planner(self.p)
         self.log = self.get_logger()

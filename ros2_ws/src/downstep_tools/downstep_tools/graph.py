@@ -59,14 +59,14 @@ CONTROLLER = NodeSpec(
 )
 NODES: dict[str, NodeSpec] = {spec.name: spec for spec in (BRIDGE, PLANNER, CONTROLLER)}
 
-# The parameters every run gives the nodes on top of their files: the simulator owns /clock and
-# the planner follows it; the controller's time is the stamp of each state, so it does not
-# subscribe to the 2 kHz /clock (about 130 us per tick saved). The graph has a planner, so a
-# lockstep bridge waits for its answer at every low-rate tick (reproducible runs, GRAPH.md;
-# realtime mode ignores it).
+# The parameters every run gives the nodes on top of their files: the simulator owns /clock; the
+# planner's and the controller's time is the stamp of each state, so neither subscribes to the
+# 2 kHz /clock (each subscriber costs the bridge's publish and its own process CPU every tick).
+# The graph has a planner, so a lockstep bridge waits for its answer at every low-rate tick
+# (reproducible runs, GRAPH.md; realtime mode ignores it).
 RUN_PARAMS: dict[str, dict] = {
     'bridge_node': {'wait_for_planner': True},
-    'planner_node': {'use_sim_time': True},
+    'planner_node': {'use_sim_time': False},
     'controller_node': {'use_sim_time': False},
 }
 

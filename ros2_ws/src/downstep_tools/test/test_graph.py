@@ -46,7 +46,7 @@ def test_composed_document_holds_each_file_the_run_parameters_and_the_overrides(
     planner_file = yaml.safe_load(graph.params_file('planner_node').read_text())
     planner = doc['planner_node']['ros__parameters']
     assert planner['mass_kg'] == planner_file['/**']['ros__parameters']['mass_kg']
-    assert planner['vx_mps'] == 0.6 and planner['use_sim_time'] is True
+    assert planner['vx_mps'] == 0.6 and planner['use_sim_time'] is False
     bridge = doc['bridge_node']['ros__parameters']
     assert bridge['terrain']['expected_step_length_m'] == 0.27
     assert 'mode' in bridge  # from bridge.yaml

@@ -32,7 +32,7 @@ CONFIGS = {  # name: (composed, command_latency_ticks; None = realtime mode)
     'composed-realtime': (True, None),
 }
 LOCKSTEP_CONFIGS = [name for name, (_, latency) in CONFIGS.items() if latency is not None]
-TSC = 'tsc'  # the one-process run of a plan (tsc_bench.measure), beside the CONFIGS names
+TSC = 'one-process'  # the plan's run of tsc_bench.measure (no ROS), beside the CONFIGS names
 ON_TIME_TARGET = 0.999  # the realtime benchmark's target on-time fraction [-]
 ISSUE_SPEED = 0.6  # every run of the issue table walks flat at this speed [m/s]
 ISSUE_DURATION = 20.0  # sim seconds of the issue table's TSC and lockstep runs [s]

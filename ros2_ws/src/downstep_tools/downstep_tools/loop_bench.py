@@ -203,11 +203,8 @@ def plan(args) -> list[tuple[int, str, str | None]]:
 
 def run_duration(args, config: str) -> float:
     """Sim seconds of one run of `config`."""
-    return (
-        args.realtime_duration
-        if config in CONFIGS and CONFIGS[config][1] is None
-        else (args.duration)
-    )
+    realtime = config in CONFIGS and CONFIGS[config][1] is None
+    return args.realtime_duration if realtime else args.duration
 
 
 def node_params(args, stats: Path, latency: int | None, backend: str | None = None) -> dict:

@@ -49,6 +49,10 @@ class CassieObservation:
         self._nq = nq
 
     @property
+    def nq(self) -> int:  # number of generalized positions (qpos starts at FLAT_QPOS) [-]
+        return self._nq
+
+    @property
     def qpos(self) -> np.ndarray:  # (nq,) [m, rad; quaternions w x y z]
         return self.flat[FLAT_QPOS : FLAT_QPOS + self._nq]
 
@@ -333,6 +337,8 @@ class CassieSim:
 
     def pop_terrain_changes(self) -> list[TerrainChange]:
         """What the terrain did since the last call (placed, dropped, passed, ...)."""
+        if not self._changes:
+            return []
         out = self._changes[:]
         self._changes.clear()
         return out
@@ -452,22 +458,25 @@ class CassieSim:
             frames, pos = con.frame.tolist(), con.pos.tolist()
             centres = (self._foot_xpos[0].tolist(), self._foot_xpos[1].tolist())
             buf = self._buf6
+            contact_force = mujoco.mj_contactForce
             for i, side, sign in fc:
-                mujoco.mj_contactForce(m, d, i, buf)
+                contact_force(m, d, i, buf)
                 f0, f1, f2, t0, t1, t2 = buf.tolist()
-                a = frames[i]  # rows: normal, tangent 1, tangent 2 (world)
-                fx = sign * (f0 * a[0] + f1 * a[3] + f2 * a[6])
-                fy = sign * (f0 * a[1] + f1 * a[4] + f2 * a[7])
-                fz = sign * (f0 * a[2] + f1 * a[5] + f2 * a[8])
-                p, c = pos[i], centres[side]
-                rx, ry, rz = p[0] - c[0], p[1] - c[1], p[2] - c[2]
+                # rows: normal, tangent 1, tangent 2 (world)
+                a0, a1, a2, a3, a4, a5, a6, a7, a8 = frames[i]
+                fx = sign * (f0 * a0 + f1 * a3 + f2 * a6)
+                fy = sign * (f0 * a1 + f1 * a4 + f2 * a7)
+                fz = sign * (f0 * a2 + f1 * a5 + f2 * a8)
+                px, py, pz = pos[i]
+                cx, cy, cz = centres[side]
+                rx, ry, rz = px - cx, py - cy, pz - cz
                 o = 6 * side
                 acc[o] += fx
                 acc[o + 1] += fy
                 acc[o + 2] += fz
-                acc[o + 3] += sign * (t0 * a[0] + t1 * a[3] + t2 * a[6]) + ry * fz - rz * fy
-                acc[o + 4] += sign * (t0 * a[1] + t1 * a[4] + t2 * a[7]) + rz * fx - rx * fz
-                acc[o + 5] += sign * (t0 * a[2] + t1 * a[5] + t2 * a[8]) + rx * fy - ry * fx
+                acc[o + 3] += sign * (t0 * a0 + t1 * a3 + t2 * a6) + ry * fz - rz * fy
+                acc[o + 4] += sign * (t0 * a1 + t1 * a4 + t2 * a7) + rz * fx - rx * fz
+                acc[o + 5] += sign * (t0 * a2 + t1 * a5 + t2 * a8) + rx * fy - ry * fx
         self._wrench[:] = acc
 
     def _feet(self) -> tuple[FootState, FootState]:

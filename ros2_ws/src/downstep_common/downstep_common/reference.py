@@ -100,14 +100,20 @@ class StepReference:
 
 
 class _Fast:
-    """Precomputed, pure-Python data for `evaluate` (power-basis swing polynomials, knots)."""
+    """Precomputed, pure-Python data for `evaluate`: the swing polynomials in power basis,
+    highest order first (Horner's order), per axis and derivative; the knots and values."""
 
-    __slots__ = ('px', 'py', 'pz', 'knots', 'z', 'dz', 'fs', 'dfs', 'fw', 'dfw', 'xy_stand')
+    __slots__ = ('sw', 'p_end', 'knots', 'z', 'dz', 'fs', 'dfs', 'fw', 'dfw', 'xy_stand')
 
     def __init__(self, ref: StepReference) -> None:
-        self.px = _poly(ref.swing_bezier_x)
-        self.py = _poly(ref.swing_bezier_y)
-        self.pz = _poly(ref.swing_bezier_z)
+        px, py, pz = (
+            _poly(ref.swing_bezier_x),
+            _poly(ref.swing_bezier_y),
+            _poly(ref.swing_bezier_z),
+        )
+        # sw[order] = (x, y, z) coefficients of b, b', b'' (reversed for _horner)
+        self.sw = tuple(tuple(c[order][::-1] for c in (px, py, pz)) for order in range(3))
+        self.p_end = (sum(px[0]), sum(py[0]), sum(pz[0]))  # b(1)
         self.knots = [float(v) for v in ref.knot_tau]
         self.z = [float(v) for v in ref.z_com]
         self.dz = [float(v) for v in ref.dz_com]
@@ -116,7 +122,7 @@ class _Fast:
         self.fw = [float(v) for v in ref.grf_swing]
         self.dfw = [float(v) for v in ref.dgrf_swing]
         xy = np.asarray(ref.p_com_xy_stand, dtype=float).reshape(-1, 2)
-        self.xy_stand = (_poly(xy[:, 0]), _poly(xy[:, 1]))
+        self.xy_stand = (_poly(xy[:, 0])[0][::-1], _poly(xy[:, 1])[0][::-1])
 
 
 def _poly(ctrl: np.ndarray) -> tuple[list[float], list[float], list[float]]:
@@ -129,9 +135,10 @@ def _poly(ctrl: np.ndarray) -> tuple[list[float], list[float], list[float]]:
     return c, d, dd
 
 
-def _horner(c: list[float], s: float) -> float:
+def _horner(c_high_first: list[float], s: float) -> float:
+    """The polynomial of coefficients c (highest order first) at s."""
     acc = 0.0
-    for coef in reversed(c):
+    for coef in c_high_first:
         acc = acc * s + coef
     return acc
 
@@ -168,99 +175,118 @@ def hermite(knots: list[float], y: list[float], dy: list[float], tau: float):
 
 
 _TEMPLATE = ReferenceSample().__dict__
-_ARRAYS = tuple(k for k, v in _TEMPLATE.items() if isinstance(v, np.ndarray))
-
-
-def _new_sample() -> ReferenceSample:
-    """A default ReferenceSample, built faster than the dataclass constructor (fresh arrays)."""
-    out = ReferenceSample.__new__(ReferenceSample)
-    d = dict(_TEMPLATE)
-    for k in _ARRAYS:
-        d[k] = _TEMPLATE[k].copy()
-    out.__dict__ = d
-    return out
-
-
-def _basis(knots: list[float], tau: float):
-    """Interval and cubic Hermite basis (values, d/dtau, d2/dtau2) at tau; None when clamped."""
-    n = len(knots)
-    if n == 0:
-        return None
-    if tau < knots[0] or n == 1:
-        return 0, None
-    if tau > knots[-1]:
-        return n - 1, None
-    i = min(bisect_right(knots, tau) - 1, n - 2)  # a knot itself: the interval it starts
-    h = knots[i + 1] - knots[i]
-    u = (tau - knots[i]) / h
-    u2 = u * u
-    u3 = u2 * u
-    b = (2 * u3 - 3 * u2 + 1, (u3 - 2 * u2 + u) * h, -2 * u3 + 3 * u2, (u3 - u2) * h)
-    d = ((6 * u2 - 6 * u) / h, 3 * u2 - 4 * u + 1, (-6 * u2 + 6 * u) / h, 3 * u2 - 2 * u)
-    dd = ((12 * u - 6) / (h * h), (6 * u - 4) / h, (-12 * u + 6) / (h * h), (6 * u - 2) / h)
-    return i, (b, d, dd)
-
-
-def _apply(basis, y: list[float], dy: list[float], order: int) -> float:
-    i, w = basis
-    if w is None:
-        return y[i] if order == 0 else 0.0
-    c = w[order]
-    return c[0] * y[i] + c[1] * dy[i] + c[2] * y[i + 1] + c[3] * dy[i + 1]
+_NAN = math.nan
+_array = np.array
+_zeros = np.zeros
+_SSP, _DSP, _STAND = Domain.SSP, Domain.DSP, Domain.STAND
 
 
 def evaluate(ref: StepReference, t: float) -> ReferenceSample:
     """Desired outputs at sim time t from one step's trajectory parameters (see module doc)."""
-    fast = ref.__dict__.get('_fast')
+    rd = ref.__dict__
+    fast = rd.get('_fast')
     if fast is None:
-        fast = _Fast(ref)
-        ref.__dict__['_fast'] = fast
+        fast = rd['_fast'] = _Fast(ref)
     tau = t - ref.t_step_start
-    out = _new_sample()
-    out.t_s = t
-    out.stance_leg = ref.stance_leg
-    out.heading = ref.heading
-    out.ground_height = ref.ground_height
-    bas = _basis(fast.knots, tau)
-    grf = out.grf_z
-    st = int(ref.stance_leg)
-    if bas is None:
-        out.z_com = math.nan
+    stance = ref.stance_leg
+    st = int(stance)
+    # the ReferenceSample's fields, in its order (a fresh dict of fresh arrays per sample)
+    d = dict(_TEMPLATE)
+    d['t_s'] = t
+    d['stance_leg'] = stance
+    d['heading'] = ref.heading
+    d['ground_height'] = ref.ground_height
+    grf = [_NAN, _NAN]
+    # z_com and the GRFs: cubic Hermite basis on the knot interval of tau (held outside)
+    knots = fast.knots
+    n = len(knots)
+    if n == 0:
+        w = None
+        d['z_com'] = _NAN
+    elif tau < knots[0] or n == 1 or tau > knots[-1]:
+        i = 0 if (tau < knots[0] or n == 1) else n - 1
+        d['z_com'] = fast.z[i]
+        d['dz_com'] = 0.0
+        d['ddz_com'] = 0.0
+        grf[st] = fast.fs[i]
+        w = (i, None)
     else:
-        out.z_com = _apply(bas, fast.z, fast.dz, 0)
-        out.dz_com = _apply(bas, fast.z, fast.dz, 1)
-        out.ddz_com = _apply(bas, fast.z, fast.dz, 2)
-        grf[st] = _apply(bas, fast.fs, fast.dfs, 0)
+        i = bisect_right(knots, tau) - 1  # a knot itself: the interval it starts
+        if i > n - 2:
+            i = n - 2
+        h = knots[i + 1] - knots[i]
+        u = (tau - knots[i]) / h
+        u2 = u * u
+        u3 = u2 * u
+        b0, b1, b2, b3 = (
+            2 * u3 - 3 * u2 + 1,
+            (u3 - 2 * u2 + u) * h,
+            -2 * u3 + 3 * u2,
+            (u3 - u2) * h,
+        )
+        z, dz, j = fast.z, fast.dz, i + 1
+        d['z_com'] = b0 * z[i] + b1 * dz[i] + b2 * z[j] + b3 * dz[j]
+        hh = h * h
+        d['dz_com'] = (
+            (6 * u2 - 6 * u) / h * z[i]
+            + (3 * u2 - 4 * u + 1) * dz[i]
+            + (-6 * u2 + 6 * u) / h * z[j]
+            + (3 * u2 - 2 * u) * dz[j]
+        )
+        d['ddz_com'] = (
+            (12 * u - 6) / hh * z[i]
+            + (6 * u - 4) / h * dz[i]
+            + (-12 * u + 6) / hh * z[j]
+            + (6 * u - 2) / h * dz[j]
+        )
+        fs, dfs = fast.fs, fast.dfs
+        grf[st] = b0 * fs[i] + b1 * dfs[i] + b2 * fs[j] + b3 * dfs[j]
+        w = (i, (b0, b1, b2, b3))
+    d['xy_com'] = _zeros(2)
     if ref.mode == MODE_STAND:
-        out.domain = Domain.STAND
+        d['domain'] = _STAND
         s = min(1.0, max(0.0, tau / ref.t_ssp)) if ref.t_ssp > 0.0 else 1.0
-        out.phase = s
-        out.xy_com = np.array([_horner(fast.xy_stand[0][0], s), _horner(fast.xy_stand[1][0], s)])
-        if bas is not None:
-            grf[1 - st] = _apply(bas, fast.fw, fast.dfw, 0)
-        return out
-    t_ssp = ref.t_ssp
-    px, py, pz = fast.px, fast.py, fast.pz
-    if tau < t_ssp:
-        out.domain = Domain.SSP
-        s = max(0.0, tau / t_ssp)
-        out.phase = s
-        inv = 1.0 / t_ssp
-        out.p_swing = np.array([_horner(px[0], s), _horner(py[0], s), _horner(pz[0], s)])
-        out.v_swing = np.array(
-            [_horner(px[1], s) * inv, _horner(py[1], s) * inv, _horner(pz[1], s) * inv]
-        )
-        inv2 = inv * inv
-        out.a_swing = np.array(
-            [_horner(px[2], s) * inv2, _horner(py[2], s) * inv2, _horner(pz[2], s) * inv2]
-        )
+        d['phase'] = s
+        d['xy_com'] = _array((_horner(fast.xy_stand[0], s), _horner(fast.xy_stand[1], s)))
+        if w is not None:
+            grf[1 - st] = _swing_grf(fast, w)
+        d['p_swing'], d['v_swing'], d['a_swing'] = _zeros(3), _zeros(3), _zeros(3)
     else:
-        out.domain = Domain.DSP
-        out.phase = min(1.0, (tau - t_ssp) / ref.t_dsp) if ref.t_dsp > 0.0 else 1.0
-        out.p_swing = np.array([sum(px[0]), sum(py[0]), sum(pz[0])])  # b(1)
-        if bas is not None:
-            grf[1 - st] = _apply(bas, fast.fw, fast.dfw, 0)
+        t_ssp = ref.t_ssp
+        if tau < t_ssp:
+            d['domain'] = _SSP
+            s = max(0.0, tau / t_ssp)
+            d['phase'] = s
+            inv = 1.0 / t_ssp
+            inv2 = inv * inv
+            (px, py, pz), (vx, vy, vz), (ax, ay, az) = fast.sw
+            d['p_swing'] = _array((_horner(px, s), _horner(py, s), _horner(pz, s)))
+            d['v_swing'] = _array(
+                (_horner(vx, s) * inv, _horner(vy, s) * inv, _horner(vz, s) * inv)
+            )
+            d['a_swing'] = _array(
+                (_horner(ax, s) * inv2, _horner(ay, s) * inv2, _horner(az, s) * inv2)
+            )
+        else:
+            d['domain'] = _DSP
+            d['phase'] = min(1.0, (tau - t_ssp) / ref.t_dsp) if ref.t_dsp > 0.0 else 1.0
+            d['p_swing'] = _array(fast.p_end)
+            d['v_swing'], d['a_swing'] = _zeros(3), _zeros(3)
+            if w is not None:
+                grf[1 - st] = _swing_grf(fast, w)
+    d['grf_z'] = _array(grf)
+    out = ReferenceSample.__new__(ReferenceSample)
+    out.__dict__ = d
     return out
+
+
+def _swing_grf(fast: _Fast, w) -> float:
+    """The swing foot's desired GRF (value) on the Hermite basis w = (interval, weights)."""
+    i, b = w
+    if b is None:
+        return fast.fw[i]
+    fw, dfw = fast.fw, fast.dfw
+    return b[0] * fw[i] + b[1] * dfw[i] + b[2] * fw[i + 1] + b[3] * dfw[i + 1]
 
 
 class ReferenceBuffer:

@@ -60,12 +60,47 @@ class ControllerStatus:
     attempts: int = 0  # QPs tried this tick
 
 
+_STATUS_TEMPLATE = ControllerStatus().__dict__
+
+
+def _new_status(stance_leg: Leg, z_com_desired: float) -> ControllerStatus:
+    """ControllerStatus(stance_leg=..., z_com_desired=...), built faster than the dataclass
+    constructor (fresh arrays)."""
+    st = ControllerStatus.__new__(ControllerStatus)
+    d = dict(_STATUS_TEMPLATE)
+    d['stance_leg'], d['z_com_desired'] = stance_leg, z_com_desired
+    d['grf_z'], d['grf_lower'], d['grf_upper'] = _NAN2.copy(), _NAN2.copy(), _NAN2.copy()
+    st.__dict__ = d
+    return st
+
+
 @dataclass
 class _Plan:
     domain: Domain
     stance: tuple  # stance sides, e.g. ('left',) or ('left', 'right')
     swing: str | None
     backup: bool
+
+
+def _plan_table() -> dict:
+    """(domain, stance leg) -> the plans of `TaskSpaceController._plans`: STAND and SSP a list
+    of one, DSP (dsp, keep_old: the delayed impact of the new foot, take_new: the early lift-off
+    of the old foot)."""
+    out = {}
+    for leg in Leg:
+        st, other = leg.side, leg.other.side
+        both = ('left', 'right')
+        out[Domain.STAND, leg] = [_Plan(Domain.STAND, both, None, False)]
+        out[Domain.SSP, leg] = [_Plan(Domain.SSP, (st,), other, False)]
+        out[Domain.DSP, leg] = (
+            _Plan(Domain.DSP, both, None, False),
+            _Plan(Domain.SSP, (st,), other, True),
+            _Plan(Domain.SSP, (other,), st, True),
+        )
+    return out
+
+
+_PLANS = _plan_table()
 
 
 class TaskSpaceController:
@@ -103,6 +138,12 @@ class TaskSpaceController:
         springs = self.dyn.idx.spring_dof.reshape(len(SIDES), len(SPRING_LEG_JOINTS))
         shin = SPRING_LEG_JOINTS.index('shin')
         self._shin_dof = {side: int(springs[k, shin]) for k, side in enumerate(SIDES)}
+        self._com_world = self.dyn.data.subtree_com[self.dyn.idx.pelvis_body]  # a view [m]
+        # knee actuator and shin-spring dof per side, for _spring_damping
+        self._knee_shin = {
+            side: (self._knee_actuator[side], self._shin_dof[side]) for side in SIDES
+        }
+        self._damping = np.zeros(nu)  # _spring_damping's torque [N m]
         self._xy_target = None
         self._t_last = None
         self._last_swing = {}  # side -> last swing reference (p, v) from an SSP sample
@@ -140,19 +181,14 @@ class TaskSpaceController:
         return r
 
     def _plans(self, obs: Observation, ref: ReferenceSample) -> list:
-        st = ref.stance_leg.side
-        other = ref.stance_leg.other.side
         del obs  # the contact state is tracked in _update_contacts
-        if ref.domain == Domain.STAND:
-            return [_Plan(Domain.STAND, ('left', 'right'), None, False)]
-        if ref.domain == Domain.SSP:
-            return [_Plan(Domain.SSP, (st,), other, False)]
-        # DSP: weight moves from `st` to `other`. The new foot's touchdown is latched for the
-        # rest of the DSP (contact flags chatter at impact); the old foot counts as lifted
-        # only after `liftoff_ticks` ticks without contact.
-        dsp = _Plan(Domain.DSP, ('left', 'right'), None, False)
-        keep_old = _Plan(Domain.SSP, (st,), other, True)  # delayed impact of the new foot
-        take_new = _Plan(Domain.SSP, (other,), st, True)  # early lift-off of the old foot
+        plans = _PLANS[ref.domain, ref.stance_leg]
+        if ref.domain != Domain.DSP:
+            return plans
+        # DSP: weight moves from the stance leg to the other. The new foot's touchdown is
+        # latched for the rest of the DSP (contact flags chatter at impact); the old foot counts
+        # as lifted only after `liftoff_ticks` ticks without contact.
+        dsp, keep_old, take_new = plans
         new_down = self._touchdown_latched
         old_up = self._old_off_ticks >= self.params.liftoff_ticks
         if new_down and not old_up:
@@ -176,7 +212,7 @@ class TaskSpaceController:
     def _formulate(self, plan: _Plan, ref: ReferenceSample) -> tsc.QPMatrices:
         """The plan's QP, from the Python formulation or the compiled one."""
         p = self.params
-        grf_l, grf_r = ref.grf_z
+        grf_l, grf_r = ref.grf_z.tolist()
         grf = [grf_l if s == 'left' else grf_r for s in plan.stance]
         extra, w_cop = None, p.w_cop
         if plan.domain == Domain.SSP:
@@ -201,7 +237,7 @@ class TaskSpaceController:
         """Torques (10, actuator order, N m) and the status for one state tick."""
         t0 = time.perf_counter()
         dyn = self.dyn
-        status = ControllerStatus(stance_leg=ref.stance_leg, z_com_desired=ref.z_com)
+        status = _new_status(ref.stance_leg, ref.z_com)
         if self._compiled is None:
             dyn.update(obs.qpos, obs.qvel)
         else:
@@ -246,8 +282,9 @@ class TaskSpaceController:
             status.domain = ref.domain
         else:
             tau = tau + self._spring_damping(obs, swing, stance)
-        tau = np.minimum(np.maximum(tau, self._tau_min), self._tau_max)  # = np.clip, cheaper
-        status.z_com_actual = float(dyn.data.subtree_com[dyn.idx.pelvis_body, 2])
+        tau = np.maximum(tau, self._tau_min)  # = np.clip, cheaper
+        np.minimum(tau, self._tau_max, out=tau)
+        status.z_com_actual = float(self._com_world[2])
         status.tick_time_s = time.perf_counter() - t0
         return tau, status
 
@@ -263,15 +300,18 @@ class TaskSpaceController:
         the spring in series between motor and load, this is the force-rate feedback of a
         series-elastic actuator (tau_s = -k q_s, so the term is -(kd / k) d tau_s / dt);
         without it the body bounces on the springs and the measured GRF overshoots the QP's
-        (README, "Spring damping on the knees").
+        (README, "Spring damping on the knees"). The result is a buffer the next call reuses.
         """
         p = self.params
-        out = np.zeros(len(self.dyn.idx.actuated_dof))
-        gains = {side: p.kd_stance_spring for side in stance}
+        out = self._damping
+        out.fill(0.0)
+        qvel, knee_shin = obs.qvel, self._knee_shin
+        for side in stance:
+            knee, shin = knee_shin[side]
+            out[knee] = p.kd_stance_spring * qvel[shin]
         if swing is not None:
-            gains[swing] = p.kd_swing_spring
-        for side, kd in gains.items():
-            out[self._knee_actuator[side]] = kd * obs.qvel[self._shin_dof[side]]
+            knee, shin = knee_shin[swing]
+            out[knee] = p.kd_swing_spring * qvel[shin]
         return out
 
     def _update_targets(self, ref: ReferenceSample, dt: float) -> None:

@@ -31,6 +31,8 @@ import sys
 import time
 from types import SimpleNamespace
 
+from downstep_common.cdr import STATE_FLAT, STATE_FLAT_QPOS
+from downstep_common.state import Observation
 import numpy as np
 
 from downstep_tools.gait import FALL_HEIGHT_M
@@ -118,23 +120,34 @@ class LoopResult:
         return math.isfinite(self.t_fall_s)
 
 
-def observation(o):
-    """The state mirror `downstep_common.state.Observation` of a bridge observation (copies)."""
-    from downstep_common.state import Observation
+_P_COM, _V_COM = STATE_FLAT['p_com'], STATE_FLAT['v_com']
+_FEET0 = STATE_FLAT['feet'].start
+_P_LEFT, _P_RIGHT = slice(_FEET0, _FEET0 + 3), slice(_FEET0 + 3, _FEET0 + 6)
+_ANGMOM = STATE_FLAT['angmom']
+_W0 = STATE_FLAT['wrench'].start
+_FZ = slice(_W0 + 2, _W0 + 12, 6)  # the vertical force of each foot's wrench (left, right)
 
-    return Observation(
-        t_s=o.t_s,
-        qpos=o.qpos.copy(),
-        qvel=o.qvel.copy(),
-        p_com_in_world=o.p_com_in_world.copy(),
-        v_com_in_world=o.v_com_in_world.copy(),
-        p_left_foot_in_world=o.p_feet_in_world[0].copy(),
-        p_right_foot_in_world=o.p_feet_in_world[1].copy(),
-        contact=np.array(o.contact, dtype=bool),
-        tick=o.tick,
-        mode=int(o.mode),
-        l_com_in_world=o.l_com_in_world.copy(),
-    )
+
+def observation(o):
+    """The state mirror `downstep_common.state.Observation` of a bridge observation: views into
+    one copy of its flat vector (nothing is shared with o)."""
+    f = o.flat.copy()
+    q1 = STATE_FLAT_QPOS + o.nq
+    obs = Observation.__new__(Observation)  # the dataclass' fields, in its order
+    obs.__dict__ = {
+        't_s': o.t_s,
+        'qpos': f[STATE_FLAT_QPOS:q1],
+        'qvel': f[q1:],
+        'p_com_in_world': f[_P_COM],
+        'v_com_in_world': f[_V_COM],
+        'p_left_foot_in_world': f[_P_LEFT],
+        'p_right_foot_in_world': f[_P_RIGHT],
+        'contact': np.array(o.contact, dtype=bool),
+        'tick': o.tick,
+        'mode': int(o.mode),
+        'l_com_in_world': f[_ANGMOM],
+    }
+    return obs
 
 
 def _terrain_msg(sim) -> SimpleNamespace:
@@ -247,7 +260,7 @@ class ClosedLoop:
                 )
                 inject.append((t, msg))
                 res.terrain_log.append((t, f'inject: {d.reason}'))
-            fz_peak.add(o.wrench_feet_in_world[:, 2])
+            fz_peak.add(o.flat[_FZ])
             obs = observation(o)  # one mirror per tick, for the planner and the controller
             if o.tick % LOW_RATE_DIVIDER == 0:
                 peak_rows.append((t, *fz_peak.take()))
@@ -284,7 +297,7 @@ class ClosedLoop:
                 t_ref[k] += clock() - c0
             try:
                 tau, status = self.ctl.step(obs, ref)
-                if not np.all(np.isfinite(tau)):
+                if not math.isfinite(tau @ tau):  # NaN or inf in tau
                     raise FloatingPointError('non-finite torque')
             except Exception as exc:  # the node answers with damping
                 res.n_exceptions += 1
@@ -295,9 +308,9 @@ class ClosedLoop:
             if status is not None:
                 row = (
                     t,
-                    *status.grf_z,
-                    *status.grf_lower,
-                    *status.grf_upper,
+                    *status.grf_z.tolist(),
+                    *status.grf_lower.tolist(),
+                    *status.grf_upper.tolist(),
                     status.z_com_desired,
                     status.z_com_actual,
                     int(status.domain),

@@ -238,6 +238,8 @@ class CassieSim:
         self._contact = (False, False)
         self._contact_f = np.zeros(2)
         self._foot_contacts: list[tuple[int, int, float]] = []  # (contact, side, sign)
+        self._contact_frames: list = []  # MjData.contact.frame, pos of the last collision
+        self._contact_pos: list = []  # (read where there are foot contacts)
         self._changes: list[TerrainChange] = []
         self.reset()
 
@@ -418,15 +420,17 @@ class CassieSim:
     def _collect_contacts(self) -> None:
         """Contact flags of the current state, and which contacts are foot-on-terrain.
 
-        The contact list found here is the one the next mj_step2 solves, so `_collect_wrenches`
-        reuses the classification.
+        The contact list found here is the one the next mj_step2 solves (it changes neither the
+        list nor the contact frames), so `_collect_wrenches` reuses the classification and the
+        frames and positions read here.
         """
         fc = []
         left = right = False
         d = self.data
         if d.ncon:
             side_of, is_terrain = self._geom_side, self._is_terrain
-            for i, (g1, g2) in enumerate(d.contact.geom.tolist()):
+            con = d.contact
+            for i, (g1, g2) in enumerate(con.geom.tolist()):
                 s1, s2 = side_of[g1], side_of[g2]
                 if s1 >= 0 and is_terrain[g2]:
                     fc.append((i, s1, -1.0))  # the foot is geom1: force on it is -f
@@ -438,6 +442,8 @@ class CassieSim:
                     left = True
                 else:
                     right = True
+            if fc:
+                self._contact_frames, self._contact_pos = con.frame.tolist(), con.pos.tolist()
         self._foot_contacts = fc
         self._contact = (left, right)
         self._contact_f[0] = left
@@ -454,8 +460,7 @@ class CassieSim:
         fc = self._foot_contacts
         if fc:
             m, d = self.model, self.data
-            con = d.contact
-            frames, pos = con.frame.tolist(), con.pos.tolist()
+            frames, pos = self._contact_frames, self._contact_pos
             centres = (self._foot_xpos[0].tolist(), self._foot_xpos[1].tolist())
             buf = self._buf6
             contact_force = mujoco.mj_contactForce

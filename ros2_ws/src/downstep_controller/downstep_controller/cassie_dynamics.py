@@ -72,6 +72,7 @@ class CassieDynamics:
         m = self.model
         self.data = mujoco.MjData(m)
         self.idx = CassieIndices.from_model(m)
+        self._com_view = self.data.subtree_com[self.idx.pelvis_body]  # whole-body CoM [m]
         self.nv, self.nu = m.nv, self.idx.nu
         self.gravity_in_world = np.array(m.opt.gravity)
         self.total_mass = float(np.sum(m.body_mass[1:]))
@@ -435,7 +436,7 @@ class CassieDynamics:
         MjData and arrays (downstep_controller.compiled_tsc: what update() computes)."""
         self._D_valid = False
         self._memo = {}
-        self._origin = self.data.subtree_com[self.idx.pelvis_body].copy()
+        self._origin = self._com_view.copy()
 
     @property
     def D(self) -> np.ndarray:

@@ -331,14 +331,17 @@ class TaskSpaceController:
             self._last_swing[ref.stance_leg.other.side] = np.array(ref.p_swing, dtype=float)
 
     def _report_grf(self, status: ControllerStatus, qp: tsc.QPMatrices, tau: np.ndarray) -> None:
-        Fc = qp.contact_forces(tau).tolist()  # per stance foot, CONTACT_ROWS_PER_FOOT forces
+        # qp.contact_forces(tau), flat: F_h's contact rows, CONTACT_ROWS_PER_FOOT per stance foot
+        F = (qp.f0 + qp.F_tau @ tau).tolist()
+        r = qp.n_internal
         grf = [0.0, 0.0]
-        bounds = qp.grf_bounds.tolist()
-        for k, side in enumerate(qp.stance_sides):
+        lo, hi = status.grf_lower, status.grf_upper
+        for (b_lo, b_hi), side in zip(qp.grf_bounds.tolist(), qp.stance_sides, strict=True):
             i = 0 if side == 'left' else 1
-            fz = Fc[k][tsc.F1_Z] + Fc[k][tsc.F2_Z]
+            fz = F[r + tsc.F1_Z] + F[r + tsc.F2_Z]
             grf[i] = 0.0 if fz != fz else fz  # NaN: 0
-            status.grf_lower[i], status.grf_upper[i] = bounds[k]
+            lo[i], hi[i] = b_lo, b_hi
+            r += tsc.CONTACT_ROWS_PER_FOOT
         status.grf_z[:] = grf
 
     def _fallback(self, obs: Observation) -> np.ndarray:

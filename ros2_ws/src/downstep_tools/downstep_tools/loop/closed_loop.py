@@ -124,6 +124,7 @@ _P_COM, _V_COM = STATE_FLAT['p_com'], STATE_FLAT['v_com']
 _FEET0 = STATE_FLAT['feet'].start
 _P_LEFT, _P_RIGHT = slice(_FEET0, _FEET0 + 3), slice(_FEET0 + 3, _FEET0 + 6)
 _ANGMOM = STATE_FLAT['angmom']
+_PELVIS_Z = STATE_FLAT['p_pelvis'].start + 2  # the pelvis height in the flat vector
 _W0 = STATE_FLAT['wrench'].start
 _FZ = slice(_W0 + 2, _W0 + 12, 6)  # the vertical force of each foot's wrench (left, right)
 
@@ -242,11 +243,12 @@ class ClosedLoop:
         pushing, k = False, -1
         rows, st_rows, refs, terrain, announce, inject = [], [], [], [], [], []
         fz_peak, peak_rows = WindowPeak(2), []  # as the bridge's /cassie/foot_force_peak
-        peak = None
+        peak, peak_max = None, 0.0  # the window's row of the largest GRF, that GRF [N]
         injected = ev is None
         tau_prev = np.zeros(10)
         o = sim.observation()
         digest = hashlib.sha256()
+        fall_height = p.fall_height_m
         for k in range(n):
             t = o.t_s
             if sim.held and 0.0 <= p.release_after_s <= t:
@@ -262,7 +264,8 @@ class ClosedLoop:
                 res.terrain_log.append((t, f'inject: {d.reason}'))
             fz_peak.add(o.flat[_FZ])
             obs = observation(o)  # one mirror per tick, for the planner and the controller
-            if o.tick % LOW_RATE_DIVIDER == 0:
+            phase = o.tick % LOW_RATE_DIVIDER
+            if phase == 0:
                 peak_rows.append((t, *fz_peak.take()))
                 if planner is not None:
                     c0 = clock() if clock else 0.0
@@ -306,20 +309,24 @@ class ClosedLoop:
                 tau = -self.ctl.params.fallback_kd * obs.qvel[sim.idx.actuated_dof]
                 status = None
             if status is not None:
-                row = (
-                    t,
-                    *status.grf_z.tolist(),
-                    *status.grf_lower.tolist(),
-                    *status.grf_upper.tolist(),
-                    status.z_com_desired,
-                    status.z_com_actual,
-                    int(status.domain),
-                    status.fallback_in_use,
-                    status.backup_in_use,
-                )
-                if peak is None or max(row[1], row[2]) > max(peak[1], peak[2]):
-                    peak = row
-            if o.tick % LOW_RATE_DIVIDER == LOW_RATE_DIVIDER - 1 and peak is not None:
+                # the tick of the largest GRF of the window (max(row[1], row[2]) of the row)
+                g_left, g_right = status.grf_z.tolist()
+                g_max = max(g_left, g_right)
+                if peak is None or g_max > peak_max:
+                    peak_max = g_max
+                    peak = (
+                        t,
+                        g_left,
+                        g_right,
+                        *status.grf_lower.tolist(),
+                        *status.grf_upper.tolist(),
+                        status.z_com_desired,
+                        status.z_com_actual,
+                        int(status.domain),
+                        status.fallback_in_use,
+                        status.backup_in_use,
+                    )
+            if phase == LOW_RATE_DIVIDER - 1 and peak is not None:
                 st_rows.append(peak)
                 peak = None
             if on_tick is not None:
@@ -349,7 +356,7 @@ class ClosedLoop:
             o = sim.observation()
             if after_step is not None:
                 after_step(o, status, ref)
-            if o.p_pelvis_in_world[2] < p.fall_height_m:
+            if o.flat[_PELVIS_Z] < fall_height:
                 res.t_fall_s = o.t_s
                 break
         terrain.append((o.t_s, _terrain_msg(sim)))

@@ -49,6 +49,10 @@ class CassieObservation:
         self._nq = nq
 
     @property
+    def nq(self) -> int:  # number of generalized positions (qpos starts at FLAT_QPOS) [-]
+        return self._nq
+
+    @property
     def qpos(self) -> np.ndarray:  # (nq,) [m, rad; quaternions w x y z]
         return self.flat[FLAT_QPOS : FLAT_QPOS + self._nq]
 
@@ -234,6 +238,8 @@ class CassieSim:
         self._contact = (False, False)
         self._contact_f = np.zeros(2)
         self._foot_contacts: list[tuple[int, int, float]] = []  # (contact, side, sign)
+        self._contact_frames: list = []  # MjData.contact.frame, pos of the last collision
+        self._contact_pos: list = []  # (read where there are foot contacts)
         self._changes: list[TerrainChange] = []
         self.reset()
 
@@ -333,6 +339,8 @@ class CassieSim:
 
     def pop_terrain_changes(self) -> list[TerrainChange]:
         """What the terrain did since the last call (placed, dropped, passed, ...)."""
+        if not self._changes:
+            return []
         out = self._changes[:]
         self._changes.clear()
         return out
@@ -412,15 +420,17 @@ class CassieSim:
     def _collect_contacts(self) -> None:
         """Contact flags of the current state, and which contacts are foot-on-terrain.
 
-        The contact list found here is the one the next mj_step2 solves, so `_collect_wrenches`
-        reuses the classification.
+        The contact list found here is the one the next mj_step2 solves (it changes neither the
+        list nor the contact frames), so `_collect_wrenches` reuses the classification and the
+        frames and positions read here.
         """
         fc = []
         left = right = False
         d = self.data
         if d.ncon:
             side_of, is_terrain = self._geom_side, self._is_terrain
-            for i, (g1, g2) in enumerate(d.contact.geom.tolist()):
+            con = d.contact
+            for i, (g1, g2) in enumerate(con.geom.tolist()):
                 s1, s2 = side_of[g1], side_of[g2]
                 if s1 >= 0 and is_terrain[g2]:
                     fc.append((i, s1, -1.0))  # the foot is geom1: force on it is -f
@@ -432,6 +442,8 @@ class CassieSim:
                     left = True
                 else:
                     right = True
+            if fc:
+                self._contact_frames, self._contact_pos = con.frame.tolist(), con.pos.tolist()
         self._foot_contacts = fc
         self._contact = (left, right)
         self._contact_f[0] = left
@@ -448,26 +460,28 @@ class CassieSim:
         fc = self._foot_contacts
         if fc:
             m, d = self.model, self.data
-            con = d.contact
-            frames, pos = con.frame.tolist(), con.pos.tolist()
+            frames, pos = self._contact_frames, self._contact_pos
             centres = (self._foot_xpos[0].tolist(), self._foot_xpos[1].tolist())
             buf = self._buf6
+            contact_force = mujoco.mj_contactForce
             for i, side, sign in fc:
-                mujoco.mj_contactForce(m, d, i, buf)
+                contact_force(m, d, i, buf)
                 f0, f1, f2, t0, t1, t2 = buf.tolist()
-                a = frames[i]  # rows: normal, tangent 1, tangent 2 (world)
-                fx = sign * (f0 * a[0] + f1 * a[3] + f2 * a[6])
-                fy = sign * (f0 * a[1] + f1 * a[4] + f2 * a[7])
-                fz = sign * (f0 * a[2] + f1 * a[5] + f2 * a[8])
-                p, c = pos[i], centres[side]
-                rx, ry, rz = p[0] - c[0], p[1] - c[1], p[2] - c[2]
+                # rows: normal, tangent 1, tangent 2 (world)
+                a0, a1, a2, a3, a4, a5, a6, a7, a8 = frames[i]
+                fx = sign * (f0 * a0 + f1 * a3 + f2 * a6)
+                fy = sign * (f0 * a1 + f1 * a4 + f2 * a7)
+                fz = sign * (f0 * a2 + f1 * a5 + f2 * a8)
+                px, py, pz = pos[i]
+                cx, cy, cz = centres[side]
+                rx, ry, rz = px - cx, py - cy, pz - cz
                 o = 6 * side
                 acc[o] += fx
                 acc[o + 1] += fy
                 acc[o + 2] += fz
-                acc[o + 3] += sign * (t0 * a[0] + t1 * a[3] + t2 * a[6]) + ry * fz - rz * fy
-                acc[o + 4] += sign * (t0 * a[1] + t1 * a[4] + t2 * a[7]) + rz * fx - rx * fz
-                acc[o + 5] += sign * (t0 * a[2] + t1 * a[5] + t2 * a[8]) + rx * fy - ry * fx
+                acc[o + 3] += sign * (t0 * a0 + t1 * a3 + t2 * a6) + ry * fz - rz * fy
+                acc[o + 4] += sign * (t0 * a1 + t1 * a4 + t2 * a7) + rz * fx - rx * fz
+                acc[o + 5] += sign * (t0 * a2 + t1 * a5 + t2 * a8) + rx * fy - ry * fx
         self._wrench[:] = acc
 
     def _feet(self) -> tuple[FootState, FootState]:

@@ -251,6 +251,44 @@ def test_log_time_follows_the_sim_clock_and_the_bag_opens_in_rosbags(
 
 
 @pytest.mark.ros
+def test_negative_stamps_are_recorded_not_fatal(processes, ros_node, tmp_path):
+    """A negative header stamp and a negative /clock are legal ROS; MCAP times are unsigned.
+    The recorder keeps every message (publish time: the receive time; log time: >= 0)."""
+    from downstep_msgs.msg import DownstepEvent
+    from rosgraph_msgs.msg import Clock
+
+    bag = tmp_path / 'negative.mcap'
+    recorder = start_recorder(
+        processes, bag, '/downstep/inject', '/clock', '--publish-time', 'header'
+    )
+    node = ros_node('negative_stamps')
+    events = node.node.create_publisher(DownstepEvent, '/downstep/inject', 10)
+    clock = node.node.create_publisher(Clock, '/clock', 10)
+    assert node.wait_for(
+        lambda: events.get_subscription_count() > 0 and clock.get_subscription_count() > 0, 20.0
+    ), recorder.tail()
+    node.spin_for(0.5)
+    for i, sec in enumerate((-5, -1, 0, 3)):
+        tick = Clock()
+        tick.clock.sec = sec
+        clock.publish(tick)
+        ev = DownstepEvent(kind=DownstepEvent.KIND_UNPLANNED, depth=0.05 + 0.01 * i)
+        ev.header.stamp.sec = sec
+        events.publish(ev)
+        node.spin_for(0.1)
+    node.spin_for(0.5)
+    assert recorder.running, recorder.tail()
+    recorder.send_signal(signal.SIGINT)
+    assert recorder.wait(10) == 0, recorder.tail()
+    topics = read_bag_without_project(bag)['topics']
+    assert topics['/downstep/inject']['count'] == 4 and topics['/clock']['count'] == 4
+    assert [k // 1_000_000_000 for k in topics['/downstep/inject']['keys']] == [-5, -1, 0, 3]
+    for entry in topics.values():
+        assert min(entry['log_times']) >= 0 and min(entry['publish_times']) >= 0
+    assert topics['/clock']['log_times'][-1] == 3_000_000_000
+
+
+@pytest.mark.ros
 def test_recorder_refuses_bad_arguments_before_starting(ros_env, tmp_path):
     existing = tmp_path / 'exists.mcap'
     existing.write_bytes(b'')

@@ -1,8 +1,7 @@
 """The main job: start bridge, planner, controller and recorder, run a scenario, summarise the bag.
 
-The command line of scripts/run_downstep.sh (`parse_args`, `main`). Exit codes: 0 the robot is
-walking (or standing, with --stand) at the end; 3 it fell; 2 bad arguments; 4 the graph did not
-come up or stalled; 1 any other error.
+The command line of scripts/run_downstep.sh (`parse_args`, `main`); its exit codes are
+`EXIT_CODES` (`exit_code` decides, the first fault first).
 """
 
 from __future__ import annotations
@@ -22,7 +21,15 @@ from downstep_tools import summary as run_summary
 from downstep_tools.launch import REPO_ROOT, ProcessGroup
 from downstep_tools.params_cli import name_value_overrides
 
-EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_FELL, EXIT_STALLED = 0, 1, 2, 3, 4
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_FELL, EXIT_STALLED, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
+EXIT_CODES = {
+    EXIT_OK: 'the robot walked (or stood, with --stand) to the end',
+    EXIT_ERROR: 'another error (a missing file, a failed start)',
+    EXIT_USAGE: 'bad arguments',
+    EXIT_FELL: 'the robot fell',
+    EXIT_STALLED: 'a node died, or the graph did not come up or stalled (the node is named)',
+    EXIT_INTERRUPTED: 'interrupted (Ctrl-C or SIGTERM); the bag and the summary are complete',
+}
 MAX_DEPTH_M = 0.3
 
 
@@ -33,6 +40,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         "MCAP. With no arguments: the paper's headline case, an unplanned 10 cm downstep at "
         '0.6 m/s.',
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        epilog='exit codes: '
+        + '; '.join(f'{code} {text}' for code, text in sorted(EXIT_CODES.items())),
     )
     p.add_argument('--scenario', choices=('flat', 'planned', 'unplanned'), default='unplanned')
     p.add_argument(
@@ -198,6 +207,18 @@ def figures_line(bag: Path) -> str:
         return f'none (plotting failed: {exc}); retry with scripts/plot_bag.py {bag}'
 
 
+def exit_code(outcome: str, fell: bool) -> int:
+    """The run's exit code from the monitor's outcome and the summary's fall: the first fault
+    decides, so a node that died (or a stall) before the robot fell is 4, not 3."""
+    if outcome == 'interrupted':
+        return EXIT_INTERRUPTED
+    if outcome in ('died', 'stalled'):
+        return EXIT_STALLED
+    if outcome == 'error':
+        return EXIT_ERROR
+    return EXIT_FELL if fell else EXIT_OK
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     bag = (args.bag or default_bag(args.scenario)).resolve()
@@ -232,6 +253,7 @@ def main(argv=None) -> int:
 
     monitor = None
     outcome = 'error'
+    dead_nodes: list[str] = []
     try:
         group.start(
             'recorder',
@@ -292,6 +314,9 @@ def main(argv=None) -> int:
             dead=group.dead,
             stall_timeout_s=args.stall_timeout,
         )
+        if outcome == 'died':
+            dead_nodes = [p.name for p in group.dead()]
+            print(f'run_downstep: {", ".join(dead_nodes)} exited during the run', file=sys.stderr)
     except FileNotFoundError as exc:
         print(f'run_downstep: {exc}', file=sys.stderr)
         outcome = 'error'
@@ -310,7 +335,7 @@ def main(argv=None) -> int:
             )
     if not bag.exists():
         print(f'run_downstep: no bag was written ({outcome}); logs in {log_dir}', file=sys.stderr)
-        return EXIT_STALLED if outcome == 'stalled' else EXIT_ERROR
+        return exit_code(outcome, fell=False)
 
     summary = run_summary.summarise(
         bag,
@@ -323,19 +348,19 @@ def main(argv=None) -> int:
         bridge_stats=bridge_stats_path(bag),
     )
     summary['outcome'] = outcome
+    summary['dead_nodes'] = dead_nodes
+    code = exit_code(outcome, summary['fell'])
+    summary['exit_code'] = code
+    summary['exit_reason'] = EXIT_CODES[code]
     summary_path = bag.with_suffix('.json')
     summary_path.write_text(json.dumps(summary, indent=2, sort_keys=True))
     print(run_summary.one_line(summary))
     print(f'bag: {bag}\nsummary: {summary_path}\nlogs: {log_dir}')
     if not args.no_plots:
         print(f'figures: {figures_line(bag)}')
-    if outcome == 'stalled':
-        return EXIT_STALLED
-    if outcome in ('error',):
-        return EXIT_ERROR
-    if summary['fell']:
-        return EXIT_FELL
-    return EXIT_OK
+    if code != EXIT_OK:
+        print(f'run_downstep: exit {code}: {EXIT_CODES[code]}', file=sys.stderr)
+    return code
 
 
 if __name__ == '__main__':

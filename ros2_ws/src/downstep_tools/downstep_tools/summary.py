@@ -174,8 +174,15 @@ def recorder_counts(bag: Path) -> dict:
     }
 
 
+OUTCOME_TAGS = {'died': 'DIED', 'stalled': 'STALLED', 'interrupted': 'INTERRUPTED'}
+
+
 def one_line(s: dict) -> str:
-    state = 'FELL' if s.get('fell') else 'ok'
+    """The run in one line, tagged by its outcome: the first fault (a node died, a stall, an
+    interruption) before a fall, then [FELL] or [ok]."""
+    state = OUTCOME_TAGS.get(s.get('outcome')) or ('FELL' if s.get('fell') else 'ok')
+    if s.get('dead_nodes'):
+        state += ': ' + ', '.join(s['dead_nodes'])
     return (
         f'[{state}] {s.get("scenario")}: sim {s.get("sim_time_s", 0):.1f} s, '
         f'wall {s.get("wall_time_s", 0):.1f} s (RTF {s.get("real_time_factor", 0):.2f}), '

@@ -46,3 +46,12 @@ def test_lockstep_summary_has_no_deadline_books(tmp_path):
     figures = summary.stepping_figures(path)
     assert 'deadlines' not in figures and figures['bridge']['wait_for_planner'] is True
     assert summary._stepping_line(figures) == ''
+
+
+def test_one_line_names_the_first_fault():
+    base = {'scenario': 'flat', 'fell': False}
+    assert summary.one_line({**base, 'outcome': 'done'}).startswith('[ok] flat')
+    assert summary.one_line({**base, 'fell': True, 'outcome': 'fell'}).startswith('[FELL]')
+    died = {**base, 'fell': True, 'outcome': 'died', 'dead_nodes': ['controller']}
+    assert summary.one_line(died).startswith('[DIED: controller] flat')
+    assert summary.one_line({**base, 'outcome': 'interrupted'}).startswith('[INTERRUPTED]')

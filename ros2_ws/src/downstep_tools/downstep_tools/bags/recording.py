@@ -207,7 +207,8 @@ class Recorder:
             t_ns = info['received_timestamp'] or time.time_ns()
             if stamped:
                 stamp = leading_stamp_ns(data)
-                t_pub = t_ns if stamp is None else stamp
+                # a negative stamp is legal ROS but no MCAP time (uint64): the receive time
+                t_pub = t_ns if stamp is None or stamp < 0 else stamp
             elif publish_time == 'source':
                 t_pub = info['source_timestamp'] or t_ns
             else:
@@ -215,7 +216,7 @@ class Recorder:
             if is_clock:
                 t_clock = leading_stamp_ns(data)  # rosgraph_msgs/Clock: a Time first
                 if t_clock is not None:
-                    clock(t_clock)
+                    clock(max(t_clock, 0))  # a negative /clock logs at 0 (MCAP times are >= 0)
             message(channel_id, data, t_ns, t_pub, info['publication_sequence_number'])
 
         return handle

@@ -216,7 +216,7 @@ def exit_code(outcome: str, fell: bool) -> int:
         return EXIT_STALLED
     if outcome == 'error':
         return EXIT_ERROR
-    return EXIT_FELL if fell else EXIT_OK
+    return EXIT_FELL if fell or outcome == 'fell' else EXIT_OK
 
 
 def main(argv=None) -> int:
@@ -335,7 +335,8 @@ def main(argv=None) -> int:
             )
     if not bag.exists():
         print(f'run_downstep: no bag was written ({outcome}); logs in {log_dir}', file=sys.stderr)
-        return exit_code(outcome, fell=False)
+        code = exit_code(outcome, fell=False)
+        return EXIT_ERROR if code in (EXIT_OK, EXIT_FELL) else code  # no bag: not a result
 
     summary = run_summary.summarise(
         bag,

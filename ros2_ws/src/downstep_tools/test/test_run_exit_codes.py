@@ -7,6 +7,7 @@ def test_every_outcome_has_its_code():
     assert run.exit_code('done', fell=False) == 0
     assert run.exit_code('done', fell=True) == 3
     assert run.exit_code('fell', fell=True) == 3
+    assert run.exit_code('fell', fell=False) == 3  # the monitor saw the fall
     assert run.exit_code('error', fell=False) == 1
     assert run.exit_code('stalled', fell=False) == 4
     assert run.exit_code('interrupted', fell=False) == 130

@@ -52,9 +52,12 @@ KIND_PLANNED, KIND_UNPLANNED = 0, 1
 # the 2 kHz topics are left out of the bag (the checks read the 200 Hz ones): less recorder CPU
 SMALL_BAG = '^/(clock|cassie/state|cassie/torque_command|cassie/joint_states)$'
 DOWNSTEP_PLANNED, DOWNSTEP_DETECTED = 1, 2
+FIGURES_RUN = ('unplanned', DEPTH_M)  # the one run that writes its figures
 
 
 def _run(scenario: str, ros_env: dict, domain: int, bag: Path, depth_m: float = DEPTH_M):
+    # the figures (about 7 s a run) only for the run test_run_reports_its_figures checks
+    plots = (scenario, depth_m) == FIGURES_RUN
     cmd = [
         'bash',
         str(ROOT / 'scripts' / 'run_downstep.sh'),
@@ -75,6 +78,7 @@ def _run(scenario: str, ros_env: dict, domain: int, bag: Path, depth_m: float = 
         SMALL_BAG,
         '--bag',
         str(bag),
+        *([] if plots else ['--no-plots']),
     ]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=ros_env, cwd=ROOT)
     logs = bag.parent / f'{bag.stem}-logs'
@@ -225,7 +229,7 @@ def test_unplanned_downstep_traversed(ros_env, ros_domain, tmp_path):
 def test_run_reports_its_figures(ros_env, ros_domain, tmp_path):
     """The run script writes the paper's panels beside the bag (scripts/plot_bag.py) and says
     where they went: two PNG files named after the bag."""
-    run = _scenario('unplanned', ros_env, ros_domain, tmp_path)
+    run = _scenario(FIGURES_RUN[0], ros_env, ros_domain, tmp_path, FIGURES_RUN[1])
     res, report = run[0], run[1]
     lines = [ln for ln in res.stdout.splitlines() if ln.startswith('figures: ')]
     assert len(lines) == 1, report

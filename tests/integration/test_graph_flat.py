@@ -39,6 +39,7 @@ def run_downstep(ros_env: dict, domain: int, bag: Path, *args: str, timeout: flo
         str(domain),
         '--bag',
         str(bag),
+        '--no-plots',  # the figures are test_downsteps.py's (test_run_reports_its_figures)
         *args,
     ]
     res = subprocess.run(

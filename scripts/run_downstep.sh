@@ -20,6 +20,9 @@ if [ ! -f "$ROOT/ros2_ws/install/setup.bash" ] || [ ! -x "$ROOT/.venv/bin/python
   echo "[run_downstep] the workspace is not set up: running scripts/setup.sh first"
   "$ROOT/scripts/setup.sh"
 fi
+# env.sh sets ROS_DOMAIN_ID=42 when it is unset: a run told no domain leases a free one instead
+_ds_domain_given="${ROS_DOMAIN_ID+yes}"
 # shellcheck disable=SC1091
 source "$ROOT/scripts/env.sh"
+[ -n "$_ds_domain_given" ] || unset ROS_DOMAIN_ID
 exec python "$ROOT/scripts/run_downstep.py" "$@"

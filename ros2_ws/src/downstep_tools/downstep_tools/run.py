@@ -1,7 +1,15 @@
 """The main job: start bridge, planner, controller and recorder, run a scenario, summarise the bag.
 
 The command line of scripts/run_downstep.sh (`parse_args`, `main`); its exit codes are
-`EXIT_CODES` (`exit_code` decides, the first fault first).
+`EXIT_CODES` (`exit_code` decides, the first fault first). Every argument the graph would reject
+is refused (exit 2) before anything starts: the downstep by the bridge's own terrain rules
+(`terrain_check`), a bag that is not `.mcap` or whose folder cannot be written, an event after
+the run's end, a ROS domain another run holds.
+
+Each run holds its ROS_DOMAIN_ID for its life (`domains.lease_run_domain`): --domain-id or a set
+ROS_DOMAIN_ID if no other run holds it, else a free one. The domain is printed at the start and
+written, with the pid, into `<bag stem>-run.json` beside the bag (`run_file`; what
+`inject_downstep.py --run` reads) and into the summary (`domain_id`).
 """
 
 from __future__ import annotations
@@ -16,7 +24,7 @@ import signal
 import sys
 import time
 
-from downstep_tools import gait, graph
+from downstep_tools import domains, gait, graph, terrain_check
 from downstep_tools import summary as run_summary
 from downstep_tools.launch import REPO_ROOT, ProcessGroup
 from downstep_tools.params_cli import name_value_overrides
@@ -67,7 +75,11 @@ def parse_args(argv=None) -> argparse.Namespace:
         help='lowered section length [m]; default one step, "inf" for a curb',
     )
     p.add_argument(
-        '--bag', type=Path, default=None, help='MCAP file to write (default runs/<stamp>)'
+        '--bag',
+        type=Path,
+        default=None,
+        help='MCAP file to write, ending in .mcap (default runs/<stamp>-<scenario>/); the '
+        'summary <stem>.json, the run file <stem>-run.json and the logs go beside it',
     )
     p.add_argument(
         '--realtime',
@@ -131,7 +143,13 @@ def parse_args(argv=None) -> argparse.Namespace:
         help='override one planner_node parameter (planner.yaml), e.g. descent_speed_mps=1.2; '
         'repeatable',
     )
-    p.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID (default: from pid)')
+    p.add_argument(
+        '--domain-id',
+        type=int,
+        default=None,
+        help=f'ROS_DOMAIN_ID of the run, 0..{domains.MAX_DOMAIN_ID}; refused if another run '
+        'holds it (default: $ROS_DOMAIN_ID if set, else a free domain leased for the run)',
+    )
     p.add_argument(
         '--stall-timeout',
         type=float,
@@ -152,17 +170,58 @@ def parse_args(argv=None) -> argparse.Namespace:
         )
     if not (math.isnan(args.length) or args.length > 0):
         errors.append(f'--length must be > 0 m or inf, got {args.length}')
+    elif args.scenario != 'flat' and not errors:
+        why = terrain_check.bridge_refusal(args.scenario, args.height, args.length)
+        if why:
+            errors.append(f'the bridge would reject this downstep (--height, --length): {why}')
     if args.scenario == 'flat' and args.at is not None:
         errors.append('--at has no meaning with --scenario flat')
+    if args.bag is not None and args.bag.suffix != '.mcap':
+        errors.append(
+            f'--bag must end in .mcap, got {args.bag} (the summary <stem>.json and the run '
+            'file <stem>-run.json go beside it)'
+        )
+    errors += domain_errors(args)
     args.planner_overrides, bad = name_value_overrides(args.planner_param)
     errors += [f'--planner-param {e}' for e in bad]
     if errors:
         p.error('; '.join(errors))
     if args.stand:
         args.walk_start = math.inf
+    at_given = args.at is not None
     if args.at is None:
         args.at = (args.release_after if args.stand else args.walk_start) + 3.0
+    if args.scenario != 'flat' and not (args.at < sim_end_time(args)):
+        which = f'--at {args.at:g} s' if at_given else f'the event time {args.at:g} s (default)'
+        p.error(
+            f'{which} is not before the end of the run at sim time {sim_end_time(args):g} s '
+            '(the start of walking, or of standing with --stand, + --duration): no downstep '
+            'would happen; lengthen --duration or move --at'
+        )
     return args
+
+
+def domain_errors(args) -> list[str]:
+    """Check --domain-id, else ROS_DOMAIN_ID, and set `args.domain_id` and
+    `args.domain_source` ('--domain-id', 'ROS_DOMAIN_ID', or 'leased' when neither is set)."""
+    top = domains.MAX_DOMAIN_ID
+    if args.domain_id is not None:
+        args.domain_source = '--domain-id'
+        if not 0 <= args.domain_id <= top:
+            return [f'--domain-id must be in [0, {top}], got {args.domain_id}']
+        return []
+    text = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if not text:
+        args.domain_source = 'leased'
+        return []
+    args.domain_source = 'ROS_DOMAIN_ID'
+    if not text.isdigit() or not 0 <= int(text) <= top:
+        return [
+            f'ROS_DOMAIN_ID={text!r} in the environment is not a domain id in [0, {top}]; '
+            'unset it to lease a free one, or pass --domain-id'
+        ]
+    args.domain_id = int(text)
+    return []
 
 
 def bridge_step_length(args) -> float:
@@ -182,6 +241,11 @@ def bridge_step_length(args) -> float:
 def default_bag(scenario: str) -> Path:
     stamp = datetime.now().strftime('%Y%m%d-%H%M%S')
     return REPO_ROOT / 'runs' / f'{stamp}-{scenario}' / f'{scenario}.mcap'
+
+
+def run_file_path(bag: Path) -> Path:
+    """The run file beside the bag, written at the start: domain_id, pid, bag, logs."""
+    return bag.with_name(f'{bag.stem}-run.json')
 
 
 def bridge_stats_path(bag: Path) -> Path:
@@ -219,20 +283,62 @@ def exit_code(outcome: str, fell: bool) -> int:
     return EXIT_FELL if fell else EXIT_OK
 
 
+def usage_error(text: str) -> int:
+    print(f'run_downstep: error: {text}', file=sys.stderr)
+    return EXIT_USAGE
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     bag = (args.bag or default_bag(args.scenario)).resolve()
     if bag.exists():
-        print(f'run_downstep: {bag} exists; choose another --bag', file=sys.stderr)
-        return EXIT_USAGE
+        return usage_error(f'{bag} exists; choose another --bag')
+    try:
+        bag.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return usage_error(f'cannot create the folder of --bag {bag}: {exc.strerror or exc}')
+    if not os.access(bag.parent, os.W_OK | os.X_OK):
+        return usage_error(f'the folder of --bag {bag} is not writable')
+    removed = domains.clean_stale_shm()
+    if removed:
+        print(f'run_downstep: removed {len(removed)} stale Fast DDS shared-memory files')
+    run_file = run_file_path(bag)
+    try:
+        lease = domains.lease_run_domain(
+            args.domain_id, {'pid': os.getpid(), 'run_file': str(run_file)}
+        )
+    except domains.DomainHeldError as exc:
+        return usage_error(
+            f'{exc}; pass another --domain-id, or neither --domain-id nor ROS_DOMAIN_ID to '
+            'lease a free domain'
+        )
+    try:
+        record = {
+            'domain_id': lease.domain_id,
+            'domain_source': args.domain_source,
+            'pid': os.getpid(),
+            'bag': str(bag),
+            'logs': str(bag.parent / f'{bag.stem}-logs'),
+            'started': datetime.now().isoformat(timespec='seconds'),
+        }
+        run_file.write_text(json.dumps(record, indent=2) + '\n')
+        print(
+            f'run_downstep: ROS_DOMAIN_ID {lease.domain_id} ({args.domain_source}); run file '
+            f'{run_file}',
+            flush=True,
+        )
+        return run_graph(args, bag, lease.domain_id)
+    finally:
+        lease.release()
+
+
+def run_graph(args, bag: Path, domain_id: int) -> int:
+    """Start the graph on `domain_id`, run the scenario, summarise the bag; the exit code."""
     run_dir = bag.parent
-    run_dir.mkdir(parents=True, exist_ok=True)
     log_dir = run_dir / f'{bag.stem}-logs'
 
     env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(
-        args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
-    )
+    env['ROS_DOMAIN_ID'] = str(domain_id)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_LOG_DIR'] = str(log_dir / 'ros')
     os.environ.update(
@@ -347,6 +453,7 @@ def main(argv=None) -> int:
         t_end_s=sim_end_time(args),
         bridge_stats=bridge_stats_path(bag),
     )
+    summary['domain_id'] = domain_id
     summary['outcome'] = outcome
     summary['dead_nodes'] = dead_nodes
     code = exit_code(outcome, summary['fell'])

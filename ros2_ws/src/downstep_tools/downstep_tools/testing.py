@@ -2,110 +2,46 @@
 
 For rclpy integration tests of the graph (tests/conftest.py makes pytest fixtures of it):
 
-- `lease_domain_id()`: a ROS_DOMAIN_ID no other harness user on this machine holds (an flock'd
-  lock file per id) and whose Fast DDS ports are unused, in the ranges valid for Fast DDS on
-  Linux outside the ephemeral ports (1..101, 215..232; 42 is left to scripts/env.sh users).
+- `lease_domain_id()` (downstep_tools.domains): a ROS_DOMAIN_ID no other harness user or run
+  on this machine holds (an flock'd lock file per id) and whose Fast DDS ports are unused, in
+  the ranges valid for Fast DDS on Linux outside the ephemeral ports (1..100, 215..232; 42 is
+  left to scripts/env.sh users).
 - `ProcessGroup`: starts node processes through scripts/env.sh, each in its own process
   group, stdout and stderr to a log file; stops them with SIGINT, then SIGTERM, then SIGKILL.
   If pytest itself dies (even SIGKILL) they get SIGTERM (setpriv --pdeathsig), and pytest's
   own SIGTERM becomes a KeyboardInterrupt so that the teardown runs.
-- `clean_stale_shm()`: removes Fast DDS shared-memory files in /dev/shm that no live process
-  holds (the method of `fastdds shm clean`: an flock on the segment's lock file).
+- `clean_stale_shm()` (downstep_tools.domains): removes Fast DDS shared-memory files in
+  /dev/shm that no live process holds (the method of `fastdds shm clean`: an flock on the
+  segment's lock file).
 - `RosTestNode`: an rclpy node on its own context in the test process, spun with timeouts
   (EventsExecutor.spin_once in a loop; never spin(), which hangs on this rclpy).
 - `wait_for(predicate, timeout)`.
 """
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-import errno
-import fcntl
-import itertools
+from dataclasses import dataclass
 import os
 from pathlib import Path
-import re
 import shutil
 import signal
 import subprocess
-import tempfile
 import time
 import weakref
 
 from downstep_tools import graph
+from downstep_tools.domains import (  # noqa: F401 - the harness's API, kept here
+    DOMAIN_LOCK_DIR,
+    EPHEMERAL_PORTS,
+    SAFE_DOMAIN_IDS,
+    DomainLease,
+    clean_stale_shm,
+    fastdds_ports,
+    lease_domain_id,
+    udp_ports_in_use,
+)
 from downstep_tools.paths import REPO_ROOT
 
 ENV_SH = REPO_ROOT / 'scripts' / 'env.sh'
-
-
-def fastdds_ports(domain_id: int) -> range:
-    """The UDP ports Fast DDS uses on a domain (port base 7400, domain gain 250)."""
-    return range(7400 + 250 * domain_id, 7400 + 250 * (domain_id + 1))
-
-
-# Domains 0..232 fit in 16 bits. A domain is safe when its whole port block is clear of
-# Linux's ephemeral range (32768..60999 by default): 1..100 and 215..232 (101's block reaches
-# 32899). 0 and 42 (env.sh's default) are what people use by hand.
-EPHEMERAL_PORTS = range(32768, 61000)
-SAFE_DOMAIN_IDS = tuple(
-    d
-    for d in range(1, 233)
-    if d != 42
-    and (
-        fastdds_ports(d).stop <= EPHEMERAL_PORTS.start
-        or fastdds_ports(d).start >= EPHEMERAL_PORTS.stop
-    )
-)
-DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'downstep-ros-domains'
-_lease_counter = itertools.count()
-
-
-def udp_ports_in_use() -> set[int]:
-    """Local UDP ports bound on this host (from /proc/net/udp and udp6)."""
-    ports = set()
-    for table in ('/proc/net/udp', '/proc/net/udp6'):
-        try:
-            lines = Path(table).read_text().splitlines()[1:]
-        except OSError:
-            continue
-        for line in lines:
-            fields = line.split()
-            if len(fields) > 1 and ':' in fields[1]:
-                ports.add(int(fields[1].rsplit(':', 1)[1], 16))
-    return ports
-
-
-@dataclass
-class DomainLease:
-    """A ROS_DOMAIN_ID held for one test; `release()` frees it."""
-
-    domain_id: int
-    _fd: int | None = field(default=None, repr=False)
-
-    def release(self) -> None:
-        if self._fd is not None:
-            os.close(self._fd)  # closing drops the flock
-            self._fd = None
-
-
-def lease_domain_id(candidates: Sequence[int] = SAFE_DOMAIN_IDS) -> DomainLease:
-    """Lease a free domain id: start from one derived from the pid and a counter, take the
-    first whose lock file can be flock'd and whose Fast DDS ports are all unused."""
-    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    start = (os.getpid() * 7919 + next(_lease_counter) * 13) % len(candidates)
-    busy_ports = udp_ports_in_use()
-    for i in range(len(candidates)):
-        domain_id = candidates[(start + i) % len(candidates)]
-        fd = os.open(DOMAIN_LOCK_DIR / f'{domain_id}.lock', os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            continue
-        if busy_ports.intersection(fastdds_ports(domain_id)):
-            os.close(fd)
-            continue
-        return DomainLease(domain_id, fd)
-    raise RuntimeError(f'no free ROS_DOMAIN_ID among {len(candidates)} candidates')
 
 
 def ros_environment(domain_id: int, log_dir: Path, base: dict | None = None) -> dict:
@@ -123,64 +59,6 @@ def ros_environment(domain_id: int, log_dir: Path, base: dict | None = None) -> 
     )
     env.pop('ROS_STATIC_PEERS', None)
     return env
-
-
-# ---------------------------------------------------------------------------------------------
-# Shared memory
-
-_SEGMENT_LOCK_RE = re.compile(r'^fastrtps_[0-9a-z]{16}(_el|_sl)$')
-_PORT_LOCK_RE = re.compile(r'^fastrtps_port\d{1,5}(_el|_sl)$')
-
-
-def _is_locked(path: Path) -> bool:
-    """True if a live process holds an flock on `path` (lockf/fcntl locks are another kind)."""
-    try:
-        fd = os.open(path, os.O_RDWR)
-    except OSError:
-        return True  # cannot tell: leave it alone
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError as exc:
-        return exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES)
-    finally:
-        os.close(fd)
-    return False
-
-
-def clean_stale_shm(shm_dir: Path = Path('/dev/shm'), min_age_s: float = 10.0) -> list[str]:
-    """Remove Fast DDS segments and ports whose lock file no live process holds.
-
-    Files younger than `min_age_s` are left alone (a starting process may not have locked
-    them yet). Returns the names removed.
-    """
-    removed = []
-    try:
-        names = os.listdir(shm_dir)
-    except OSError:
-        return removed
-    now = time.time()
-    for name in names:
-        segment = _SEGMENT_LOCK_RE.match(name)
-        port = _PORT_LOCK_RE.match(name)
-        if not (segment or port):
-            continue
-        lock = shm_dir / name
-        try:
-            if now - lock.stat().st_mtime < min_age_s:
-                continue
-        except OSError:
-            continue
-        if _is_locked(lock):
-            continue
-        base = name[:-3]
-        victims = [name, base] + ([f'sem.{base}_mutex'] if port else [])
-        for victim in victims:
-            try:
-                os.remove(shm_dir / victim)
-                removed.append(victim)
-            except OSError:
-                pass
-    return removed
 
 
 # ---------------------------------------------------------------------------------------------

@@ -6,8 +6,10 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
 for arg in "$@"; do
   if [ "$arg" = "-h" ] || [ "$arg" = "--help" ]; then
-    if [ -x "$ROOT/.venv/bin/python" ]; then
-      exec "$ROOT/.venv/bin/python" "$ROOT/scripts/run_downstep.py" --help
+    if [ -x "$ROOT/.venv/bin/python" ] && [ -f "$ROOT/ros2_ws/install/setup.bash" ]; then
+      # shellcheck disable=SC1091
+      source "$ROOT/scripts/env.sh"  # the workspace's packages (downstep_tools) on the path
+      exec python "$ROOT/scripts/run_downstep.py" --help
     fi
     echo "Usage: scripts/run_downstep.sh [--scenario flat|planned|unplanned] [--height H] [--speed V]"
     echo "       [--duration S] [--at T] [--length L] [--bag PATH] [--realtime] [--no-force-embedding]"

@@ -148,7 +148,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         type=int,
         default=None,
         help=f'ROS_DOMAIN_ID of the run, 0..{domains.MAX_DOMAIN_ID}; refused if another run '
-        'holds it (default: $ROS_DOMAIN_ID if set, else a free domain leased for the run)',
+        'holds it; None: $ROS_DOMAIN_ID if set, else a free domain leased for the run',
     )
     p.add_argument(
         '--stall-timeout',

@@ -229,3 +229,32 @@ def test_inject_run_publishes_on_the_domain_of_the_run(tmp_path):
     assert res.returncode == 3, res.stdout + res.stderr
     assert f'is on ROS_DOMAIN_ID {lease.domain_id}' in res.stdout
     assert 'no bridge_node on /downstep/inject' in res.stderr
+
+
+def test_run_downstep_removes_stale_fastdds_shm_at_start(tmp_path):
+    """Fast DDS files in /dev/shm of a dead process (lock file unlocked, older than 10 s) are
+    removed when a run starts; this run is then refused (held domain), nothing else started."""
+    import os
+    import secrets
+
+    from downstep_tools import domains
+
+    shm = Path('/dev/shm')
+    if not shm.is_dir() or not os.access(shm, os.W_OK):
+        pytest.skip('no writable /dev/shm')
+    base = shm / f'fastrtps_zz{secrets.token_hex(7)}'
+    lock = base.with_name(base.name + '_el')
+    for path in (base, lock):
+        path.write_bytes(b'')
+        os.utime(path, (time.time() - 60, time.time() - 60))
+    lease = domains.lease_run_domain(None, {'pid': 1, 'run_file': 'x'})
+    try:
+        cmd = [sys.executable, str(RUN_DOWNSTEP), '--scenario', 'flat']
+        cmd += ['--domain-id', str(lease.domain_id), '--bag', str(tmp_path / 's.mcap')]
+        refused(cmd)
+        left = [p.name for p in (base, lock) if p.exists()]
+    finally:
+        lease.release()
+        for path in (base, lock):
+            path.unlink(missing_ok=True)
+    assert left == [], left

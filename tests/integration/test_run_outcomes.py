@@ -84,8 +84,7 @@ def test_a_killed_controller_ends_the_run_with_4_and_is_named(ros_env, ros_domai
     logs = bag.parent / 'killed-logs'
     proc = start_run(ros_env, ros_domain, bag)
     try:
-        wait_for_log(logs / 'controller.log', 'first reference', proc, 120.0)
-        time.sleep(2.0)  # the graph steps (the planner answered state 0)
+        wait_for_log(logs / 'bridge.log', 'pelvis released', proc, 120.0)  # 1 s of sim
         os.kill(pid_of('controller_node', logs / 'ros'), signal.SIGKILL)
         rc, out, err = finish(proc)
     finally:
@@ -105,8 +104,7 @@ def test_ctrl_c_ends_the_run_with_130_and_a_summary(ros_env, ros_domain, tmp_pat
     logs = bag.parent / 'interrupted-logs'
     proc = start_run(ros_env, ros_domain, bag)
     try:
-        wait_for_log(logs / 'controller.log', 'first reference', proc, 120.0)
-        time.sleep(2.0)  # the graph steps (the planner answered state 0)
+        wait_for_log(logs / 'bridge.log', 'pelvis released', proc, 120.0)  # 1 s of sim
         proc.send_signal(signal.SIGINT)
         rc, out, err = finish(proc)
     finally:
@@ -117,4 +115,4 @@ def test_ctrl_c_ends_the_run_with_130_and_a_summary(ros_env, ros_domain, tmp_pat
     assert '[INTERRUPTED]' in out, report
     summary = json.loads(bag.with_suffix('.json').read_text())
     assert summary['outcome'] == 'interrupted' and summary['dead_nodes'] == [], summary
-    assert summary['sim_time_s'] > 0.0
+    assert summary['sim_time_s'] > 0.0 and summary['exit_code'] == 130, summary

@@ -95,6 +95,7 @@ class BridgeNode(Node):
             self.sched.deadlines,
             self.sched.wait_planner,
         )
+        self.safe_hold = False  # the pelvis hold of the watchdog's safe mode is on
         self.terrain_version = -1
         self.mj_warnings: dict[str, int] = {}
         self.publish_tick()
@@ -104,7 +105,7 @@ class BridgeNode(Node):
         handle terrain changes, publish."""
         sim, sched = self.sim, self.sched
         for _ in range(n):
-            if sim.held and 0.0 <= self.p.release_after_s <= sim.t_s:
+            if sim.held and not self.safe_hold and 0.0 <= self.p.release_after_s <= sim.t_s:
                 sim.release()
                 self.log.info(f'pelvis released at t = {sim.t_s:.4f} s (release_after_s)')
             sched.before_step(sim.tick, time.monotonic())
@@ -153,8 +154,12 @@ class BridgeNode(Node):
             self.log.warn(f'command for tick {tick} ignored: {why}', throttle_duration_sec=1.0)
         if d.left_damping:
             sim.set_damping(False)
+            if self.safe_hold:
+                self.safe_hold = False
+                sim.release()
             self.log.info(
                 f'fresh command for tick {tick} at t = {sim.t_s:.4f} s: leaving damping mode'
+                ' (pelvis released)'
             )
         if d.first:
             self.log.info(f'first command (tick {tick}); stepping')
@@ -199,21 +204,21 @@ class BridgeNode(Node):
         d = self.sched.poll(now, self.sim.tick)
         if d.republish:
             self.publish_tick()  # discovery: state k again until the first command (or answer)
-        if d.planner_timeout_s is not None:
-            self.sched.stats['planner_timeouts'] += 1
+        if d.silent_peer is not None:
+            sim = self.sim
+            self.safe_hold = self.safe_hold or not sim.held
+            sim.set_damping(True)
+            sim.hold_here()
             self.log.error(
-                f'no answer from the planner to the low-rate state of tick {self.sim.tick} for '
-                f'{d.planner_timeout_s:.1f} s (planner_timeout_s {self.p.planner_timeout_s} s; '
-                'wait_for_planner is on: is planner_node running on this domain?): stopping'
+                f'watchdog: {d.silent_peer} silent for {d.watchdog_s:.2f} s at tick '
+                f'{sim.tick} (t = {sim.t_s:.4f} s; limit {self.sched.watchdog_s} s): '
+                'damping mode, pelvis held where it is, until it answers again'
             )
-            raise SystemExit(1)
-        if d.watchdog_s is not None:
-            self.sim.set_damping(True)
-            self.log.warn(
-                f'watchdog: no command for {d.watchdog_s:.3f} s (limit '
-                f'{self.sched.watchdog_s} s) at t = {self.sim.t_s:.4f} s: damping mode, '
-                'commands ignored until a fresh one arrives'
-            )
+            hung = self.sched.hung_peer
+            if 'detected_unix_s' not in hung:
+                hung['detected_unix_s'] = time.time()
+            self.write_stats()  # the run's monitor reads hung_peer from the file now
+
         self.step(d.steps)
 
     def timeout_s(self, now: float) -> float:
@@ -235,8 +240,15 @@ class BridgeNode(Node):
     periodic_summary = summary
 
     def write_stats(self) -> None:
-        """The run's statistics as JSON at stats_path (for scripts/bench_loop.py)."""
-        self.stats.write(self.sim.tick, self.sim.t_s, self.sim.dt)
+        """The run's statistics as JSON at stats_path (scripts/bench_loop.py, the run's
+        monitor and summary)."""
+        self.stats.write(
+            self.sim.tick,
+            self.sim.t_s,
+            self.sim.dt,
+            hung_peer=self.sched.hung_peer,
+            longest_wait_s=self.sched.longest_wait_s,
+        )
 
     def shutdown(self) -> None:
         self.write_stats()

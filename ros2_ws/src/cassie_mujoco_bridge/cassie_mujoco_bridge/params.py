@@ -113,8 +113,10 @@ class BridgeParams:
     ground_truth_rate_hz: float = 200.0  # odom, joint_states, foot wrenches; divides 2000 [Hz]
     terrain_rate_hz: float = 10.0  # /downstep/terrain (also on change); divides 2000 [Hz]
     release_after_s: float = 1.0  # release the pelvis hold at this sim time; < 0 = never [s]
-    watchdog_realtime_s: float = 0.05  # realtime: no command this long -> damping [s wall]
-    watchdog_lockstep_s: float = 2.0  # lockstep: no command this long -> damping [s wall]
+    # peer silence: the controller (realtime; lockstep) or the planner (lockstep with
+    # wait_for_planner) silent this long -> named, damping + pelvis hold [s wall]
+    watchdog_realtime_s: float = 0.05  # realtime [s wall]
+    watchdog_lockstep_s: float = 0.5  # lockstep: sim time stops while a peer is silent [s wall]
     discovery_period_s: float = 0.1  # lockstep: re-publish state until the 1st command [s wall]
     realtime_max_catchup_ticks: int = 20  # realtime: most ticks stepped at once when late [-]
     max_sim_time_s: float = -1.0  # stop the node at this sim time; < 0 = run until signalled [s]
@@ -126,7 +128,6 @@ class BridgeParams:
     # (/planner/ack), so the controller evaluates the same references whatever the load; the
     # graph's scripts set it, runs without a planner leave it off. Realtime: unused.
     wait_for_planner: bool = False  # [-]
-    planner_timeout_s: float = 30.0  # wait_for_planner: no answer this long -> exit 1 [s wall]
     stats_path: str = ''  # at exit, write the run's statistics (JSON) here; '' = do not [-]
     sim: SimParams = field(default_factory=SimParams)
     terrain: TerrainParams = field(default_factory=TerrainParams)
@@ -143,7 +144,6 @@ class BridgeParams:
         _positive('watchdog_realtime_s', self.watchdog_realtime_s)
         _positive('watchdog_lockstep_s', self.watchdog_lockstep_s)
         _positive('discovery_period_s', self.discovery_period_s)
-        _positive('planner_timeout_s', self.planner_timeout_s)
         if self.realtime_max_catchup_ticks < 1:
             raise ValueError(
                 'realtime_max_catchup_ticks must be an integer >= 1, got '

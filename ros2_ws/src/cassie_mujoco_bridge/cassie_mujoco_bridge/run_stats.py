@@ -10,6 +10,7 @@ from __future__ import annotations
 from array import array
 import json
 import math
+import os
 import time
 
 import numpy as np
@@ -77,11 +78,14 @@ def deadline_line(d: dict) -> str:
 
 
 def write_stats(path: str, **record) -> None:
-    """The run's statistics as JSON at `path` (nothing when `path` is '')."""
+    """The run's statistics as JSON at `path` (nothing when `path` is ''), replaced whole
+    (a reader never sees half a file)."""
     if not path:
         return
-    with open(path, 'w') as f:
+    tmp = f'{path}.tmp'
+    with open(tmp, 'w') as f:
         json.dump(record, f, indent=2)
+    os.replace(tmp, path)
 
 
 class RunStats:
@@ -110,8 +114,9 @@ class RunStats:
             ticks, sim_s, now - self.t_wall0, self.steps.stats(dt_s), self.counts, books
         )
 
-    def write(self, ticks: int, sim_s: float, dt_s: float) -> None:
-        """The run's statistics as JSON at stats_path (for scripts/bench_loop.py)."""
+    def write(self, ticks: int, sim_s: float, dt_s: float, **extra) -> None:
+        """The run's statistics as JSON at stats_path, with `extra` (the watchdog's
+        `hung_peer`: the first peer silence, with `detected_unix_s`, its wall time)."""
         now = time.monotonic()
         write_stats(
             self.stats_path,
@@ -124,4 +129,5 @@ class RunStats:
             **self.steps.stats(dt_s),
             **self.counts,
             **(self.deadlines.record(now) if self.deadlines is not None else {}),
+            **extra,
         )

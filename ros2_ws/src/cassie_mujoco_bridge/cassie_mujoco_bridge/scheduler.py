@@ -20,18 +20,24 @@ k takes that answer as the confirmed one, which every later state carries (`plan
 `planner_references`) until the next low-rate tick is stepped. So state j carries the answer to
 the last low-rate tick before j, whatever the machine load, and the controller evaluates exactly
 the references that answer counted. While the bridge waits for the planner it re-publishes the
-current state every `discovery_period_s` (a planner that joined late gets it); the command
-watchdog does not run, and no answer for `planner_timeout_s` is an error (the node stops).
+current state every `discovery_period_s` (a planner that joined late gets it).
 
 Realtime: the first command starts a wall clock of one tick per dt; each poll steps the ticks
 that are due with the latest command (at most `realtime_max_catchup_ticks` at once; further
 behind is an overrun and the clock restarts from now). Every stepped tick goes into the
 `deadlines.DeadlineBook` (on time, missed, lateness). The planner is not waited for.
 
-Watchdog: no accepted command for `watchdog_lockstep_s` (lockstep) or `watchdog_realtime_s`
-(realtime) of wall time -> damping: the simulation is stepped on the wall clock with the
-damping law, commands are ignored until a fresh one (answering one of the last
-`realtime_max_catchup_ticks` ticks) ends it; lockstep then resynchronises as at the start.
+Watchdog (peer silence): the peer the bridge waits for is silent for `watchdog_lockstep_s`
+(lockstep) or `watchdog_realtime_s` (realtime) of wall time -> that peer is named
+(`PollDecision.silent_peer`, `hung_peer`: the first silence of the run) and the bridge enters
+damping: the simulation is stepped on the wall clock with the damping law. The peer is the
+controller (no accepted command), or in lockstep with the planner, the planner while the
+bridge holds the command of a low-rate tick and waits for its answer (armed by the planner's
+first answer, as the command watchdog is by the first command). A silent controller's
+damping ends with a fresh command (answering one of the last `realtime_max_catchup_ticks`
+ticks); a silent planner's only once it answered a state again, then with a fresh command;
+lockstep then resynchronises as at the start. `longest_wait_s` is the longest wall time the
+bridge waited for a peer without tripping (the margin of the watchdog).
 """
 
 from __future__ import annotations
@@ -52,8 +58,9 @@ STAT_NAMES = (
     'overruns',  # realtime/damping: more than realtime_max_catchup_ticks behind the clock
     'watchdog_trips',  # times damping mode was entered
     'planner_waits',  # wait_for_planner: times a command was in hand before the planner's answer
-    'planner_timeouts',  # wait_for_planner: no answer for planner_timeout_s (the node stops)
+    'planner_timeouts',  # wait_for_planner: the planner silent for watchdog_lockstep_s
 )
+PEERS = ('controller', 'planner')  # whom the bridge waits for
 
 
 @dataclass(frozen=True)
@@ -74,7 +81,7 @@ class PollDecision:
     republish: bool = False  # discovery: publish the current state again [-]
     watchdog_s: float | None = None  # the watchdog tripped: wall time since a command [s]
     steps: int = 0  # ticks to step now with `Scheduler.torque` (realtime, damping) [-]
-    planner_timeout_s: float | None = None  # no planner answer this long: stop, error [s]
+    silent_peer: str | None = None  # the watchdog tripped on this peer's silence (PEERS) [-]
 
 
 class Scheduler:
@@ -102,11 +109,14 @@ class Scheduler:
         # lockstep with the planner
         self.n_low = p.decimation('low_rate_hz')  # ticks between low-rate states [-]
         self.wait_planner = p.wait_for_planner and self.lockstep
-        self.planner_timeout_s = p.planner_timeout_s
         self.ack_tick, self.ack_references = -1, 0  # the latest planner answer received
         # the answer confirmed at the last low-rate tick stepped, carried by every state [-]
         self.planner_tick, self.planner_references = (-1, 0) if self.wait_planner else (-1, -1)
         self.t_blocked = math.nan  # wall time the bridge began waiting for the planner [s]
+        self.silent: str | None = None  # damping: the peer whose silence tripped it [-]
+        # the first peer silence of the run: {'node', 'tick', 'silent_s'} [-, -, s]
+        self.hung_peer: dict | None = None
+        self.longest_wait_s = 0.0  # the longest wait for a peer that did not trip [s wall]
         # realtime: the due time of each tick granted by poll, in order, and the books
         self._due: list[float] = []
         self.deadlines = DeadlineBook(dt_s) if not self.lockstep else None
@@ -166,12 +176,16 @@ class Scheduler:
             return CommandDecision(accepted=False, bad=True)
         left_damping = False
         if self.damping:
-            if tick + self.max_catchup < sim_tick:  # too old to count as fresh
+            # too old to count as fresh, or the planner is silent still
+            if tick + self.max_catchup < sim_tick or self.silent == 'planner':
                 self.stats['ignored_commands'] += 1
                 return CommandDecision(accepted=False)
             self.damping = False
+            self.silent = None
             left_damping = True
             self.t_last_command = now
+        elif self.got_command and math.isnan(self.t_blocked):
+            self.longest_wait_s = max(self.longest_wait_s, now - self.t_last_command)
         if self.lockstep:
             if self.resync and sim_tick - self.latency <= tick <= sim_tick:
                 self.base_tick = int(tick)
@@ -206,6 +220,10 @@ class Scheduler:
         if tick <= self.ack_tick:
             return 0  # a repeated answer (the state was re-published)
         self.ack_tick, self.ack_references = int(tick), int(references)
+        if self.silent == 'planner' and tick + self.max_catchup >= sim_tick:
+            self.silent = None  # the planner answers again: a fresh command ends damping
+        if not math.isnan(self.t_blocked):
+            self.longest_wait_s = max(self.longest_wait_s, now - self.t_blocked)
         if not self.wait_planner or self.damping or not self.got_command or self.resync:
             return 0
         was_blocked = not math.isnan(self.t_blocked)
@@ -234,22 +252,27 @@ class Scheduler:
         """Discovery, watchdog, and wall-clock stepping (realtime, or damping) at `now`."""
         if not self.got_command:
             return PollDecision(republish=now - self.t_last_publish >= self.discovery_period_s)
+        republish = False
+        tripped, peer = None, None
         if not math.isnan(self.t_blocked):  # waiting for the planner's answer, not a command
-            waited = now - self.t_blocked
-            return PollDecision(
-                republish=now - self.t_last_publish >= self.discovery_period_s,
-                planner_timeout_s=waited if waited > self.planner_timeout_s else None,
-            )
-        tripped = None
-        if not self.damping and now - self.t_last_command > self.watchdog_s:
+            republish = now - self.t_last_publish >= self.discovery_period_s
+            if self.ack_tick >= 0 and now - self.t_blocked > self.watchdog_s:
+                tripped, peer = now - self.t_blocked, 'planner'
+                self.stats['planner_timeouts'] += 1
+                self.t_blocked = math.nan
+        elif not self.damping and now - self.t_last_command > self.watchdog_s:
+            tripped, peer = now - self.t_last_command, 'controller'
+        if peer is not None:
             self.damping = True
             self.resync = True
             self._held.clear()
             self.stats['watchdog_trips'] += 1
-            tripped = now - self.t_last_command
+            self.silent = peer
             self.t_next = now
+            if self.hung_peer is None:
+                self.hung_peer = dict(node=peer, tick=int(sim_tick), silent_s=tripped)
         if self.lockstep and not self.damping:
-            return PollDecision(watchdog_s=tripped)
+            return PollDecision(republish=republish)
         if math.isnan(self.t_next):
             self.t_next = now
         n = 0
@@ -266,7 +289,7 @@ class Scheduler:
         if now - self.t_next > self.max_catchup * self.dt_s:
             self.stats['overruns'] += 1
             self.t_next = now
-        return PollDecision(watchdog_s=tripped, steps=n)
+        return PollDecision(republish=republish, watchdog_s=tripped, silent_peer=peer, steps=n)
 
     # --- internals -------------------------------------------------------------------------
 

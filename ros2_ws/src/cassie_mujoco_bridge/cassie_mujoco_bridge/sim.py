@@ -287,6 +287,13 @@ class CassieSim:
             q = np.asarray(quat_pelvis_wxyz, dtype=float)
             self._hold_q = tuple((q / np.linalg.norm(q)).tolist())
 
+    def hold_here(self) -> None:
+        """Hold the pelvis (the start-up hold's PD wrench) at its current pose."""
+        self.set_hold_target(
+            self.data.qpos[self._qa : self._qa + 3], self.data.qpos[self._qa + 3 : self._qa + 7]
+        )
+        self.held = True
+
     def set_damping(self, on: bool) -> None:
         """Damping mode: the commanded torques are ignored, tau = -kd * joint velocity."""
         self.damping = bool(on)

@@ -9,14 +9,13 @@
     ground_truth_rate_hz: 200.0  # /cassie/odom, /cassie/joint_states, foot wrenches [Hz]
     terrain_rate_hz: 10.0        # /downstep/terrain (also published on every change) [Hz]
     release_after_s: 1.0         # release the pelvis hold at this sim time; < 0 = never [s]
-    watchdog_realtime_s: 0.05    # realtime: no command for this long -> damping mode [s wall]
-    watchdog_lockstep_s: 2.0     # lockstep: no command for this long -> damping mode [s wall]
+    watchdog_realtime_s: 0.05    # realtime: controller silent this long -> named, safe mode [s wall]
+    watchdog_lockstep_s: 0.5     # lockstep: controller/planner silent this long -> named, safe mode [s wall]
     discovery_period_s: 0.1      # re-publish state k until the first command arrives [s wall]
     realtime_max_catchup_ticks: 20  # realtime: most ticks stepped back to back when late [-]
     max_sim_time_s: -1.0         # stop the node at this sim time; < 0 = until SIGINT/SIGTERM [s]
     command_latency_ticks: 0     # lockstep: 0 = strict; 1 = pipelined (tick k uses command k-1)
     wait_for_planner: false      # lockstep: step past a low-rate tick once the planner answered it
-    planner_timeout_s: 30.0      # wait_for_planner: no planner answer this long -> exit 1 [s wall]
     stats_path: ''               # write the run's statistics (JSON) here at exit; '' = do not
     sim:
       model_path: ''             # '' or 'project' = models/scene.xml, 'reference' = Menagerie, or a path
@@ -26,7 +25,7 @@
       hold_kd_ns_per_m: 1500.0   # pelvis hold: linear damping [N s/m]
       hold_kr_nm_per_rad: 2000.0 # pelvis hold: orientation stiffness [N m/rad]
       hold_dr_nms_per_rad: 50.0  # pelvis hold: angular damping [N m s/rad]
-      # watchdog damping mode: tau = -kd * joint velocity, per leg: hip roll, hip yaw, hip pitch,
+      # watchdog safe mode (with the pelvis hold): tau = -kd * joint velocity, per leg: hip roll, hip yaw, hip pitch,
       # knee, foot [N m s/rad]
       damping_kd_nms_per_rad: [20.0, 20.0, 20.0, 20.0, 5.0]
     terrain:

@@ -262,25 +262,82 @@ def test_realtime_ignores_wait_for_planner():
     assert not s.wait_planner and (s.planner_tick, s.planner_references) == (-1, -1)
 
 
-def test_waiting_for_the_planner_republishes_and_times_out_not_the_command_watchdog():
-    p = planned(planner_timeout_s=5.0, watchdog_lockstep_s=2.0)
+def test_waiting_for_the_planner_republishes_and_names_a_silent_planner():
+    """While the bridge holds the command of a low-rate tick and waits for the planner, it
+    re-publishes the state; after watchdog_lockstep_s (0.5 s by default) the planner, not the
+    controller, is the silent peer: named, damping, the simulation stepped on the wall clock."""
+    p = planned()
+    assert p.sched.watchdog_s == 0.5
+    p.command(0, 0.0)
+    assert p.poll(0.9).silent_peer is None  # armed by the planner's first answer only
+    p.answer(0, 1, 0.9)
+    for k in range(1, 10):
+        p.command(k, 0.9 + k * 1e-3)
     p.sched.published(1.0)
-    d = p.command(0, 1.0)
-    assert d.accepted and d.steps == 0 and p.sched.blocked_on_planner(0)
+    d = p.command(10, 1.0)
+    assert d.accepted and d.steps == 0 and p.sched.blocked_on_planner(10)
     d = p.poll(1.05)
-    assert not d.republish and d.planner_timeout_s is None
+    assert not d.republish and d.silent_peer is None
     d = p.poll(1.11)
-    assert d.republish and d.planner_timeout_s is None  # a late planner gets state 0
+    assert d.republish and d.silent_peer is None  # a late planner gets state 0
     p.sched.published(1.11)
-    d = p.poll(4.0)  # 3 s without a new command: not the command watchdog's business
-    assert d.watchdog_s is None and not p.sched.damping and d.planner_timeout_s is None
-    assert p.poll(6.5).planner_timeout_s == pytest.approx(5.5)
+    assert p.poll(1.45).silent_peer is None and not p.sched.damping
+    d = p.poll(1.52)
+    assert d.silent_peer == 'planner' and d.watchdog_s == pytest.approx(0.52)
+    assert p.sched.damping and d.steps == 1 and p.tick == 11
+    assert p.sched.hung_peer == dict(node='planner', tick=10, silent_s=pytest.approx(0.52))
+    assert p.sched.stats['planner_timeouts'] == 1 and p.sched.stats['watchdog_trips'] == 1
+    assert p.poll(1.52 + 10.25 * DT).steps == 10 and p.poll(1.6).silent_peer is None
+    # the controller answers, the planner is still silent: damping goes on
+    k = p.tick
+    d = p.command(k, 1.6)
+    assert not d.accepted and not d.left_damping and p.sched.damping
+    # the planner answers a recent state: the next fresh command ends damping and resyncs
+    p.answer(k // N_LOW * N_LOW, 1, 1.61)
+    assert p.sched.damping
+    d = p.command(p.tick, 1.62)
+    assert d.left_damping and not p.sched.damping
+    assert p.sched.hung_peer['node'] == 'planner'  # the first silence of the run stays
     # an answer ends the wait, and the command watchdog starts afresh
-    p2 = planned(planner_timeout_s=5.0, watchdog_lockstep_s=2.0)
+    p2 = planned()
     p2.command(0, 1.0)
-    assert p2.answer(0, 1, 4.0) == 1 and p2.tick == 1 and not p2.sched.blocked_on_planner(1)
-    assert p2.poll(5.9).watchdog_s is None
-    assert p2.poll(6.1).watchdog_s == pytest.approx(2.1)
+    assert p2.answer(0, 1, 1.4) == 1 and p2.tick == 1 and not p2.sched.blocked_on_planner(1)
+    assert p2.poll(1.85).watchdog_s is None
+    assert p2.poll(1.91).silent_peer == 'controller'
+
+
+def test_a_silent_controller_is_named_after_half_a_second_in_lockstep():
+    p = plant()
+    p.command(0, 1.0)
+    assert p.poll(1.49).silent_peer is None and not p.sched.damping
+    d = p.poll(1.51)
+    assert d.silent_peer == 'controller' and d.watchdog_s == pytest.approx(0.51)
+    assert p.sched.damping and p.sched.hung_peer == dict(
+        node='controller', tick=1, silent_s=pytest.approx(0.51)
+    )
+    assert p.poll(1.6).silent_peer is None  # named once, at the trip
+
+
+def test_a_silent_controller_is_named_in_realtime():
+    p = plant(mode='realtime')
+    p.command(0, 1.0)
+    p.poll(1.0)
+    assert p.poll(1.04).silent_peer is None
+    d = p.poll(1.06)
+    assert d.silent_peer == 'controller' and p.sched.hung_peer['node'] == 'controller'
+
+
+def test_longest_wait_is_the_longest_gap_that_did_not_trip():
+    p = plant()
+    p.command(0, 1.0)
+    p.command(1, 1.001)
+    p.command(2, 1.301)  # a 0.3 s pause of the controller
+    p.command(3, 1.302)
+    assert p.sched.longest_wait_s == pytest.approx(0.3) and p.sched.hung_peer is None
+    q = planned()
+    q.command(0, 1.0)
+    q.answer(0, 1, 1.2)  # the planner took 0.2 s
+    assert q.sched.longest_wait_s == pytest.approx(0.2)
 
 
 def test_repeated_planner_answers_are_ignored():

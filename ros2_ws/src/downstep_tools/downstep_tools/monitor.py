@@ -1,12 +1,17 @@
 """The run script's own node: follows sim time, injects the downstep event, ends the run.
 
 It follows sim time on /cassie/odom, injects the downstep event at its time, and ends the run at
-the end time, on a fall, on a stall or when a process dies.
+the end time, on a fall, on a stall or when a process dies. A hung node is a stall with a name:
+the bridge's watchdog names the peer that went silent (the controller, or the planner it waits
+for) in its statistics file at once (`hung_peer`), which the monitor reads every spin.
 """
 
 from __future__ import annotations
 
+import json
 import math
+import os
+from pathlib import Path
 import time
 
 from downstep_msgs.msg import DownstepEvent
@@ -23,7 +28,7 @@ FALL_CONFIRM_S = 0.5  # sim seconds after a fall before the run is ended [s]
 class RunMonitor:
     """Drives one run; `run()` returns 'done', 'fell', 'interrupted', 'stalled' or 'died'."""
 
-    def __init__(self, event: dict | None, t_end_s: float):
+    def __init__(self, event: dict | None, t_end_s: float, bridge_stats: Path | None = None):
         self._context = rclpy.Context()
         rclpy.init(context=self._context)
         self._node = rclpy.create_node('run_monitor', context=self._context)
@@ -35,6 +40,9 @@ class RunMonitor:
         self.t_sim_s = -1.0
         self.t_fall_s = math.nan
         self._last_progress_wall = time.monotonic()
+        self._bridge_stats = bridge_stats
+        self._stats_mtime = None
+        self.hung: dict | None = None  # the bridge's hung_peer: node, tick, silent_s, ...
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._inject = self._node.create_publisher(DownstepEvent, '/downstep/inject', qos)
         self._node.create_subscription(Odometry, '/cassie/odom', self._on_odom, qos)
@@ -64,6 +72,25 @@ class RunMonitor:
             f'injected {ev["kind"]} downstep of {ev["depth"]:.3f} m at t = {self.t_sim_s:.3f} s'
         )
 
+    @property
+    def hung_node(self) -> str | None:
+        """The node the bridge found silent ('controller', 'planner'), else None."""
+        return self.hung['node'] if self.hung else None
+
+    def _read_hung(self) -> dict | None:
+        """The bridge's hung_peer, from its statistics file when that changed."""
+        try:
+            mtime = os.stat(self._bridge_stats).st_mtime_ns
+        except (OSError, TypeError):
+            return None
+        if mtime == self._stats_mtime:
+            return None
+        self._stats_mtime = mtime
+        try:
+            return json.loads(Path(self._bridge_stats).read_text()).get('hung_peer')
+        except (OSError, ValueError):
+            return None
+
     def run(self, stop, dead, stall_timeout_s: float) -> str:
         while True:
             self._executor.spin_once(timeout_sec=0.05)
@@ -71,6 +98,9 @@ class RunMonitor:
                 return 'interrupted'
             if dead():
                 return 'died'
+            self.hung = self.hung or self._read_hung()
+            if self.hung:
+                return 'stalled'
             if not self._event_sent and self.t_sim_s >= self._event['at']:
                 self._send_event()
             if self.t_sim_s >= self._t_end_s:

@@ -414,7 +414,7 @@ def run_graph(args, bag: Path, domain_id: int) -> int:
                 'length': args.length,
                 'at': args.at,
             }
-        monitor = RunMonitor(event=event, t_end_s=sim_end_time(args))
+        monitor = RunMonitor(event, sim_end_time(args), bridge_stats_path(bag))
         outcome = monitor.run(
             stop=lambda: interrupted['flag'],
             dead=group.dead,
@@ -423,6 +423,13 @@ def run_graph(args, bag: Path, domain_id: int) -> int:
         if outcome == 'died':
             dead_nodes = [p.name for p in group.dead()]
             print(f'run_downstep: {", ".join(dead_nodes)} exited during the run', file=sys.stderr)
+        elif outcome == 'stalled' and monitor.hung:
+            h = monitor.hung
+            print(
+                f'run_downstep: {h["node"]} silent for {h["silent_s"]:.2f} s at tick {h["tick"]} '
+                '(the bridge holds the robot: damping, pelvis hold)',
+                file=sys.stderr,
+            )
     except FileNotFoundError as exc:
         print(f'run_downstep: {exc}', file=sys.stderr)
         outcome = 'error'
@@ -457,6 +464,7 @@ def run_graph(args, bag: Path, domain_id: int) -> int:
     summary['domain_id'] = domain_id
     summary['outcome'] = outcome
     summary['dead_nodes'] = dead_nodes
+    summary['hung_node'] = monitor.hung_node if monitor is not None else None
     code = exit_code(outcome, summary['fell'])
     summary['exit_code'] = code
     summary['exit_reason'] = EXIT_CODES[code]

@@ -179,10 +179,13 @@ OUTCOME_TAGS = {'died': 'DIED', 'stalled': 'STALLED', 'interrupted': 'INTERRUPTE
 
 def one_line(s: dict) -> str:
     """The run in one line, tagged by its outcome: the first fault (a node died, a stall, an
-    interruption) before a fall, then [FELL] or [ok]."""
+    interruption) before a fall, then [FELL] or [ok]; the node that died or went silent
+    (`hung_node`) is named."""
     state = OUTCOME_TAGS.get(s.get('outcome')) or ('FELL' if s.get('fell') else 'ok')
     if s.get('dead_nodes'):
         state += ': ' + ', '.join(s['dead_nodes'])
+    elif s.get('hung_node'):
+        state += ': ' + s['hung_node'] + ' silent'
     return (
         f'[{state}] {s.get("scenario")}: sim {s.get("sim_time_s", 0):.1f} s, '
         f'wall {s.get("wall_time_s", 0):.1f} s (RTF {s.get("real_time_factor", 0):.2f}), '

@@ -307,3 +307,64 @@ class RosTestNode:
         finally:
             self.node.destroy_node()
             self.context.try_shutdown()
+
+
+# ---------------------------------------------------------------------------------------------
+# scripts/run_downstep.py as a subprocess (tests of the run's outcomes)
+
+RUN_TIMEOUT_S = 300.0  # wall limit of one run [s]
+
+
+def start_standing_run(ros_env: dict, domain: int, bag: Path) -> subprocess.Popen:
+    """run_downstep.py standing for 60 s of sim time (longer than a test waits), stdout and
+    stderr piped (text)."""
+    import sys
+
+    cmd = [
+        sys.executable,
+        str(REPO_ROOT / 'scripts' / 'run_downstep.py'),
+        *('--scenario', 'flat', '--stand', '--duration', '60', '--no-plots'),
+        *('--domain-id', str(domain), '--bag', str(bag)),
+    ]
+    return subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ros_env,
+        cwd=REPO_ROOT,
+    )
+
+
+def wait_for_log(path: Path, needle: str, proc: subprocess.Popen, timeout_s: float) -> None:
+    """Wait until `needle` is in the log file `path`; raises when `proc` ended or on timeout."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if path.exists() and needle in path.read_text(errors='replace'):
+            return
+        assert proc.poll() is None, f'the run ended early: rc {proc.returncode}'
+        time.sleep(0.2)
+    raise AssertionError(f'{needle!r} not in {path} after {timeout_s} s')
+
+
+def pid_of(executable: str, ros_log_dir: Path) -> int:
+    """The pid of the node process started with this executable for this run (its environment
+    holds the run's ROS_LOG_DIR)."""
+    want = f'ROS_LOG_DIR={ros_log_dir}'.encode()
+    for d in Path('/proc').iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            cmdline = (d / 'cmdline').read_bytes()
+            environ = (d / 'environ').read_bytes()
+        except OSError:
+            continue
+        if executable.encode() in cmdline and want in environ.split(b'\0'):
+            return int(d.name)
+    raise AssertionError(f'no {executable} process of this run')
+
+
+def finish_run(proc: subprocess.Popen) -> tuple[int, str, str]:
+    """Wait for the run's end: (exit code, stdout, stderr)."""
+    out, err = proc.communicate(timeout=RUN_TIMEOUT_S)
+    return proc.returncode, out, err

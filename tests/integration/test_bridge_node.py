@@ -316,7 +316,7 @@ def test_watchdog_damps_when_commands_stop_and_a_fresh_command_resumes(graph):
     # (keep_last 1: a slow subscriber may miss states while the bridge steps on its own)
     damped = [k for k in modes if 400 < k < 600]
     assert len(damped) > 20 and all(modes[k] == CassieState.MODE_DAMPING for k in damped)
-    assert 'watchdog: no command for' in bridge.output()
+    assert 'watchdog: controller silent for' in bridge.output()
     # The controller answers again: damping ends, lockstep resumes.
     ctl.stop_at_tick = None
     k_resume = ctl.last_tick()

@@ -7,7 +7,8 @@ Claims, for the controller and the planner of a standing run (lockstep, wait_for
   low-rate tick, for the planner);
 - the run ends with exit 4, the node named on stderr, in the one-line summary
   (`[STALLED: <node> silent]`) and in the summary JSON (`outcome` stalled, `hung_node`);
-- the robot did not fall (the bridge's safe mode: damping, the pelvis held where it was).
+- the robot, released and standing on the controller, did not fall (the bridge's safe mode:
+  damping, the pelvis held where it was).
 """
 
 from __future__ import annotations
@@ -37,7 +38,8 @@ def test_a_hung_node_is_named_within_half_a_second_and_the_run_ends_with_4(
     pid = None
     try:
         wait_for_log(logs / 'controller.log', 'first reference', proc, 120.0)
-        time.sleep(2.0)  # the graph steps (the planner answered state 0)
+        wait_for_log(logs / 'bridge.log', 'pelvis released', proc, 120.0)
+        time.sleep(1.0)  # the controller stands the robot on its own
         pid = pid_of(f'{node}_node', logs / 'ros')
         t_stop = time.time()
         os.kill(pid, signal.SIGSTOP)

@@ -41,7 +41,7 @@ class RunMonitor:
         self.t_fall_s = math.nan
         self._last_progress_wall = time.monotonic()
         self._bridge_stats = bridge_stats
-        self._stats_mtime = None
+        self._stats_mtime = time.time_ns()  # a file older than the run is not its own
         self.hung: dict | None = None  # the bridge's hung_peer: node, tick, silent_s, ...
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._inject = self._node.create_publisher(DownstepEvent, '/downstep/inject', qos)
@@ -83,7 +83,7 @@ class RunMonitor:
             mtime = os.stat(self._bridge_stats).st_mtime_ns
         except (OSError, TypeError):
             return None
-        if mtime == self._stats_mtime:
+        if mtime <= self._stats_mtime:
             return None
         self._stats_mtime = mtime
         try:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import time
 
 from downstep_tools.testing import finish_run as finish
 from downstep_tools.testing import pid_of, wait_for_log

@@ -115,7 +115,7 @@ class BridgeParams:
     release_after_s: float = 1.0  # release the pelvis hold at this sim time; < 0 = never [s]
     # peer silence: the controller (realtime; lockstep) or the planner (lockstep with
     # wait_for_planner) silent this long -> named, damping + pelvis hold [s wall]
-    watchdog_realtime_s: float = 0.05  # realtime [s wall]
+    watchdog_realtime_s: float = 0.25  # realtime: a shorter silence is a deadline miss [s wall]
     watchdog_lockstep_s: float = 0.5  # lockstep: sim time stops while a peer is silent [s wall]
     discovery_period_s: float = 0.1  # lockstep: re-publish state until the 1st command [s wall]
     realtime_max_catchup_ticks: int = 20  # realtime: most ticks stepped at once when late [-]

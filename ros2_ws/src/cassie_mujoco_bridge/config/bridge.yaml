@@ -9,7 +9,7 @@
     ground_truth_rate_hz: 200.0  # /cassie/odom, /cassie/joint_states, foot wrenches [Hz]
     terrain_rate_hz: 10.0        # /downstep/terrain (also published on every change) [Hz]
     release_after_s: 1.0         # release the pelvis hold at this sim time; < 0 = never [s]
-    watchdog_realtime_s: 0.05    # realtime: controller silent this long -> named, safe mode [s wall]
+    watchdog_realtime_s: 0.25    # realtime: controller silent this long -> named, safe mode (shorter: a deadline miss) [s wall]
     watchdog_lockstep_s: 0.5     # lockstep: controller/planner silent this long -> named, safe mode [s wall]
     discovery_period_s: 0.1      # re-publish state k until the first command arrives [s wall]
     realtime_max_catchup_ticks: 20  # realtime: most ticks stepped back to back when late [-]

@@ -320,10 +320,11 @@ def test_a_silent_controller_is_named_after_half_a_second_in_lockstep():
 
 def test_a_silent_controller_is_named_in_realtime():
     p = plant(mode='realtime')
+    w = BridgeParams().watchdog_realtime_s  # the default: a shorter silence is a deadline miss
     p.command(0, 1.0)
     p.poll(1.0)
-    assert p.poll(1.04).silent_peer is None
-    d = p.poll(1.06)
+    assert p.poll(1.0 + w - 0.01).silent_peer is None
+    d = p.poll(1.0 + w + 0.01)
     assert d.silent_peer == 'controller' and p.sched.hung_peer['node'] == 'controller'
 
 

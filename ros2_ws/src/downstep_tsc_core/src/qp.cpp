@@ -103,7 +103,14 @@ EmbeddedQP::EmbeddedQP(int n_feet, const EmbeddedQPSettings& settings)
   std::lock_guard<std::mutex> lock(slot_->mutex);
   activate();
   settings_.rho = slot_->ws->solver->settings->rho;  // the generated rho: no update unless new
-  apply_settings(settings);
+  try {
+    apply_settings(settings);
+  } catch (...) {
+    // no destructor runs for an object whose constructor threw: it must not stay the owner
+    // (the next activate() would save the globals into its freed state)
+    slot_->owner = nullptr;
+    throw;
+  }
 }
 
 EmbeddedQP::~EmbeddedQP() {

@@ -3,6 +3,7 @@ wheel's DenseQPSolver: same status, iterations and x on random and on the contro
 
 from __future__ import annotations
 
+from pathlib import Path
 import subprocess
 import sys
 
@@ -181,9 +182,47 @@ def test_bad_shapes_and_settings_raise():
         core.EmbeddedQP(3)
 
 
-def test_generator_help_and_refusals(tmp_path):
-    from pathlib import Path
+REFUSED_THEN_USED = """
+import numpy as np, downstep_tsc_core
+from downstep_controller.qp_solver import DenseQPSolver, EmbeddedQPSolver
+from test_qp_embedded import N, SIZES, assert_same, random_qp
+core = downstep_tsc_core.load()
+for bad in (dict(adaptive_rho=False), dict(max_iter=0)):
+    try:
+        core.EmbeddedQP(1, **bad)
+    except ValueError:
+        pass
+    else:
+        raise SystemExit('not refused: ' + repr(bad))
+heap = [np.ones(k) for k in range(1, 400)]  # reuse what the refused objects freed
+a, b = EmbeddedQPSolver(N, SIZES[1]), EmbeddedQPSolver(N, SIZES[1])
+ref = DenseQPSolver(N, SIZES[1])
+rng = np.random.default_rng(11)
+for k in range(3):
+    qp = random_qp(rng, SIZES[1])
+    expected = ref.solve(*qp)
+    assert_same(expected, a.solve(*qp), f'a, QP {k}')
+    assert_same(expected, b.solve(*qp), f'b, QP {k}')
+print('ok')
+"""
 
+
+def test_a_refused_construction_leaves_the_workspace_to_the_others():
+    """A solver whose settings its constructor refuses never stays the workspace's owner (no
+    destructor runs to give it back): solvers of that workspace made after it solve as the
+    wheel's. In a child process: the next activation used to save the workspace into the
+    refused object's freed state (a segmentation fault, exit -11)."""
+    res = subprocess.run(
+        [sys.executable, '-c', REFUSED_THEN_USED],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=Path(__file__).resolve().parent,
+    )
+    assert res.returncode == 0 and res.stdout.strip() == 'ok', (res.returncode, res.stderr)
+
+
+def test_generator_help_and_refusals(tmp_path):
     tools = Path(__file__).resolve().parents[1] / 'tools'
     gen = str(tools / 'generate_osqp.py')
     ok = subprocess.run([sys.executable, gen, '--help'], capture_output=True, text=True)

@@ -3,6 +3,7 @@ wheel's DenseQPSolver: same status, iterations and x on random and on the contro
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 import subprocess
 import sys
@@ -233,11 +234,10 @@ def test_generator_help_and_refusals(tmp_path):
         text=True,
     )
     assert bad.returncode == 2 and 'params.py does not exist' in bad.stderr
-    sys.path.insert(0, str(tools))
-    try:
-        import generate_osqp
-    finally:
-        sys.path.remove(str(tools))
+    # a build-time tool, not an installed module: load it from its file
+    spec = importlib.util.spec_from_file_location('generate_osqp', gen)
+    generate_osqp = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(generate_osqp)
     src = 'OSQPInt tsc1_a[2] = {\n  1,\n  2,\n};\nOSQPFloat tsc1_b[3];\n'
     assert generate_osqp.workspace_globals(src, 'tsc1_') == ['tsc1_a', 'tsc1_b']
     with pytest.raises(ValueError, match='unrecognised top-level line'):

@@ -27,7 +27,15 @@ import mujoco
 import numpy as np
 import pytest
 from reference_tsc import ReferenceModel, reference_qp
-from test_fast_path import PLANS, REL_TOL, TAU_TOL, assert_close, fast_qp, random_state
+from test_fast_path import (
+    PLANS,
+    REL_TOL,
+    TAU_TOL,
+    assert_close,
+    fast_qp,
+    random_state,
+    reference_sample,
+)
 
 CORE = downstep_tsc_core.load()  # CoreUnavailableError (a failure) when not built
 PARAMS = ControllerParams(w_dsp_com_acc=0.3)  # every output row in use
@@ -38,18 +46,6 @@ COM_XY = {Domain.STAND: COM_XY_TARGET, Domain.DSP: COM_XY_ZERO_ACC, Domain.SSP: 
 def compiled(model_path) -> CompiledFormulation:
     """A CompiledFormulation on its own CassieDynamics (PARAMS)."""
     return CompiledFormulation(CassieDynamics(model_path), PARAMS, CORE)
-
-
-def reference_sample(dyn, rng, domain, leg, grf, swing):
-    com = dyn.com()[0]
-    ref = ReferenceSample(domain=domain, stance_leg=leg, z_com=com[2] + 0.01, heading=0.2)
-    ref.dz_com, ref.ddz_com, ref.pelvis_roll, ref.pelvis_pitch = 0.05, -0.3, 0.02, -0.03
-    ref.grf_z = np.asarray(grf, dtype=float)
-    if swing is not None:
-        ref.p_swing = dyn.foot_center(swing) + np.array([0.05, 0.01, 0.05])
-        ref.v_swing, ref.a_swing = np.array([0.3, 0.0, 0.1]), np.array([1.0, 0.0, -2.0])
-        ref.swing_foot_pitch = 0.1 + rng.normal() * 0.05
-    return ref
 
 
 def solve_both(qps, n_feet):

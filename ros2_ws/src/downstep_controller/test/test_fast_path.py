@@ -21,6 +21,20 @@ PLANS = [
 ]
 
 
+def reference_sample(dyn, rng, domain, leg, grf, swing) -> ReferenceSample:
+    """A reference for the state in `dyn` (updated): the CoM 1 cm above its height, the swing
+    foot 5 cm off its centre when there is one (its pitch 0.1 rad, plus rng noise if `rng`)."""
+    com = dyn.com()[0]
+    ref = ReferenceSample(domain=domain, stance_leg=leg, z_com=com[2] + 0.01, heading=0.2)
+    ref.dz_com, ref.ddz_com, ref.pelvis_roll, ref.pelvis_pitch = 0.05, -0.3, 0.02, -0.03
+    ref.grf_z = np.asarray(grf, dtype=float)
+    if swing is not None:
+        ref.p_swing = dyn.foot_center(swing) + np.array([0.05, 0.01, 0.05])
+        ref.v_swing, ref.a_swing = np.array([0.3, 0.0, 0.1]), np.array([1.0, 0.0, -2.0])
+        ref.swing_foot_pitch = 0.1 + (0.0 if rng is None else rng.normal() * 0.05)
+    return ref
+
+
 def random_state(dyn, rng):
     m = dyn.model
     q = m.key_qpos[0].copy()
@@ -60,13 +74,7 @@ def test_fast_qp_equals_reference_qp_on_random_states(dyn, domain, stance, swing
         q, v = random_state(dyn, rng)
         dyn.update(q, v)
         com = dyn.com()[0]
-        ref = ReferenceSample(domain=domain, stance_leg=leg, z_com=com[2] + 0.01, heading=0.2)
-        ref.dz_com, ref.ddz_com, ref.pelvis_roll, ref.pelvis_pitch = 0.05, -0.3, 0.02, -0.03
-        ref.grf_z = np.asarray(grf, dtype=float)
-        if swing is not None:
-            ref.p_swing = dyn.foot_center(swing) + np.array([0.05, 0.01, 0.05])
-            ref.v_swing, ref.a_swing = np.array([0.3, 0.0, 0.1]), np.array([1.0, 0.0, -2.0])
-            ref.swing_foot_pitch = 0.1
+        ref = reference_sample(dyn, None, domain, leg, grf, swing)
         xy = com[:2] + 0.01 if domain == Domain.STAND else None
         fast = fast_qp(dyn, p, domain, stance, swing, ref, xy, extra, w_cop)
         slow = reference_qp(dyn, q, v, ref, domain.name, stance, swing, p, xy, extra, w_cop)

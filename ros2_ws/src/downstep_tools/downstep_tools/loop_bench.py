@@ -327,27 +327,33 @@ def _get(r: dict, key: str) -> float:
     return NAN if value is None else value
 
 
+def _runs_table(head: str, results: list[dict], row) -> str:
+    """`head`, a rule, and a line per run: its configuration and backend, then `row(run)` (or
+    the run's error)."""
+    rows = [head, '-' * len(head)]
+    for r in results:
+        name = f'{r["config"]:<20} {r.get("tsc_backend", ""):<9}'
+        rows.append(f'{name} {r["error"] if "error" in r else row(r)}')
+    return '\n'.join(rows)
+
+
 def realtime_table(results: list[dict]) -> str:
     """The deadline books of the realtime runs."""
     head = (
         f'{"configuration":<20} {"backend":<9} {"on time":>9} {"missed":>8} {"of ticks":>9} '
         f'{"worst late":>11} {"mean late":>10}  (lateness of missed ticks, ms)'
     )
-    rows = [head, '-' * len(head)]
-    for r in results:
-        name = f'{r["config"]:<20} {r.get("tsc_backend", ""):<9}'
-        if 'error' in r:
-            rows.append(f'{name} {r["error"]}')
-            continue
+
+    def row(r: dict) -> str:
         frac = r.get('on_time_fraction')
-        rows.append(
-            f'{name} '
+        return (
             f'{(100.0 * frac if frac is not None else NAN):>8.2f}% '
             f'{r.get("missed_ticks", -1):>8} {r.get("deadline_ticks", -1):>9} '
             f'{_get(r, "worst_lateness_ms"):>11.2f} '
             f'{_get(r, "mean_lateness_missed_ms"):>10.2f}'
         )
-    return '\n'.join(rows)
+
+    return _runs_table(head, results, row)
 
 
 def table(results: list[dict]) -> str:
@@ -356,20 +362,17 @@ def table(results: list[dict]) -> str:
         f'{"configuration":<20} {"backend":<9} {"RTF":>6} {"tick median":>12} {"tick p99":>10} '
         f'{"ctl median":>11} {"ctl p99":>9}  (wall per tick and controller callback, us)'
     )
-    rows = [head, '-' * len(head)]
-    for r in results:
-        name = f'{r["config"]:<20} {r.get("tsc_backend", ""):<9}'
-        if 'error' in r:
-            rows.append(f'{name} {r["error"]}')
-            continue
-        rows.append(
-            f'{name} {_get(r, "stepping_rtf"):>6.3f} '
+
+    def row(r: dict) -> str:
+        return (
+            f'{_get(r, "stepping_rtf"):>6.3f} '
             f'{_get(r, "tick_wall_median_us"):>12.0f} '
             f'{_get(r, "tick_wall_p99_us"):>10.0f} '
             f'{_get(r, "controller_callback_median_us"):>11.0f} '
             f'{_get(r, "controller_callback_p99_us"):>9.0f}'
         )
-    return '\n'.join(rows)
+
+    return _runs_table(head, results, row)
 
 
 @dataclass(frozen=True)

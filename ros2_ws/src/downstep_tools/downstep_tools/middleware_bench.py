@@ -47,6 +47,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument('--duration', type=float, default=4.0, help='publishing time per run [s]')
     p.add_argument('--json', type=Path, default=None, help='also write the results here')
     p.add_argument('--reader', type=Path, default=None, help=argparse.SUPPRESS)  # internal
+    p.add_argument('--publisher', type=Path, default=None, help=argparse.SUPPRESS)  # internal
     p.add_argument('--payload', choices=PAYLOADS, default='state', help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.rate_hz <= 0 or args.duration <= 0 or min(args.readers) < 0:
@@ -121,14 +122,12 @@ def run_config(transport: str, n_readers: int, kind: str, args, work: Path, doma
     ]
     # the publisher runs in a child too, so that each configuration has its own environment
     pub_out = work / f'{transport}-{kind}-{n_readers}-pub.json'
-    code = (
-        'import sys; from downstep_tools.middleware_bench import publish; '
-        f'sys.exit(publish({str(pub_out)!r}, {kind!r}, {n_readers}, {args.rate_hz}, '
-        f'{args.duration}))'
-    )
-    rc = subprocess.run(
-        [sys.executable, '-c', code], env=env, timeout=60 + args.duration
-    ).returncode
+    cmd = [
+        *(sys.executable, '-m', __name__, '--publisher', str(pub_out), '--payload', kind),
+        *('--readers', str(n_readers), '--rate-hz', str(args.rate_hz)),
+        *('--duration', str(args.duration)),
+    ]
+    rc = subprocess.run(cmd, env=env, timeout=60 + args.duration).returncode
     for r in readers:
         r.send_signal(signal.SIGINT)
     for r in readers:
@@ -155,7 +154,7 @@ def run_config(transport: str, n_readers: int, kind: str, args, work: Path, doma
     }
 
 
-def publish(out: str, kind: str, n_readers: int, rate_hz: float, duration_s: float) -> int:
+def publish(out: Path, kind: str, n_readers: int, rate_hz: float, duration_s: float) -> int:
     """The publisher process: wait for the readers, publish at rate_hz, write the books."""
     from downstep_common.ros import qos
     import rclpy
@@ -227,6 +226,8 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     if args.reader is not None:
         return run_reader(args.reader, args.payload)
+    if args.publisher is not None:
+        return publish(args.publisher, args.payload, args.readers[0], args.rate_hz, args.duration)
     results = []
     with tempfile.TemporaryDirectory(prefix='bench_middleware_') as tmp:
         load0 = os.getloadavg()[0]

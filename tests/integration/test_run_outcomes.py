@@ -22,40 +22,44 @@ import pytest
 pytestmark = [pytest.mark.ros]
 
 
-def test_a_killed_controller_ends_the_run_with_4_and_is_named(ros_env, ros_domain, tmp_path):
-    bag = tmp_path.resolve() / 'killed.mcap'
-    logs = bag.parent / 'killed-logs'
-    proc = start_run(ros_env, ros_domain, bag)
+def run_with_fault(ros_env, domain, bag, fault) -> tuple[int, str, str, dict | None]:
+    """A standing run, `fault(proc, logs)` once 1 s of sim is stepped (the pelvis released), to
+    its end: (exit code, stdout, stderr, the summary; None without one)."""
+    logs = bag.parent / f'{bag.stem}-logs'
+    proc = start_run(ros_env, domain, bag)
     try:
-        wait_for_log(logs / 'bridge.log', 'pelvis released', proc, 120.0)  # 1 s of sim
-        os.kill(pid_of('controller_node', logs / 'ros'), signal.SIGKILL)
+        wait_for_log(logs / 'bridge.log', 'pelvis released', proc, 120.0)
+        fault(proc, logs)
         rc, out, err = finish(proc)
     finally:
         if proc.poll() is None:
             proc.kill()
+    path = bag.with_suffix('.json')
+    return rc, out, err, json.loads(path.read_text()) if path.exists() else None
+
+
+def test_a_killed_controller_ends_the_run_with_4_and_is_named(ros_env, ros_domain, tmp_path):
+    def kill_controller(_proc, logs):
+        os.kill(pid_of('controller_node', logs / 'ros'), signal.SIGKILL)
+
+    bag = tmp_path.resolve() / 'killed.mcap'
+    rc, out, err, summary = run_with_fault(ros_env, ros_domain, bag, kill_controller)
     report = f'rc {rc}\n{out}\n{err}'
     assert rc == 4, report
     assert 'controller exited during the run' in err, report
     assert '[DIED: controller]' in out, report
-    summary = json.loads(bag.with_suffix('.json').read_text())
     assert summary['outcome'] == 'died' and summary['dead_nodes'] == ['controller'], summary
     assert summary['exit_code'] == 4
 
 
 def test_ctrl_c_ends_the_run_with_130_and_a_summary(ros_env, ros_domain, tmp_path):
-    bag = tmp_path.resolve() / 'interrupted.mcap'
-    logs = bag.parent / 'interrupted-logs'
-    proc = start_run(ros_env, ros_domain, bag)
-    try:
-        wait_for_log(logs / 'bridge.log', 'pelvis released', proc, 120.0)  # 1 s of sim
+    def ctrl_c(proc, _logs):
         proc.send_signal(signal.SIGINT)
-        rc, out, err = finish(proc)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+
+    bag = tmp_path.resolve() / 'interrupted.mcap'
+    rc, out, err, summary = run_with_fault(ros_env, ros_domain, bag, ctrl_c)
     report = f'rc {rc}\n{out}\n{err}'
     assert rc == 130, report
     assert '[INTERRUPTED]' in out, report
-    summary = json.loads(bag.with_suffix('.json').read_text())
     assert summary['outcome'] == 'interrupted' and summary['dead_nodes'] == [], summary
     assert summary['sim_time_s'] > 0.0 and summary['exit_code'] == 130, summary

@@ -25,6 +25,7 @@ from pathlib import Path
 import shutil
 import signal
 import subprocess
+import sys
 import time
 import weakref
 
@@ -318,8 +319,6 @@ RUN_TIMEOUT_S = 300.0  # wall limit of one run [s]
 def start_standing_run(ros_env: dict, domain: int, bag: Path) -> subprocess.Popen:
     """run_downstep.py standing for 60 s of sim time (longer than a test waits), stdout and
     stderr piped (text)."""
-    import sys
-
     cmd = [
         sys.executable,
         str(REPO_ROOT / 'scripts' / 'run_downstep.py'),
@@ -338,13 +337,15 @@ def start_standing_run(ros_env: dict, domain: int, bag: Path) -> subprocess.Pope
 
 def wait_for_log(path: Path, needle: str, proc: subprocess.Popen, timeout_s: float) -> None:
     """Wait until `needle` is in the log file `path`; raises when `proc` ended or on timeout."""
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
+
+    def seen() -> bool:
         if path.exists() and needle in path.read_text(errors='replace'):
-            return
+            return True
         assert proc.poll() is None, f'the run ended early: rc {proc.returncode}'
-        time.sleep(0.2)
-    raise AssertionError(f'{needle!r} not in {path} after {timeout_s} s')
+        return False
+
+    if not wait_for(seen, timeout_s, interval=0.2):
+        raise AssertionError(f'{needle!r} not in {path} after {timeout_s} s')
 
 
 def pid_of(executable: str, ros_log_dir: Path) -> int:

@@ -2,8 +2,11 @@
 
 Claims: state at 2 kHz of sim time (tick +1, stamps 0.5 ms apart) with a monotonic /clock and
 the ground-truth topics at their rate; a bad /downstep/inject event is rejected and nothing
-changes; two lockstep runs fed the same commands give identical states; the watchdog damps and a
-fresh command resumes; realtime follows the wall clock; /cassie/release releases; SIGINT and
+changes; two lockstep runs fed the same commands give identical states; only the commands on the
+run's command channel count (a flood on /cassie/torque_command with the right ticks is counted
+and never applied); every event of a burst is answered, accepted or rejected, in the log and on
+/downstep/decision; the watchdog damps and a fresh command resumes (a command for a tick not
+published yet does not); realtime follows the wall clock; /cassie/release releases; SIGINT and
 SIGTERM end the node cleanly (exit 0). Processes, domains and test nodes come from the shared
 harness (downstep_tools.testing, its fixtures downstep_tools.pytest_fixtures via
 tests/conftest.py): per-test ROS_DOMAIN_ID, process groups, SIGINT/SIGTERM/SIGKILL cleanup also
@@ -15,6 +18,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+import re
 import signal
 import subprocess
 import time
@@ -25,15 +29,18 @@ import pytest
 pytestmark = pytest.mark.ros
 
 rclpy = pytest.importorskip('rclpy')
+from downstep_common.command_channel import CHANNEL_TOPIC  # noqa: E402
 from downstep_msgs.msg import (  # noqa: E402
     CassieState,
+    CommandChannel,
+    DownstepDecision,
     DownstepEvent,
     TerrainState,
     TorqueCommand,
 )
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Empty  # noqa: E402
@@ -81,19 +88,26 @@ class Bridge:
 
 
 class FakeController:
-    """Answers every /cassie/state with a TorqueCommand of the same tick (lockstep) and records
-    every topic of the bridge. Built on the harness's RosTestNode."""
+    """Answers every /cassie/state with a TorqueCommand of the same tick (lockstep), on the
+    bridge's command channel once it has it, and records every topic of the bridge. Built on
+    the harness's RosTestNode."""
 
     def __init__(self, test_node, torque_of_tick=None, stop_at_tick=None):
         self.test_node = test_node
         self.torque_of_tick = torque_of_tick or (lambda k: [0.0] * 10)
         self.stop_at_tick = stop_at_tick
         self.states, self.clock_ns = [], []
+        self.applied: dict[int, np.ndarray] = {}  # tick -> CassieState.applied_torque [N m]
+        self.before_answer = None  # called with each state before it is answered
         self.low, self.odom, self.joints, self.terrain, self.announce = [], [], [], [], []
         self.wrench = {'left': [], 'right': []}
         self.force_peak = []
         n = test_node.node
-        self.pub_cmd = n.create_publisher(TorqueCommand, '/cassie/torque_command', qos(1))
+        self.pub_cmd = None  # on the channel's topic
+        self.channel: list[CommandChannel] = []
+        n.create_subscription(
+            CommandChannel, CHANNEL_TOPIC, self.on_channel, qos(10, transient_local=True)
+        )
         self.pub_inject = n.create_publisher(DownstepEvent, '/downstep/inject', qos(10))
         self.pub_release = n.create_publisher(Empty, '/cassie/release', qos(1))
         n.create_subscription(CassieState, '/cassie/state', self.on_state, qos(1))
@@ -122,6 +136,11 @@ class FakeController:
         )
         self.cmd = TorqueCommand()
 
+    def on_channel(self, m: CommandChannel):
+        self.channel.append(m)
+        if self.pub_cmd is None:
+            self.pub_cmd = self.test_node.node.create_publisher(TorqueCommand, m.topic, qos(1))
+
     def on_state(self, m: CassieState):
         self.states.append(
             (
@@ -133,7 +152,10 @@ class FakeController:
                 m.left_foot_wrench.force.z,
             )
         )
-        if self.stop_at_tick is not None and m.tick >= self.stop_at_tick:
+        self.applied[m.tick] = np.array(m.applied_torque)
+        if self.before_answer is not None:
+            self.before_answer(m)
+        if self.pub_cmd is None or self.stop_at_tick is not None and m.tick >= self.stop_at_tick:
             return
         self.cmd.header.stamp = m.header.stamp
         self.cmd.tick = m.tick
@@ -281,6 +303,82 @@ def test_bad_inject_is_rejected_and_nothing_changes(graph):
     assert ctl.terrain[-1].x_start == 0.6 and len(ctl.announce) == 1
 
 
+def test_a_burst_of_events_is_answered_event_by_event_in_the_log_and_on_the_topic(graph):
+    """10 invalid events, then 50 well-formed ones (the first is accepted, the others come
+    while it is under way), sent back to back: each gets its decision, in order."""
+    bridge, ctl = graph()
+    node = ctl.test_node.node
+    decisions: list[DownstepDecision] = []
+    node.create_subscription(DownstepDecision, '/downstep/decision', decisions.append, qos(1000))
+    keep_all = QoSProfile(
+        depth=10, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE
+    )
+    burst = node.create_publisher(DownstepEvent, '/downstep/inject', keep_all)
+    assert ctl.spin_until(lambda: ctl.last_tick() >= 200, 60.0, bridge)
+    assert ctl.spin_until(lambda: burst.get_subscription_count() > 0, 10.0, bridge)
+    events = [_event(7, 0.2)] * 5 + [_event(0, math.nan)] * 5  # unknown kind, NaN depth
+    events += [_event(0, 0.001 * (i + 1)) for i in range(50)]  # distinct depths, auto placement
+    for e in events:
+        burst.publish(e)
+    assert ctl.spin_until(lambda: len(decisions) >= len(events), 60.0, bridge), (
+        f'{len(decisions)} decisions:\n{bridge.output()[-3000:]}'
+    )
+    ctl.spin_until(lambda: False, 0.3, bridge)
+    assert [d.sequence for d in decisions] == list(range(1, len(events) + 1))
+    for e, d in zip(events, decisions, strict=True):
+        assert d.event.kind == e.kind and str(d.event.depth) == str(e.depth)
+        assert d.accepted == (d.sequence == 11) and d.reason
+        assert d.accepted_count + d.rejected_count == d.sequence
+    assert (decisions[-1].accepted_count, decisions[-1].rejected_count) == (1, 59)
+    assert sum('unknown kind' in d.reason for d in decisions) == 5
+    assert sum('depth must be finite' in d.reason for d in decisions) == 5
+    assert sum('under way' in d.reason for d in decisions) == 49
+    out = bridge.output()
+    lines = [ln for ln in out.splitlines() if re.search(r'event \d+: downstep kind=', ln)]
+    assert len(lines) == len(events), out[-3000:]
+    assert sum('REJECTED' in ln for ln in lines) == 59
+    assert bridge.stop() == 0
+    assert 'events_accepted 1, events_rejected 59' in bridge.output()
+
+
+def test_only_the_commands_on_the_run_channel_count(graph, ros_node, tmp_path):
+    """A rogue publisher answers every state on /cassie/torque_command before the controller
+    (the right tick, 30 N m on every joint, then NaN): counted, never applied."""
+    stats = tmp_path / 'stats.json'
+    bridge, ctl = graph(f'stats_path:={stats}')
+    rogue = ros_node('rogue').node
+    rogue = rogue.create_publisher(TorqueCommand, '/cassie/torque_command', qos(1))
+    sent = [0]
+    forged, poisoned = TorqueCommand(), TorqueCommand()
+    forged.torque = np.full(10, 30.0)
+    poisoned.torque = np.full(10, math.nan)
+
+    def flood(m: CassieState) -> None:
+        for c in (forged, poisoned):
+            c.header.stamp, c.tick = m.header.stamp, m.tick
+            rogue.publish(c)
+            sent[0] += 1
+
+    ctl.before_answer = flood
+    assert ctl.spin_until(lambda: ctl.last_tick() >= 600, 120.0, bridge), bridge.output()[-2000:]
+    assert rogue.get_subscription_count() > 0  # the bridge does listen there
+    assert len(ctl.channel) == 1 and ctl.channel[0].topic.startswith('/cassie/torque_command/run_')
+    for k in range(1, 601):  # the torque applied at tick k - 1: the controller's zero
+        np.testing.assert_array_equal(ctl.applied[k], 0.0, err_msg=f'tick {k}')
+    assert all(s[4] != CassieState.MODE_DAMPING for s in ctl.states)
+    assert bridge.stop() == 0
+    out = bridge.output()
+    assert 'ignored: this run takes commands from /cassie/torque_command/run_' in out
+    record = json.loads(stats.read_text())
+    assert 0 < record['unpaired_commands'] <= sent[0], (record, sent[0])
+    assert record['bad_commands'] == 0 and record['watchdog_trips'] == 0
+    assert f'unpaired_commands {record["unpaired_commands"]}' in out
+    print(
+        f'\nrogue: {sent[0]} commands sent on /cassie/torque_command, '
+        f'{record["unpaired_commands"]} counted, none applied'
+    )
+
+
 def _torques(k: int):
     """A deterministic, non-trivial command sequence [N m]."""
     return [5.0 * math.sin(0.01 * k + j) for j in range(10)]
@@ -317,6 +415,15 @@ def test_watchdog_damps_when_commands_stop_and_a_fresh_command_resumes(graph):
     damped = [k for k in modes if 400 < k < 600]
     assert len(damped) > 20 and all(modes[k] == CassieState.MODE_DAMPING for k in damped)
     assert 'watchdog: controller silent for' in bridge.output()
+    # Commands for ticks not published yet do not end damping.
+    k_damp = ctl.last_tick()
+    late = TorqueCommand()
+    for tick in (k_damp + 100, k_damp + 10**6, 2**63):
+        late.tick = tick
+        ctl.pub_cmd.publish(late)
+    ctl.spin_until(lambda: False, 0.3, bridge)
+    assert 'leaving damping mode' not in bridge.output()
+    assert ctl.states[-1][4] == CassieState.MODE_DAMPING and ctl.last_tick() > k_damp
     # The controller answers again: damping ends, lockstep resumes.
     ctl.stop_at_tick = None
     k_resume = ctl.last_tick()

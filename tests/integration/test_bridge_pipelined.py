@@ -22,8 +22,9 @@ rclpy = pytest.importorskip('rclpy')
 from cassie_mujoco_bridge.params import BridgeParams  # noqa: E402
 from cassie_mujoco_bridge.sim import CassieSim  # noqa: E402
 from downstep_common.cdr import CommandWriter, StateDecoder  # noqa: E402
-from downstep_msgs.msg import CassieState, TorqueCommand  # noqa: E402
-from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from downstep_common.command_channel import CHANNEL_TOPIC  # noqa: E402
+from downstep_msgs.msg import CassieState, CommandChannel, TorqueCommand  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 BRIDGE = ROOT / 'ros2_ws/install/cassie_mujoco_bridge/lib/cassie_mujoco_bridge/bridge_node'
@@ -52,11 +53,23 @@ class FakeController:
         n = test_node.node
         # depth 2 both ways: a pipelined bridge publishes two states back to back when its
         # pipeline starts, and this controller may answer state k + 1 before the bridge took
-        # the command of state k
-        self.pub = n.create_publisher(TorqueCommand, '/cassie/torque_command', qos(2))
+        # the command of state k; on the bridge's command channel once it has it
+        self.pub = None
+        latched = QoSProfile(
+            depth=10,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        n.create_subscription(CommandChannel, CHANNEL_TOPIC, self.on_channel, latched)
         n.create_subscription(CassieState, '/cassie/state', self.on_state, qos(2), raw=True)
 
+    def on_channel(self, m: CommandChannel) -> None:
+        if self.pub is None:
+            self.pub = self.test_node.node.create_publisher(TorqueCommand, m.topic, qos(2))
+
     def on_state(self, raw: bytes) -> None:
+        if self.pub is None:
+            return  # the bridge re-publishes the state until it is answered
         sec, nsec, tick = self.dec.stamp_and_tick(raw)
         if tick not in self.states:
             obs = self.dec.decode(raw)

@@ -2,7 +2,9 @@
 
 Claims: before any reference it answers every state tick (standing), with a command that
 carries the state's tick and stamp and finite torques, and a /controller/status per tick; a
-reference published later is taken up; SIGINT and SIGTERM end it cleanly (exit 0); it takes
+reference published later is taken up; the commands go to the command channel's topic the
+bridge latched (/cassie/command_channel), none to /cassie/torque_command, and a second channel
+is refused; SIGINT and SIGTERM end it cleanly (exit 0); it takes
 its parameters from its ROS parameter file (config/controller.yaml) and `-p` overrides; an
 unknown parameter (the former `params_file` included) ends it with exit 2 and a message naming
 the accepted ones.
@@ -25,10 +27,12 @@ rclpy = pytest.importorskip('rclpy')
 from cassie_mujoco_bridge.conversions import CdrWriter  # noqa: E402
 from cassie_mujoco_bridge.params import SimParams  # noqa: E402
 from cassie_mujoco_bridge.sim import CassieSim  # noqa: E402
+from downstep_common import command_channel  # noqa: E402
 from downstep_common.reference import StepReference  # noqa: E402
 from downstep_common.reference_msg import to_msg  # noqa: E402
 from downstep_msgs.msg import (  # noqa: E402
     CassieState,
+    CommandChannel,
     ControllerStatus,
     PlannerReference,
     TorqueCommand,
@@ -50,8 +54,17 @@ def qos(depth, reliable=True):
     )
 
 
+def latched_qos() -> QoSProfile:
+    return QoSProfile(
+        depth=10,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+
+
 class LockstepSim:
-    """The bridge's simulator behind /cassie/state, stepped on every command of its tick."""
+    """The bridge's simulator behind /cassie/state, stepped on every command of its tick (on
+    the command channel it latched, as the bridge does)."""
 
     def __init__(self, test_node):
         self.node = test_node
@@ -60,17 +73,21 @@ class LockstepSim:
         n = test_node.node
         self.pub_state = n.create_publisher(CassieState, '/cassie/state', qos(1))
         self.pub_ref = n.create_publisher(  # transient local, as the planner's (GRAPH.md)
-            PlannerReference,
-            '/planner/reference',
-            QoSProfile(
-                depth=10,
-                reliability=ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL,
-            ),
+            PlannerReference, '/planner/reference', latched_qos()
         )
+        self.token = command_channel.new_token()
+        self.topic = command_channel.topic_of(self.token)
+        self.pub_channel = n.create_publisher(
+            CommandChannel, command_channel.CHANNEL_TOPIC, latched_qos()
+        )
+        self.pub_channel.publish(CommandChannel(token=self.token, topic=self.topic))
         self.commands: list[TorqueCommand] = []
+        self.unpaired: list[TorqueCommand] = []  # on /cassie/torque_command: none expected
         self.status: list[ControllerStatus] = []
-        n.create_subscription(TorqueCommand, '/cassie/torque_command', self.on_command, qos(2))
+        n.create_subscription(TorqueCommand, self.topic, self.on_command, qos(2))
+        n.create_subscription(
+            TorqueCommand, command_channel.UNPAIRED_TOPIC, self.unpaired.append, qos(10)
+        )
         n.create_subscription(
             ControllerStatus, '/controller/status', self.status.append, qos(10, reliable=False)
         )
@@ -117,6 +134,14 @@ def test_answers_every_tick_before_and_after_a_reference(processes, ros_node):
         assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == k * 500_000
         assert np.isfinite(m.torque).all()
     assert any(np.abs(m.torque).max() > 1.0 for m in loop.commands)  # it does hold the robot
+    assert loop.unpaired == []  # the channel's topic only
+    # A second bridge's channel is refused: the commands stay on the first one.
+    other = command_channel.new_token()
+    loop.pub_channel.publish(CommandChannel(token=other, topic=command_channel.topic_of(other)))
+    assert loop.node.wait_for(lambda: 'a second command channel' in proc.log(), 20.0)
+    n_before = len(loop.commands)
+    loop.run_until(loop.sim.tick + 20, 60.0, proc)
+    assert len(loop.commands) >= n_before + 20 and loop.unpaired == []
     # A STAND reference of the planner is taken up.
     ref = StepReference(
         stamp=loop.sim.t_s,

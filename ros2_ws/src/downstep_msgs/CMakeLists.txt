@@ -14,6 +14,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlannerReference.msg"
   "msg/PlannerAck.msg"
   "msg/ControllerStatus.msg"
+  "msg/CommandChannel.msg"
+  "msg/DownstepDecision.msg"
   DEPENDENCIES std_msgs geometry_msgs
 )
 

@@ -1,21 +1,28 @@
 """bridge_node: CassieSim at 2 kHz behind the topics of GRAPH.md (wiring only).
 
 /clock and /cassie/state every tick (CDR bytes), the low-rate state and the ground-truth topics
-at their rates, the terrain and the downstep events; /cassie/torque_command (bytes),
-/cassie/release, /downstep/inject and (with wait_for_planner) /planner/ack come in. When to
-step (lockstep strict or pipelined, with or without the planner, realtime, watchdog, which
+at their rates, the terrain and the downstep events, and the command channel of this run
+(/cassie/command_channel, latched: a token drawn at start and the topic it names); the torque
+commands (bytes) come in on that topic only, and /cassie/release, /downstep/inject and (with
+wait_for_planner) /planner/ack come in. A command on /cassie/torque_command carries no token:
+counted (`unpaired_commands`) and ignored. Every /downstep/inject event is answered on
+/downstep/decision and in the log, accepted or rejected (`events_accepted`, `events_rejected`).
+When to step (lockstep strict or pipelined, with or without the planner, realtime, watchdog, which
 commands count) is decided by `scheduler.Scheduler`; realtime's deadline books are
 `deadlines.DeadlineBook`.
 """
 
 from __future__ import annotations
 
+from collections import ChainMap
 import sys
 import time
 
-from downstep_common import cdr, ros
+from downstep_common import cdr, command_channel, ros
 from downstep_msgs.msg import (
     CassieState,
+    CommandChannel,
+    DownstepDecision,
     DownstepEvent,
     PlannerAck,
     TerrainState,
@@ -74,8 +81,26 @@ class BridgeNode(Node):
         )
         self.pub_announce = pub(DownstepEvent, '/downstep/announce', ros.LATCHED_QOS)
         self.pub_terrain = pub(TerrainState, '/downstep/terrain', ros.DEFAULT_QOS)
+        self.pub_decision = pub(DownstepDecision, '/downstep/decision', ros.DECISIONS_QOS)
+        # the command channel of this run: its own topic, so only the controller that read the
+        # channel reaches the bridge (cassie_mujoco_bridge README, "Whose commands count")
+        self.token = command_channel.new_token()
+        self.command_topic = command_channel.topic_of(self.token)
+        self.pub_channel = pub(CommandChannel, command_channel.CHANNEL_TOPIC, ros.LATCHED_QOS)
+        self.pub_channel.publish(CommandChannel(token=self.token, topic=self.command_topic))
         self.create_subscription(
-            TorqueCommand, '/cassie/torque_command', self.on_command, lockstep, raw=True
+            TorqueCommand, self.command_topic, self.on_command, lockstep, raw=True
+        )
+        self.create_subscription(
+            TorqueCommand,
+            command_channel.UNPAIRED_TOPIC,
+            self.on_unpaired_command,
+            ros.DEFAULT_QOS,
+            raw=True,
+        )
+        self.log.info(
+            f'commands are taken from {self.command_topic} only (announced on '
+            f'{command_channel.CHANNEL_TOPIC}); {command_channel.UNPAIRED_TOPIC} is ignored'
         )
         if self.sched.wait_planner:
             self.create_subscription(
@@ -84,14 +109,13 @@ class BridgeNode(Node):
         elif p.wait_for_planner:
             self.log.info('wait_for_planner is unused in realtime mode (free-running)')
         self.create_subscription(Empty, '/cassie/release', self.on_release, ros.SINGLE_QOS)
-        self.create_subscription(
-            DownstepEvent, '/downstep/inject', self.on_inject, ros.DEFAULT_QOS
-        )
+        self.create_subscription(DownstepEvent, '/downstep/inject', self.on_inject, ros.EVENTS_QOS)
+        self.counts = dict(unpaired_commands=0, events_accepted=0, events_rejected=0)
         self.stats = RunStats(
             p.stats_path,
             p.mode,
             self.sched.latency,
-            self.sched.stats,
+            ChainMap(self.sched.stats, self.counts),
             self.sched.deadlines,
             self.sched.wait_planner,
         )
@@ -165,6 +189,15 @@ class BridgeNode(Node):
             self.log.info(f'first command (tick {tick}); stepping')
         self.step(d.steps)
 
+    def on_unpaired_command(self, _raw: bytes) -> None:
+        """A command on /cassie/torque_command: it carries no token of this run."""
+        self.counts['unpaired_commands'] += 1
+        self.log.warn(
+            f'command on {command_channel.UNPAIRED_TOPIC} ignored: this run takes commands from '
+            f'{self.command_topic} only ({self.counts["unpaired_commands"]} ignored so far)',
+            throttle_duration_sec=1.0,
+        )
+
     def on_planner_ack(self, msg: PlannerAck) -> None:
         steps = self.sched.on_planner_answer(
             msg.tick, msg.references_published, time.monotonic(), self.sim.tick
@@ -177,14 +210,28 @@ class BridgeNode(Node):
             self.log.info(f'pelvis released at t = {self.sim.t_s:.4f} s (/cassie/release)')
 
     def on_inject(self, msg: DownstepEvent) -> None:
-        req = conv.request_from_event(msg)
-        d = self.sim.inject(req)
-        if not d.accepted:
-            self.log.warn(f'{req.describe()} REJECTED: {d.reason}')
-            return
-        self.log.info(f'{req.describe()} accepted: {d.reason}')
-        if d.section is not None:
-            self.after_placement(d.section)
+        """Accept or reject the event, and say which in the log and on /downstep/decision
+        (whatever it holds: an event that cannot be evaluated is rejected)."""
+        try:
+            req = conv.request_from_event(msg)
+            what = req.describe()
+            d = self.sim.inject(req)
+            accepted, reason, section = d.accepted, d.reason, d.section
+        except Exception as e:  # an event never ends the run, nor goes unanswered
+            what = f'downstep kind={msg.kind!r} depth={msg.depth!r}'
+            accepted, section = False, None
+            reason = f'cannot be evaluated ({type(e).__name__}: {e})'
+        c = self.counts
+        c['events_accepted' if accepted else 'events_rejected'] += 1
+        n = (c['events_accepted'], c['events_rejected'])
+        if accepted:
+            self.log.info(f'event {sum(n)}: {what} accepted: {reason}')
+        else:
+            self.log.warn(f'event {sum(n)}: {what} REJECTED: {reason}')
+        t_ns = self.fill.stamp_ns(self.sim.tick)
+        self.pub_decision.publish(conv.decision_message(msg, accepted, reason, n, t_ns))
+        if section is not None:
+            self.after_placement(section)
 
     def on_terrain_change(self, ch) -> None:
         warn, text = ch.describe()

@@ -12,7 +12,7 @@ import array
 
 from builtin_interfaces.msg import Time
 from downstep_common.cdr import STATE_FLAT, STATE_FLAT_QPOS, StateWriter
-from downstep_msgs.msg import CassieState, DownstepEvent, TerrainState
+from downstep_msgs.msg import CassieState, DownstepDecision, DownstepEvent, TerrainState
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -198,3 +198,19 @@ def request_from_event(msg: DownstepEvent) -> DownstepRequest:
         length_m=float(msg.length),
         x_start_m=float(msg.x_start),
     )
+
+
+def decision_message(
+    event: DownstepEvent, accepted: bool, reason: str, counts: tuple[int, int], t_ns: int
+) -> DownstepDecision:
+    """The /downstep/decision message of one received event: `counts` = (accepted, rejected)
+    so far, this event included."""
+    m = DownstepDecision()
+    m.header.frame_id = WORLD_FRAME
+    set_stamp(m.header.stamp, t_ns)
+    m.accepted_count, m.rejected_count = counts
+    m.sequence = m.accepted_count + m.rejected_count
+    m.accepted = bool(accepted)
+    m.reason = reason
+    m.event = event
+    return m

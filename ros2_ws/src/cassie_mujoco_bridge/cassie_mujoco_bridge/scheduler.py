@@ -34,10 +34,12 @@ damping: the simulation is stepped on the wall clock with the damping law. The p
 controller (no accepted command), or in lockstep with the planner, the planner while the
 bridge holds the command of a low-rate tick and waits for its answer (armed by the planner's
 first answer, as the command watchdog is by the first command). A silent controller's
-damping ends with a fresh command (answering one of the last `realtime_max_catchup_ticks`
-ticks); a silent planner's only once it answered a state again, then with a fresh command;
-lockstep then resynchronises as at the start. `longest_wait_s` is the longest wall time the
-bridge waited for a peer without tripping (the margin of the watchdog).
+damping ends with a fresh command: one answering a state published since damping began, of
+the last `realtime_max_catchup_ticks` ticks, never a later one; a silent planner's only once
+it answered a state again, then with a fresh command; lockstep then resynchronises as at the
+start. In every mode a command for a tick not published yet is ignored. `longest_wait_s` is
+the longest wall time the bridge waited for a peer without tripping (the margin of the
+watchdog).
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ from .deadlines import DeadlineBook
 from .params import BridgeParams
 
 STAT_NAMES = (
-    'ignored_commands',  # duplicate, stale, or too old to end damping
+    'ignored_commands',  # duplicate, stale, for a tick not published yet, or not fresh in damping
     'bad_commands',  # a torque that is not finite
     'late_ticks',  # realtime: stepped with a command for an older state than the current one
     'stale_ticks',  # realtime: ... older than the previous one (more than one tick of delay)
@@ -96,6 +98,7 @@ class Scheduler:
         self.max_catchup = p.realtime_max_catchup_ticks
         self.max_sim_time_s = p.max_sim_time_s
         self.damping = False  # damping mode (the node mirrors it into the simulation) [-]
+        self.damping_tick = 0  # the tick damping mode began at [-]
         self.got_command = False
         self.torque: np.ndarray | None = None  # latest accepted command's torques [N m]
         self.torque_tick = -1  # the state that command answers [-]
@@ -146,6 +149,12 @@ class Scheduler:
             and not self.stop_due(sim_tick)
         )
 
+    def damping_from_tick(self, sim_tick: int) -> int:
+        """Damping: the oldest state a command may answer to end it at `sim_tick` (the newest
+        is `sim_tick`): published since damping began and at most realtime_max_catchup_ticks
+        old."""
+        return max(self.damping_tick, sim_tick - self.max_catchup)
+
     def stop_due(self, sim_tick: int) -> bool:
         """max_sim_time_s (when >= 0) is reached at tick `sim_tick`."""
         return 0.0 <= self.max_sim_time_s <= sim_tick * self.dt_s
@@ -174,10 +183,14 @@ class Scheduler:
         if torque is None:
             self.stats['bad_commands'] += 1
             return CommandDecision(accepted=False, bad=True)
+        if tick > sim_tick:  # answers a state not published yet: not the controller's
+            self.stats['ignored_commands'] += 1
+            return CommandDecision(accepted=False)
         left_damping = False
         if self.damping:
-            # too old to count as fresh, or the planner is silent still
-            if tick + self.max_catchup < sim_tick or self.silent == 'planner':
+            # fresh = answers a state published since damping began, of the last
+            # realtime_max_catchup_ticks; or the planner is silent still
+            if tick < self.damping_from_tick(sim_tick) or self.silent == 'planner':
                 self.stats['ignored_commands'] += 1
                 return CommandDecision(accepted=False)
             self.damping = False
@@ -264,6 +277,7 @@ class Scheduler:
             tripped, peer = now - self.t_last_command, 'controller'
         if peer is not None:
             self.damping = True
+            self.damping_tick = int(sim_tick)
             self.resync = True
             self._held.clear()
             self.stats['watchdog_trips'] += 1

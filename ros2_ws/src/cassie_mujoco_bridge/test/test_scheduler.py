@@ -111,6 +111,34 @@ def test_watchdog_damps_steps_on_the_wall_clock_and_a_fresh_command_resyncs():
     assert d.accepted and not d.first and d.steps == 1
 
 
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_damping_ends_only_with_an_answer_to_a_state_published_since_it_began(mode):
+    """Fresh = a tick in [max(damping start, k - realtime_max_catchup_ticks), k]: never a tick
+    not published yet (k + 1 and beyond), nor an answer to a state from before the damping."""
+    p = plant(mode=mode, watchdog_lockstep_s=2.0, watchdog_realtime_s=2.0)
+    p.command(0, 1.0)
+    p.poll(1.0 + 4.25 * DT)  # realtime: ticks 0 .. 4 (lockstep: tick 0 only)
+    k0 = p.tick
+    assert p.poll(3.5).watchdog_s is not None and p.sched.damping_tick == k0
+    p.poll(3.5 + 5.25 * DT)  # a few damping ticks
+    k = p.tick
+    assert k > k0 + 1
+    for tick in (k + 1, k + 1000, 2**63, k0 - 1):
+        d = p.command(tick, 3.6)
+        assert not d.accepted and not d.left_damping and p.sched.damping, tick
+    assert p.sched.stats['ignored_commands'] == 4
+    assert p.command(k0, 3.6).left_damping and not p.sched.damping
+
+
+def test_a_command_for_a_state_not_published_yet_is_ignored_in_realtime_too():
+    p = plant(mode='realtime')
+    p.command(0, 1.0)
+    p.poll(1.0 + 2.25 * DT)
+    d = p.command(p.tick + 1, 1.0 + 2.5 * DT)
+    assert not d.accepted and p.sched.torque_tick == 0
+    assert p.sched.stats['ignored_commands'] == 1
+
+
 @pytest.mark.parametrize('answered,steps', [(0, 2), (-1, 1)])
 def test_pipelined_restart_after_damping(answered, steps):
     """After damping the pipeline restarts from the first fresh command in [k - L, k]: one

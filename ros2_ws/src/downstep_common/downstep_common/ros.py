@@ -24,7 +24,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from downstep_common.dotted import nest_dotted
@@ -61,6 +61,15 @@ DEFAULT_QOS = qos(DEPTH_DEFAULT)  # reliable, volatile, keep_last 10
 LATCHED_QOS = qos(DEPTH_DEFAULT, transient_local=True)  # /downstep/announce
 STATUS_QOS = qos(DEPTH_DEFAULT, reliable=False)  # /controller/status: best effort
 SINGLE_QOS = qos(1)  # /clock and /cassie/release
+# /downstep/inject at the bridge: reliable keep_all, so a burst is held whole until the bridge
+# takes it (a keep_last reader drops the oldest events of a burst longer than its depth)
+EVENTS_QOS = QoSProfile(
+    depth=DEPTH_DEFAULT,
+    history=HistoryPolicy.KEEP_ALL,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+DECISIONS_QOS = qos(100)  # /downstep/decision at the bridge: one per event, bursts of up to 100
 
 # --- parameters ------------------------------------------------------------------------------
 

@@ -1,9 +1,13 @@
 """controller_node: answers every /cassie/state tick with a TorqueCommand from the TSC (wiring).
 
-Subscribes /cassie/state (CDR bytes, decoded by downstep_common.cdr.StateDecoder) and
+Subscribes /cassie/state (CDR bytes, decoded by downstep_common.cdr.StateDecoder),
 /planner/reference (kept in a downstep_common.reference.ReferenceBuffer, the active one
-evaluated every tick); publishes /cassie/torque_command (the tick of the state it answers) and
-/controller/status, both as CDR bytes. Lockstep with the planner (GRAPH.md): a state carries
+evaluated every tick) and the bridge's latched /cassie/command_channel; publishes the
+TorqueCommand (the tick of the state it answers) on the channel's topic
+(/cassie/torque_command/run_<token>, the only one the bridge takes commands from) and
+/controller/status, both as CDR bytes. Until the channel is in hand the latest state waits (the
+bridge re-publishes it until the first command); a second, different channel (another bridge
+on the domain) is refused with an error. Lockstep with the planner (GRAPH.md): a state carries
 the count of planner references the bridge confirmed; the buffer holds exactly those
 (downstep_common.reference.ReferenceGate), and a state whose references have not all arrived
 is queued until they have (states are answered in order). A state of the tick answered last
@@ -25,7 +29,7 @@ import sys
 import time
 
 from cassie_description import model_paths
-from downstep_common import cdr, reference_msg
+from downstep_common import cdr, command_channel, reference_msg
 from downstep_common.reference import ReferenceBuffer, ReferenceGate, evaluate
 from downstep_common.ros import (
     LATCHED_QOS,
@@ -34,7 +38,7 @@ from downstep_common.ros import (
     declare_parameters,
     run_node,
 )
-from downstep_msgs.msg import CassieState, PlannerReference, TorqueCommand
+from downstep_msgs.msg import CassieState, CommandChannel, PlannerReference, TorqueCommand
 from downstep_msgs.msg import ControllerStatus as StatusMsg
 import numpy as np
 from rclpy.node import Node
@@ -44,6 +48,7 @@ from downstep_controller.params import ControllerNodeParams, ControllerParams
 from downstep_controller.standing import StandingReference
 
 REFERENCE_WAIT_WARN_S = 1.0  # a state queued this long for its references is an error [s wall]
+CHANNEL_WAIT_WARN_S = 2.0  # states without the bridge's command channel this long: a warning [s]
 
 
 class ControllerNode(Node):
@@ -76,8 +81,12 @@ class ControllerNode(Node):
         # depth 2 both ways (GRAPH.md): a pipelined bridge publishes two states back to back
         # when its pipeline starts, and answering state k + 1 before it took command k must
         # not replace command k
-        self.pub_cmd = self.create_publisher(
-            TorqueCommand, '/cassie/torque_command', LOCKSTEP_PEER_QOS
+        self.pub_cmd = None  # on the command channel's topic, once the bridge announced it
+        self.channel: CommandChannel | None = None
+        self._unpaired_state: bytes | None = None  # the latest state before the channel came
+        self.t_unpaired = math.nan  # wall time the first state without a channel came [s]
+        self.create_subscription(
+            CommandChannel, command_channel.CHANNEL_TOPIC, self.on_channel, LATCHED_QOS
         )
         self.pub_status = self.create_publisher(StatusMsg, '/controller/status', STATUS_QOS)
         self.create_subscription(
@@ -115,7 +124,32 @@ class ControllerNode(Node):
         self.n_references += 1
         self.drain()
 
+    def on_channel(self, msg: CommandChannel) -> None:
+        """The bridge's command channel: publish the commands on its topic from now on."""
+        why = command_channel.check_channel(msg.token, msg.topic)
+        if why:
+            self.log.error(f'command channel ignored: {why}')
+            return
+        if self.channel is not None:
+            if msg.topic != self.channel.topic:
+                self.log.error(
+                    f'a second command channel {msg.topic} ignored: this controller answers '
+                    f'the bridge of {self.channel.topic} (two bridges on one domain?)'
+                )
+            return
+        self.channel = msg
+        self.pub_cmd = self.create_publisher(TorqueCommand, msg.topic, LOCKSTEP_PEER_QOS)
+        self.log.info(f'command channel {msg.topic}: answering the states on it')
+        if self._unpaired_state is not None:
+            raw, self._unpaired_state = self._unpaired_state, None
+            self.on_state(raw)
+
     def on_state(self, raw: bytes) -> None:
+        if self.pub_cmd is None:  # no channel yet: the bridge re-publishes until answered
+            self._unpaired_state = raw
+            if math.isnan(self.t_unpaired):
+                self.t_unpaired = time.monotonic()
+            return
         if self.queue or not self.references_ready(raw):
             if not self.queue:
                 self.t_queued = time.monotonic()
@@ -206,7 +240,13 @@ class ControllerNode(Node):
 
     def after_spin(self, now: float) -> bool:
         """Answer what can be answered (the planner's publisher may have been matched); say
-        loudly when a state has waited for its references too long."""
+        loudly when a state has waited for its references (or the channel) too long."""
+        if self.pub_cmd is None and now - self.t_unpaired > CHANNEL_WAIT_WARN_S:
+            self.log.warn(
+                f'states arrive but no command channel on {command_channel.CHANNEL_TOPIC} '
+                'yet: unanswered (is the bridge of another version?)',
+                throttle_duration_sec=5.0,
+            )
         if self.queue:
             t_queued = self.t_queued
             self.drain()

@@ -2,15 +2,15 @@
 
 Claims: state at 2 kHz of sim time (tick +1, stamps 0.5 ms apart) with a monotonic /clock and
 the ground-truth topics at their rate; a bad /downstep/inject event is rejected and nothing
-changes; two lockstep runs fed the same commands give identical states; only the commands on the
-run's command channel count (a flood on /cassie/torque_command with the right ticks is counted
-and never applied); every event of a burst is answered, accepted or rejected, in the log and on
-/downstep/decision; the watchdog damps and a fresh command resumes (a command for a tick not
-published yet does not); realtime follows the wall clock; /cassie/release releases; SIGINT and
-SIGTERM end the node cleanly (exit 0). Processes, domains and test nodes come from the shared
-harness (downstep_tools.testing, its fixtures downstep_tools.pytest_fixtures via
-tests/conftest.py): per-test ROS_DOMAIN_ID, process groups, SIGINT/SIGTERM/SIGKILL cleanup also
-on failure.
+changes; two lockstep runs fed the same commands give identical states; only the commands on
+the run's command channel count (a rogue answering every state first on /cassie/torque_command
+is not even read: named, counted, never applied); every event of a burst is answered, accepted
+or rejected, in the log and on /downstep/decision; the watchdog damps and a fresh command
+resumes (a command for a tick not published yet does not); realtime follows the wall clock;
+/cassie/release releases; SIGINT and SIGTERM end the node cleanly (exit 0). Processes, domains
+and test nodes come from the shared harness (downstep_tools.testing, its fixtures
+downstep_tools.pytest_fixtures via tests/conftest.py): per-test ROS_DOMAIN_ID, process groups,
+SIGINT/SIGTERM/SIGKILL cleanup also on failure.
 """
 
 from __future__ import annotations
@@ -343,7 +343,8 @@ def test_a_burst_of_events_is_answered_event_by_event_in_the_log_and_on_the_topi
 
 def test_only_the_commands_on_the_run_channel_count(graph, ros_node, tmp_path):
     """A rogue publisher answers every state on /cassie/torque_command before the controller
-    (the right tick, 30 N m on every joint, then NaN): counted, never applied."""
+    (the right tick, 30 N m on every joint, then NaN): the bridge has no subscription there,
+    names the publisher once, and applies the controller's torques only."""
     stats = tmp_path / 'stats.json'
     bridge, ctl = graph(f'stats_path:={stats}')
     rogue = ros_node('rogue').node
@@ -361,22 +362,21 @@ def test_only_the_commands_on_the_run_channel_count(graph, ros_node, tmp_path):
 
     ctl.before_answer = flood
     assert ctl.spin_until(lambda: ctl.last_tick() >= 600, 120.0, bridge), bridge.output()[-2000:]
-    assert rogue.get_subscription_count() > 0  # the bridge does listen there
+    assert rogue.get_subscription_count() == 0  # the bridge does not listen there
     assert len(ctl.channel) == 1 and ctl.channel[0].topic.startswith('/cassie/torque_command/run_')
     for k in range(1, 601):  # the torque applied at tick k - 1: the controller's zero
         np.testing.assert_array_equal(ctl.applied[k], 0.0, err_msg=f'tick {k}')
     assert all(s[4] != CassieState.MODE_DAMPING for s in ctl.states)
     assert bridge.stop() == 0
     out = bridge.output()
-    assert 'ignored: this run takes commands from /cassie/torque_command/run_' in out
+    named = [ln for ln in out.splitlines() if 'on /cassie/torque_command ignored' in ln]
+    assert len(named) == 1 and 'rogue' in named[0], out[-3000:]
+    assert 'takes commands from /cassie/torque_command/run_' in named[0]
     record = json.loads(stats.read_text())
-    assert 0 < record['unpaired_commands'] <= sent[0], (record, sent[0])
+    assert record['unpaired_publishers'] == 1 and 'unpaired_publishers 1' in out
+    assert record['command_channel'] == ctl.channel[0].topic
     assert record['bad_commands'] == 0 and record['watchdog_trips'] == 0
-    assert f'unpaired_commands {record["unpaired_commands"]}' in out
-    print(
-        f'\nrogue: {sent[0]} commands sent on /cassie/torque_command, '
-        f'{record["unpaired_commands"]} counted, none applied'
-    )
+    print(f'\nrogue: {sent[0]} commands on /cassie/torque_command, none read, none applied')
 
 
 def _torques(k: int):

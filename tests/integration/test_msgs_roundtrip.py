@@ -14,6 +14,8 @@ EXPECTED_TYPES = {
     'PlannerReference',
     'PlannerAck',
     'ControllerStatus',
+    'CommandChannel',
+    'DownstepDecision',
 }
 
 

@@ -4,12 +4,13 @@
 at their rates, the terrain and the downstep events, and the command channel of this run
 (/cassie/command_channel, latched: a token drawn at start and the topic it names); the torque
 commands (bytes) come in on that topic only, and /cassie/release, /downstep/inject and (with
-wait_for_planner) /planner/ack come in. A command on /cassie/torque_command carries no token:
-counted (`unpaired_commands`) and ignored. Every /downstep/inject event is answered on
-/downstep/decision and in the log, accepted or rejected (`events_accepted`, `events_rejected`).
-When to step (lockstep strict or pipelined, with or without the planner, realtime, watchdog, which
-commands count) is decided by `scheduler.Scheduler`; realtime's deadline books are
-`deadlines.DeadlineBook`.
+wait_for_planner) /planner/ack come in. The bridge reads no other command topic: a publisher
+on /cassie/torque_command or on another run's channel is named from the ROS graph once a
+second (`unpaired_publishers`; none of its messages reaches this process). Every
+/downstep/inject event is answered on /downstep/decision and in the log, accepted or rejected
+(`events_accepted`, `events_rejected`). When to step (lockstep strict or pipelined, with or
+without the planner, realtime, watchdog, which commands count) is decided by
+`scheduler.Scheduler`; realtime's deadline books are `deadlines.DeadlineBook`.
 """
 
 from __future__ import annotations
@@ -42,6 +43,8 @@ from .run_stats import RunStats
 from .scheduler import Scheduler
 from .sim import CassieSim
 from .terrain import Kind
+
+UNPAIRED_CHECK_PERIOD_S = 1.0  # look for command publishers off the channel this often [s wall]
 
 
 class BridgeNode(Node):
@@ -91,16 +94,11 @@ class BridgeNode(Node):
         self.create_subscription(
             TorqueCommand, self.command_topic, self.on_command, lockstep, raw=True
         )
-        self.create_subscription(
-            TorqueCommand,
-            command_channel.UNPAIRED_TOPIC,
-            self.on_unpaired_command,
-            ros.DEFAULT_QOS,
-            raw=True,
-        )
+        self.unpaired: set[str] = set()  # publishers seen off the channel: 'node on topic'
+        self.t_graph_check = 0.0  # wall time of the next look for them [s]
         self.log.info(
             f'commands are taken from {self.command_topic} only (announced on '
-            f'{command_channel.CHANNEL_TOPIC}); {command_channel.UNPAIRED_TOPIC} is ignored'
+            f'{command_channel.CHANNEL_TOPIC}); {command_channel.UNPAIRED_TOPIC} is not read'
         )
         if self.sched.wait_planner:
             self.create_subscription(
@@ -110,7 +108,7 @@ class BridgeNode(Node):
             self.log.info('wait_for_planner is unused in realtime mode (free-running)')
         self.create_subscription(Empty, '/cassie/release', self.on_release, ros.SINGLE_QOS)
         self.create_subscription(DownstepEvent, '/downstep/inject', self.on_inject, ros.EVENTS_QOS)
-        self.counts = dict(unpaired_commands=0, events_accepted=0, events_rejected=0)
+        self.counts = dict(unpaired_publishers=0, events_accepted=0, events_rejected=0)
         self.stats = RunStats(
             p.stats_path,
             p.mode,
@@ -189,14 +187,35 @@ class BridgeNode(Node):
             self.log.info(f'first command (tick {tick}); stepping')
         self.step(d.steps)
 
-    def on_unpaired_command(self, _raw: bytes) -> None:
-        """A command on /cassie/torque_command: it carries no token of this run."""
-        self.counts['unpaired_commands'] += 1
-        self.log.warn(
-            f'command on {command_channel.UNPAIRED_TOPIC} ignored: this run takes commands from '
-            f'{self.command_topic} only ({self.counts["unpaired_commands"]} ignored so far)',
-            throttle_duration_sec=1.0,
-        )
+    def check_unpaired_publishers(self) -> None:
+        """Name every TorqueCommand publisher off this run's channel (on /cassie/torque_command
+        or another run's channel topic), once each, from the ROS graph: the bridge subscribes
+        to none of those topics, so their messages never reach it, whatever their rate (the
+        README, "Whose commands count"). More than one publisher on the channel is an error."""
+        prefix = command_channel.UNPAIRED_TOPIC
+        for topic, _types in self.get_topic_names_and_types():
+            if topic != prefix and not topic.startswith(prefix + '/'):
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            if topic == self.command_topic:
+                if len(infos) > 1:
+                    self.log.error(
+                        f'{len(infos)} publishers on the command channel {topic}: '
+                        + ', '.join(
+                            f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in infos
+                        ),
+                        throttle_duration_sec=10.0,
+                    )
+                continue
+            for info in infos:
+                who = f'{info.node_namespace.rstrip("/")}/{info.node_name} on {topic}'
+                if who not in self.unpaired:
+                    self.unpaired.add(who)
+                    self.counts['unpaired_publishers'] = len(self.unpaired)
+                    self.log.warn(
+                        f'commands of {who} ignored: this run takes commands from '
+                        f'{self.command_topic} only'
+                    )
 
     def on_planner_ack(self, msg: PlannerAck) -> None:
         steps = self.sched.on_planner_answer(
@@ -247,7 +266,11 @@ class BridgeNode(Node):
         self.terrain_version = sim.terrain.geometry_version
 
     def poll(self, now: float) -> None:
-        """Discovery re-publication, watchdog, and wall-clock stepping (realtime, damping)."""
+        """Discovery re-publication, watchdog, and wall-clock stepping (realtime, damping);
+        once a second, the command publishers off the channel."""
+        if now >= self.t_graph_check:
+            self.t_graph_check = now + UNPAIRED_CHECK_PERIOD_S
+            self.check_unpaired_publishers()
         d = self.sched.poll(now, self.sim.tick)
         if d.republish:
             self.publish_tick()  # discovery: state k again until the first command (or answer)
@@ -294,6 +317,7 @@ class BridgeNode(Node):
             self.sim.t_s,
             self.sim.dt,
             hung_peer=self.sched.hung_peer,
+            command_channel=self.command_topic,
             longest_wait_s=self.sched.longest_wait_s,
         )
 

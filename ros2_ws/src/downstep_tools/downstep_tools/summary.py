@@ -15,6 +15,7 @@ import json
 import math
 from pathlib import Path
 
+from downstep_common.command_channel import UNPAIRED_TOPIC
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
@@ -193,8 +194,34 @@ def one_line(s: dict) -> str:
         f' m/s (cmd {s.get("speed_command_mps", 0):.2f}), touchdowns {s.get("touchdowns", 0)}, '
         f'TSC solve median/p99 {s.get("tsc_solve_time_median_us", math.nan):.0f}/'
         f'{s.get("tsc_solve_time_p99_us", math.nan):.0f} us, QP failures '
-        f'{s.get("qp_failures", "n/a")}' + _stepping_line(s) + _downstep_line(s.get('downstep'))
+        f'{s.get("qp_failures", "n/a")}'
+        + _stepping_line(s)
+        + _refused_line(s)
+        + _downstep_line(s.get('downstep'))
     )
+
+
+def _refused_line(s: dict) -> str:
+    """'; 3400 commands of 1 publisher off the run channel ignored; events: 1 accepted, 2
+    rejected', each part only when there is something to say. The publishers are the bridge's
+    count (it names them from the ROS graph and reads none of their messages); the commands
+    are the recorder's (the bag's /cassie/torque_command and other runs' channel topics)."""
+    bridge = s.get('bridge') or {}
+    out = ''
+    publishers = bridge.get('unpaired_publishers', 0)
+    if publishers:
+        own = bridge.get('command_channel')
+        counts = s.get('recorder_counts') or {}
+        n = sum(
+            v
+            for t, v in counts.items()
+            if t != own and (t == UNPAIRED_TOPIC or t.startswith(UNPAIRED_TOPIC + '/'))
+        )
+        out += f'; {n} commands of {publishers} publisher(s) off the run channel ignored'
+    accepted, rejected = bridge.get('events_accepted', 0), bridge.get('events_rejected', 0)
+    if accepted or rejected:
+        out += f'; events: {accepted} accepted, {rejected} rejected'
+    return out
 
 
 def _stepping_line(s: dict) -> str:

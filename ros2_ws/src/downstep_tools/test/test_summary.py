@@ -55,3 +55,26 @@ def test_one_line_names_the_first_fault():
     died = {**base, 'fell': True, 'outcome': 'died', 'dead_nodes': ['controller']}
     assert summary.one_line(died).startswith('[DIED: controller] flat')
     assert summary.one_line({**base, 'outcome': 'interrupted'}).startswith('[INTERRUPTED]')
+
+
+def test_one_line_says_what_the_bridge_refused():
+    base = {'scenario': 'flat', 'fell': False, 'outcome': 'done'}
+    quiet = {'unpaired_publishers': 0, 'events_accepted': 0, 'events_rejected': 0}
+    assert 'ignored' not in summary.one_line({**base, 'bridge': quiet})
+    assert 'events' not in summary.one_line({**base, 'bridge': quiet})
+    own = '/cassie/torque_command/run_00000000000000aa'
+    loud = {
+        'unpaired_publishers': 2,
+        'events_accepted': 1,
+        'events_rejected': 2,
+        'command_channel': own,
+    }
+    counts = {
+        own: 5000,
+        '/cassie/torque_command': 120,
+        '/cassie/torque_command/run_00000000000000bb': 3,
+        '/cassie/state': 5000,
+    }
+    line = summary.one_line({**base, 'bridge': loud, 'recorder_counts': counts})
+    assert '; 123 commands of 2 publisher(s) off the run channel ignored' in line
+    assert '; events: 1 accepted, 2 rejected' in line

@@ -73,7 +73,14 @@ GRAPH_TOPICS: dict[str, TopicSpec] = {
         TopicSpec('/clock', 'rosgraph_msgs/msg/Clock', _RELIABLE_1),
         TopicSpec('/cassie/state', 'downstep_msgs/msg/CassieState', _RELIABLE_1),
         TopicSpec('/cassie/state/low_rate', 'downstep_msgs/msg/CassieState', _RELIABLE_10),
+        # commands without the run's token (the controller's are on the run's channel topic,
+        # /cassie/torque_command/run_<token>, recorded when discovered)
         TopicSpec('/cassie/torque_command', 'downstep_msgs/msg/TorqueCommand', _RELIABLE_1),
+        TopicSpec(
+            '/cassie/command_channel',
+            'downstep_msgs/msg/CommandChannel',
+            TopicQos(depth=10, transient_local=True),
+        ),
         TopicSpec('/cassie/odom', 'nav_msgs/msg/Odometry', _RELIABLE_10),
         TopicSpec('/cassie/joint_states', 'sensor_msgs/msg/JointState', _RELIABLE_10),
         TopicSpec('/cassie/foot_wrench/left', 'geometry_msgs/msg/WrenchStamped', _RELIABLE_10),
@@ -87,6 +94,7 @@ GRAPH_TOPICS: dict[str, TopicSpec] = {
             TopicQos(depth=10, transient_local=True),
         ),
         TopicSpec('/downstep/terrain', 'downstep_msgs/msg/TerrainState', _RELIABLE_10),
+        TopicSpec('/downstep/decision', 'downstep_msgs/msg/DownstepDecision', TopicQos(depth=100)),
         TopicSpec(
             '/planner/reference',
             'downstep_msgs/msg/PlannerReference',

@@ -50,7 +50,7 @@ THRESHOLD_M = 0.015  # planner.yaml penetration_threshold_m [m]
 PAST_M = 2.0  # walk on at least this far past the section's end [m]
 KIND_PLANNED, KIND_UNPLANNED = 0, 1
 # the 2 kHz topics are left out of the bag (the checks read the 200 Hz ones): less recorder CPU
-SMALL_BAG = '^/(clock|cassie/state|cassie/torque_command|cassie/joint_states)$'
+SMALL_BAG = '^/(clock|cassie/state|cassie/torque_command.*|cassie/joint_states)$'
 DOWNSTEP_PLANNED, DOWNSTEP_DETECTED = 1, 2
 FIGURES_RUN = ('unplanned', DEPTH_M)  # the one run that writes its figures
 

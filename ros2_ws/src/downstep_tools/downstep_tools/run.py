@@ -131,7 +131,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         default=None,
         metavar='REGEX',
         help='topics the recorder leaves out (record_bag.py --exclude), e.g. the 2 kHz ones for '
-        'a small bag: "^/(clock|cassie/state|cassie/torque_command|cassie/joint_states)$" '
+        'a small bag: "^/(clock|cassie/state|cassie/torque_command.*|cassie/joint_states)$" '
         '(the summary and scripts/plot_bag.py need only /cassie/state/low_rate, /cassie/odom, '
         'the foot wrenches, /controller/status, /planner/reference and /downstep/*)',
     )

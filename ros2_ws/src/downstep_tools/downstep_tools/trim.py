@@ -22,7 +22,7 @@ def main(argv=None) -> int:
     p.add_argument('output', type=Path)
     p.add_argument(
         '--exclude',
-        default='^/(clock|cassie/state|cassie/torque_command|cassie/joint_states)$',
+        default='^/(clock|cassie/state|cassie/torque_command.*|cassie/joint_states)$',
         help='regular expression on the topic name',
     )
     args = p.parse_args(argv)

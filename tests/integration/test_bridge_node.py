@@ -29,6 +29,7 @@ import pytest
 pytestmark = pytest.mark.ros
 
 rclpy = pytest.importorskip('rclpy')
+from downstep_common import command_channel  # noqa: E402
 from downstep_common.command_channel import CHANNEL_TOPIC  # noqa: E402
 from downstep_msgs.msg import (  # noqa: E402
     CassieState,
@@ -343,12 +344,15 @@ def test_a_burst_of_events_is_answered_event_by_event_in_the_log_and_on_the_topi
 
 def test_only_the_commands_on_the_run_channel_count(graph, ros_node, tmp_path):
     """A rogue publisher answers every state on /cassie/torque_command before the controller
-    (the right tick, 30 N m on every joint, then NaN): the bridge has no subscription there,
-    names the publisher once, and applies the controller's torques only."""
+    (the right tick, 30 N m on every joint, then NaN), another on a channel topic of another
+    token: the bridge has no subscription on either, names each publisher once, and applies
+    the controller's torques only."""
     stats = tmp_path / 'stats.json'
     bridge, ctl = graph(f'stats_path:={stats}')
-    rogue = ros_node('rogue').node
-    rogue = rogue.create_publisher(TorqueCommand, '/cassie/torque_command', qos(1))
+    rogue_node = ros_node('rogue').node
+    rogue = rogue_node.create_publisher(TorqueCommand, '/cassie/torque_command', qos(1))
+    stale_topic = command_channel.topic_of(command_channel.new_token())  # another run's
+    stale = rogue_node.create_publisher(TorqueCommand, stale_topic, qos(1))
     sent = [0]
     forged, poisoned = TorqueCommand(), TorqueCommand()
     forged.torque = np.full(10, 30.0)
@@ -358,22 +362,24 @@ def test_only_the_commands_on_the_run_channel_count(graph, ros_node, tmp_path):
         for c in (forged, poisoned):
             c.header.stamp, c.tick = m.header.stamp, m.tick
             rogue.publish(c)
-            sent[0] += 1
+            stale.publish(c)
+            sent[0] += 2
 
     ctl.before_answer = flood
     assert ctl.spin_until(lambda: ctl.last_tick() >= 600, 120.0, bridge), bridge.output()[-2000:]
-    assert rogue.get_subscription_count() == 0  # the bridge does not listen there
+    assert rogue.get_subscription_count() == stale.get_subscription_count() == 0
     assert len(ctl.channel) == 1 and ctl.channel[0].topic.startswith('/cassie/torque_command/run_')
     for k in range(1, 601):  # the torque applied at tick k - 1: the controller's zero
         np.testing.assert_array_equal(ctl.applied[k], 0.0, err_msg=f'tick {k}')
     assert all(s[4] != CassieState.MODE_DAMPING for s in ctl.states)
     assert bridge.stop() == 0
     out = bridge.output()
-    named = [ln for ln in out.splitlines() if 'on /cassie/torque_command ignored' in ln]
-    assert len(named) == 1 and 'rogue' in named[0], out[-3000:]
-    assert 'takes commands from /cassie/torque_command/run_' in named[0]
+    named = [ln for ln in out.splitlines() if 'rogue on /cassie/torque_command' in ln]
+    assert len(named) == 2, out[-3000:]
+    assert sum(f'{stale_topic} ignored' in ln for ln in named) == 1
+    assert all('takes commands from /cassie/torque_command/run_' in ln for ln in named)
     record = json.loads(stats.read_text())
-    assert record['unpaired_publishers'] == 1 and 'unpaired_publishers 1' in out
+    assert record['unpaired_publishers'] == 2 and 'unpaired_publishers 2' in out
     assert record['command_channel'] == ctl.channel[0].topic
     assert record['bad_commands'] == 0 and record['watchdog_trips'] == 0
     print(f'\nrogue: {sent[0]} commands on /cassie/torque_command, none read, none applied')

@@ -58,7 +58,7 @@ def test_a_rogue_command_flood_does_not_reach_the_robot(ros_env, ros_domain, ros
     writer = CommandWriter()
     latest = [0]  # the tick of the latest low-rate state (200 Hz of sim time)
     sent = 0
-    readers: set[str] = set()  # nodes subscribed to /cassie/torque_command during the flood
+    n_readers = 0  # the most subscriptions matched with the rogue's publisher at once
     try:
         wait_for_log(logs / 'bridge.log', 'pelvis released', proc, 180.0)
         node.node.create_subscription(
@@ -76,9 +76,7 @@ def test_a_rogue_command_flood_does_not_reach_the_robot(ros_env, ros_domain, ros
                 pub.publish(writer.pack(sec, nsec, k, [30.0] * 10))
                 pub.publish(writer.pack(sec, nsec, k, [math.nan] * 10))
             sent += BATCH
-            if sent % (100 * BATCH) == 0:
-                infos = node.node.get_subscriptions_info_by_topic('/cassie/torque_command')
-                readers |= {i.node_name for i in infos}
+            n_readers = max(n_readers, pub.get_subscription_count())
         flood_s = time.monotonic() - t0
         out, err = proc.communicate(timeout=60)
     finally:
@@ -99,7 +97,7 @@ def test_a_rogue_command_flood_does_not_reach_the_robot(ros_env, ros_domain, ros
     assert summary['pelvis_height_min_m'] > FALL_HEIGHT_M
     assert bridge['watchdog_trips'] == 0 and bridge['hung_peer'] is None, bridge
     assert bridge['bad_commands'] == 0, bridge  # the NaN ones never reached the scheduler
-    assert 'bridge_node' not in readers and readers, readers  # the recorder's only
+    assert n_readers == 1  # the recorder's (on the old code 2: the bridge read it too)
     assert bridge['unpaired_publishers'] == 1, bridge
     assert 'unpaired_publishers 1' in (logs / 'bridge.log').read_text()
     data = read_topics(bag, {'/cassie/state/low_rate', '/cassie/torque_command'})

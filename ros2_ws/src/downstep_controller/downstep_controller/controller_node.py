@@ -78,9 +78,6 @@ class ControllerNode(Node):
         self.n_queued = 0  # states that had to wait for references [-]
         self._last_cmd: tuple[int, bytes] | None = None  # (tick, command bytes) answered last
         self.standing = StandingReference()  # until the first reference arrives
-        # depth 2 both ways (GRAPH.md): a pipelined bridge publishes two states back to back
-        # when its pipeline starts, and answering state k + 1 before it took command k must
-        # not replace command k
         self.pub_cmd = None  # on the command channel's topic, once the bridge announced it
         self.channel: CommandChannel | None = None
         self._unpaired_state: bytes | None = None  # the latest state before the channel came
@@ -138,6 +135,9 @@ class ControllerNode(Node):
                 )
             return
         self.channel = msg
+        # depth 2 both ways (GRAPH.md): a pipelined bridge publishes two states back to back
+        # when its pipeline starts, and answering state k + 1 before it took command k must
+        # not replace command k
         self.pub_cmd = self.create_publisher(TorqueCommand, msg.topic, LOCKSTEP_PEER_QOS)
         self.log.info(f'command channel {msg.topic}: answering the states on it')
         if self._unpaired_state is not None:

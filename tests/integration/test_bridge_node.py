@@ -372,6 +372,10 @@ def test_only_the_commands_on_the_run_channel_count(graph, ros_node, tmp_path):
     for k in range(1, 601):  # the torque applied at tick k - 1: the controller's zero
         np.testing.assert_array_equal(ctl.applied[k], 0.0, err_msg=f'tick {k}')
     assert all(s[4] != CassieState.MODE_DAMPING for s in ctl.states)
+    # the bridge looks the publishers up once a second (wall)
+    ctl.spin_until(
+        lambda: bridge.output().count('rogue on /cassie/torque_command') >= 2, 20, bridge
+    )
     assert bridge.stop() == 0
     out = bridge.output()
     named = [ln for ln in out.splitlines() if 'rogue on /cassie/torque_command' in ln]

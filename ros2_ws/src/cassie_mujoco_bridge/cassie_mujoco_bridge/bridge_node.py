@@ -45,6 +45,7 @@ from .sim import CassieSim
 from .terrain import Kind
 
 UNPAIRED_CHECK_PERIOD_S = 1.0  # look for command publishers off the channel this often [s wall]
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'  # rmw's node name of an endpoint not matched to a node yet
 
 
 class BridgeNode(Node):
@@ -94,7 +95,8 @@ class BridgeNode(Node):
         self.create_subscription(
             TorqueCommand, self.command_topic, self.on_command, lockstep, raw=True
         )
-        self.unpaired: set[str] = set()  # publishers seen off the channel: 'node on topic'
+        self.unpaired: set[tuple] = set()  # publishers named off the channel: (topic, gid)
+        self.unnamed: set[tuple] = set()  # seen once before their node's name was known
         self.t_graph_check = 0.0  # wall time of the next look for them [s]
         self.log.info(
             f'commands are taken from {self.command_topic} only (announced on '
@@ -191,7 +193,9 @@ class BridgeNode(Node):
         """Name every TorqueCommand publisher off this run's channel (on /cassie/torque_command
         or another run's channel topic), once each, from the ROS graph: the bridge subscribes
         to none of those topics, so their messages never reach it, whatever their rate (the
-        README, "Whose commands count"). More than one publisher on the channel is an error."""
+        README, "Whose commands count"). A publisher is one endpoint (its GID); one seen
+        before its node's name is known is named at the next look (or unnamed then). More than
+        one publisher on the channel is an error."""
         prefix = command_channel.UNPAIRED_TOPIC
         for topic, _types in self.get_topic_names_and_types():
             if topic != prefix and not topic.startswith(prefix + '/'):
@@ -208,14 +212,19 @@ class BridgeNode(Node):
                     )
                 continue
             for info in infos:
-                who = f'{info.node_namespace.rstrip("/")}/{info.node_name} on {topic}'
-                if who not in self.unpaired:
-                    self.unpaired.add(who)
-                    self.counts['unpaired_publishers'] = len(self.unpaired)
-                    self.log.warn(
-                        f'commands of {who} ignored: this run takes commands from '
-                        f'{self.command_topic} only'
-                    )
+                key = (topic, bytes(info.endpoint_gid))
+                if key in self.unpaired:
+                    continue
+                if info.node_name == UNKNOWN_NODE and key not in self.unnamed:
+                    self.unnamed.add(key)
+                    continue
+                self.unpaired.add(key)
+                self.counts['unpaired_publishers'] = len(self.unpaired)
+                who = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                self.log.warn(
+                    f'commands of {who} on {topic} ignored: this run takes commands from '
+                    f'{self.command_topic} only'
+                )
 
     def on_planner_ack(self, msg: PlannerAck) -> None:
         steps = self.sched.on_planner_answer(
@@ -322,6 +331,7 @@ class BridgeNode(Node):
         )
 
     def shutdown(self) -> None:
+        self.check_unpaired_publishers()  # the last look, for the statistics
         self.write_stats()
         self.sim.close()
 

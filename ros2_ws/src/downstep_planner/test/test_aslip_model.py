@@ -89,3 +89,29 @@ def test_bad_parameters_rejected():
         model.AslipParams(stiffness_poly=(1.0, 2.0), damping=0.0)
     with pytest.raises(ValueError, match='mass_kg'):
         model.AslipParams(stiffness_poly=(1.0, 2.0, 3.0), damping=0.0, mass_kg=0.0)
+
+
+def test_fit_file_round_trip(tmp_path):
+    from downstep_planner.aslip.fit_file import AslipFit, FittedCondition
+
+    t = np.linspace(0.0, 1.0, 11)
+    cond = FittedCondition(
+        t_s=t,
+        events_s=np.linspace(0, 1, 7),
+        z_m=0.9 + 0 * t,
+        grf_a_n=t,
+        grf_b_n=1 - t,
+        converged=True,
+    )
+    fit = AslipFit(params=PARAMS, leg_length_range=(0.9, 1.0), conditions={'exp00': cond})
+    fit.save(tmp_path / 'fit.npz')
+    back = AslipFit.load(tmp_path / 'fit.npz')
+    assert back.params == PARAMS
+    assert back.leg_length_range == (0.9, 1.0)
+    np.testing.assert_array_equal(back.conditions['exp00'].grf_b_n, 1 - t)
+    assert back.conditions['exp00'].converged is True
+    np.savez(tmp_path / 'other.npz', x=np.zeros(2))
+    with pytest.raises(ValueError, match='not an aSLIP fit'):
+        AslipFit.load(tmp_path / 'other.npz')
+    with pytest.raises(FileNotFoundError, match='fit_aslip.py'):
+        AslipFit.load(tmp_path / 'missing.npz')

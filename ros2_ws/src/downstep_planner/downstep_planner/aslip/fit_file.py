@@ -1,0 +1,87 @@
+"""The aSLIP fit's result on disk: K(L), D and the fitted trajectories of every condition.
+
+One .npz (derived numbers only, small enough to commit; the human data stay outside the tree):
+    stiffness_poly (3,)        K(L) = k0 + k1 L + k2 L^2 [N/m]
+    damping ()                 D [N s/m]
+    mass_kg ()                 the point mass [kg]
+    leg_length_range (2,)      [min, max] of the rest length L over the flat-ground fit [m]
+    conditions (n,)            condition keys, 'exp00' ... 'unexp100'
+    <cond>/t_s (k,)            time from the first VLO [s]
+    <cond>/events_s (7,)       the condition's gait events (human_data.PHASE_EVENTS) [s]
+    <cond>/z_m (k,)            fitted vertical CoM [m]
+    <cond>/grf_a_n (k,)        fitted vertical GRF of leg A (stands at the first VLO) [N]
+    <cond>/grf_b_n (k,)        fitted vertical GRF of leg B (meets the downstep) [N]
+    <cond>/converged ()        the solver reported success
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from downstep_planner.aslip.model import AslipParams
+
+
+@dataclass(frozen=True)
+class FittedCondition:
+    """The fitted aSLIP trajectory of one human condition."""
+
+    t_s: np.ndarray
+    events_s: np.ndarray
+    z_m: np.ndarray
+    grf_a_n: np.ndarray
+    grf_b_n: np.ndarray
+    converged: bool
+
+
+@dataclass(frozen=True)
+class AslipFit:
+    """K(L) and D (as AslipParams), the flat-ground L range, and the fitted conditions."""
+
+    params: AslipParams
+    leg_length_range: tuple[float, float]
+    conditions: dict[str, FittedCondition]
+
+    def save(self, path: str | Path) -> None:
+        arrays = {
+            'stiffness_poly': np.asarray(self.params.stiffness_poly, float),
+            'damping': np.asarray(self.params.damping, float),
+            'mass_kg': np.asarray(self.params.mass_kg, float),
+            'leg_length_range': np.asarray(self.leg_length_range, float),
+            'conditions': np.asarray(sorted(self.conditions)),
+        }
+        for key, c in self.conditions.items():
+            for name in ('t_s', 'events_s', 'z_m', 'grf_a_n', 'grf_b_n'):
+                arrays[f'{key}/{name}'] = np.asarray(getattr(c, name), float)
+            arrays[f'{key}/converged'] = np.asarray(bool(c.converged))
+        np.savez_compressed(Path(path), **arrays)
+
+    @classmethod
+    def load(cls, path: str | Path) -> AslipFit:
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f'no aSLIP fit at {path} (scripts/fit_aslip.py writes it)')
+        with np.load(path) as z:
+            try:
+                params = AslipParams(
+                    stiffness_poly=tuple(float(v) for v in z['stiffness_poly']),
+                    damping=float(z['damping']),
+                    mass_kg=float(z['mass_kg']),
+                )
+                conditions = {
+                    str(key): FittedCondition(
+                        t_s=z[f'{key}/t_s'],
+                        events_s=z[f'{key}/events_s'],
+                        z_m=z[f'{key}/z_m'],
+                        grf_a_n=z[f'{key}/grf_a_n'],
+                        grf_b_n=z[f'{key}/grf_b_n'],
+                        converged=bool(z[f'{key}/converged']),
+                    )
+                    for key in z['conditions']
+                }
+                lo, hi = (float(v) for v in z['leg_length_range'])
+            except KeyError as e:
+                raise ValueError(f'{path} is not an aSLIP fit file: missing {e}') from None
+        return cls(params=params, leg_length_range=(lo, hi), conditions=conditions)

@@ -12,6 +12,15 @@ One .npz (derived numbers only, small enough to commit; the human data stay outs
     <cond>/grf_a_n (k,)        fitted vertical GRF of leg A (stands at the first VLO) [N]
     <cond>/grf_b_n (k,)        fitted vertical GRF of leg B (meets the downstep) [N]
     <cond>/converged ()        the solver reported success
+Optional per condition (written by aslip.fit; enough to re-check the collocation, absent in
+files written without them):
+    <cond>/state (k, 4)        x, z, x', z' of the mass at the nodes [m, m/s]
+    <cond>/rest_a (k, 3)       L, L', L'' of leg A's rest length (NaN in the air) [m, m/s, m/s^2]
+    <cond>/rest_b (k, 3)       the same for leg B
+    <cond>/feet_m (3, 2)       foot points (x, z) of the contacts A1, B, A2 [m]
+    <cond>/z_data_m (k,)       the human z at the nodes (same phase fraction) [m]
+    <cond>/data_events_s (7,)  the data's events (events_s holds the fitted ones) [s]
+    <cond>/cost ()             the optimum of Eq. direct_collocation
 """
 
 from __future__ import annotations
@@ -34,6 +43,17 @@ class FittedCondition:
     grf_a_n: np.ndarray
     grf_b_n: np.ndarray
     converged: bool
+    state: np.ndarray | None = None
+    rest_a: np.ndarray | None = None
+    rest_b: np.ndarray | None = None
+    feet_m: np.ndarray | None = None
+    z_data_m: np.ndarray | None = None
+    data_events_s: np.ndarray | None = None
+    cost: float | None = None
+
+
+_REQUIRED = ('t_s', 'events_s', 'z_m', 'grf_a_n', 'grf_b_n')
+_OPTIONAL = ('state', 'rest_a', 'rest_b', 'feet_m', 'z_data_m', 'data_events_s', 'cost')
 
 
 @dataclass(frozen=True)
@@ -53,8 +73,11 @@ class AslipFit:
             'conditions': np.asarray(sorted(self.conditions)),
         }
         for key, c in self.conditions.items():
-            for name in ('t_s', 'events_s', 'z_m', 'grf_a_n', 'grf_b_n'):
+            for name in _REQUIRED:
                 arrays[f'{key}/{name}'] = np.asarray(getattr(c, name), float)
+            for name in _OPTIONAL:
+                if getattr(c, name) is not None:
+                    arrays[f'{key}/{name}'] = np.asarray(getattr(c, name), float)
             arrays[f'{key}/converged'] = np.asarray(bool(c.converged))
         np.savez_compressed(Path(path), **arrays)
 
@@ -70,17 +93,17 @@ class AslipFit:
                     damping=float(z['damping']),
                     mass_kg=float(z['mass_kg']),
                 )
-                conditions = {
-                    str(key): FittedCondition(
-                        t_s=z[f'{key}/t_s'],
-                        events_s=z[f'{key}/events_s'],
-                        z_m=z[f'{key}/z_m'],
-                        grf_a_n=z[f'{key}/grf_a_n'],
-                        grf_b_n=z[f'{key}/grf_b_n'],
-                        converged=bool(z[f'{key}/converged']),
+                conditions = {}
+                for key in z['conditions']:
+                    fields = {name: z[f'{key}/{name}'] for name in _REQUIRED}
+                    for name in _OPTIONAL:
+                        if f'{key}/{name}' in z.files:
+                            fields[name] = z[f'{key}/{name}']
+                    if 'cost' in fields:
+                        fields['cost'] = float(fields['cost'])
+                    conditions[str(key)] = FittedCondition(
+                        converged=bool(z[f'{key}/converged']), **fields
                     )
-                    for key in z['conditions']
-                }
                 lo, hi = (float(v) for v in z['leg_length_range'])
             except KeyError as e:
                 raise ValueError(f'{path} is not an aSLIP fit file: missing {e}') from None

@@ -189,13 +189,11 @@ def draw(results, trials, doc_dir: Path, leg_range):
                     for row in (0, 1):
                         axes[row, col].axvline(e, color='0.85', lw=0.8, zorder=0)
         kind = 'planned' if prefix == 'exp' else 'unplanned'
-        axes[0, col].set_title(f'{kind}: CoM height, fit (lines) and data (dots)', fontsize=9)
+        axes[0, col].set_title(f'{kind}: CoM height, fit (lines), data (dots)', fontsize=9)
         axes[1, col].set_title(
-            f'{kind}: vertical GRF, leg A (solid), leg B (dashed), '
-            f"data m(g+z'') SG {SG_WINDOW} (dotted)",
-            fontsize=9,
+            f"{kind}: F_z leg A (solid), leg B (dashed); data m(g+z'') (dotted)", fontsize=9
         )
-        axes[1, col].set_xlabel('time from the first VLO [s] (grey: events 1, 2, 4, 5 of 0 cm)')
+        axes[1, col].set_xlabel('time from the first VLO [s]; grey: events 1, 2, 4, 5 at 0 cm')
         axes[0, col].legend(fontsize=7)
     axes[0, 0].set_ylabel('z [m]')
     axes[1, 0].set_ylabel('F_z [BW]')

@@ -33,6 +33,8 @@ KEYS = tuple(
 )
 BW = HUMAN_MASS_KG * GRAVITY_MPS2
 SG_WINDOW = 11
+#: Samples at each end left out of the 'inner' force comparison (32 ms: the free ends).
+EDGE = 8
 
 
 def parse_args(argv=None):
@@ -100,7 +102,7 @@ def report(r: fit.ConditionFit, trial) -> dict:
     f_dz = fit.data_total_force(trial, n, HUMAN_MASS_KG, 'dz', SG_WINDOW)
     b = r.boundary_nodes
     after = slice(b[1], None)
-    dur = np.diff(r.events_s[[0, 1, 2, 4, 5, 6]]) - np.diff(r.data_events_s[[0, 1, 2, 4, 5, 6]])
+    dur = np.diff(r.events_s) - np.diff(r.data_events_s)
     bnd = {
         f'e{e}': [float(r.grf_a_n[k] / BW), float(r.grf_b_n[k] / BW)]
         for e, k in zip((1, 2, 4, 5), b[1:5], strict=True)
@@ -112,11 +114,12 @@ def report(r: fit.ConditionFit, trial) -> dict:
         'cost': r.cost,
         'z_rms_error_m': r.z_rms_error_m,
         'z_max_error_m': float(np.max(np.abs(r.state[:, 1] - r.z_data_m))),
+        'x_rms_error_m': float(np.sqrt(np.mean((r.state[:, 0] - trial.x_com_m[:n]) ** 2))),
         'peak_grf_bw': {
             'leg_a': float(r.grf_a_n.max() / BW),
             'leg_b': float(r.grf_b_n.max() / BW),
         },
-        'duration_change_s': [float(v) for v in dur],
+        'segment_duration_change_s': [float(v) for v in dur],
         'boundary_grf_bw': bnd,
         'total_force_after_touchdown_peak_bw': {
             'fit': float(total[after].max() / BW),
@@ -124,22 +127,27 @@ def report(r: fit.ConditionFit, trial) -> dict:
             'data_sg_dz': float(f_dz[after].max() / BW),
         },
         'total_force_rms_diff_bw': float(np.sqrt(np.mean((total - f_z) ** 2)) / BW),
+        'total_force_rms_diff_inner_bw': float(
+            np.sqrt(np.mean((total - f_z)[EDGE:-EDGE] ** 2)) / BW
+        ),
     }
     p = entry['total_force_after_touchdown_peak_bw']
     print(
         f'  {r.key:9s} {r.status} ({r.iterations} it, {r.solve_s:.1f} s)  cost {r.cost:.4f}  '
         f'z RMS {1e3 * r.z_rms_error_m:.3f} mm (max {1e3 * entry["z_max_error_m"]:.3f})  '
+        f'x RMS {1e3 * entry["x_rms_error_m"]:.1f} mm  '
         f'peak A {entry["peak_grf_bw"]["leg_a"]:.2f} B {entry["peak_grf_bw"]["leg_b"]:.2f} BW'
     )
     print(
-        f'            durations - data [ms] {" ".join(f"{1e3 * v:+.1f}" for v in dur)}  '
+        f'            segment durations - data [ms] {" ".join(f"{1e3 * v:+.1f}" for v in dur)}  '
         'F_z (A, B) at events 1/2/4/5 [BW] '
         + '  '.join(f'{a:.2f},{bb:.2f}' for a, bb in bnd.values())
     )
     print(
         f"            total F after event 1: fit {p['fit']:.2f}, data SG(z'') "
         f"{p['data_sg_z']:.2f}, data SG(dz') {p['data_sg_dz']:.2f} BW; RMS fit - SG(z'') "
-        f'{entry["total_force_rms_diff_bw"]:.3f} BW'
+        f'{entry["total_force_rms_diff_bw"]:.3f} BW ({entry["total_force_rms_diff_inner_bw"]:.3f} '
+        f'without {EDGE} samples at each end)'
     )
     return entry
 

@@ -148,11 +148,13 @@ def test_constraints_hold(committed, key):
     # the legs carry the weight away from the switches
     assert ga[(b[0] + b[1]) // 2] > 0.3 * BW and gb[(b[2] + b[3]) // 2] > 0.3 * BW
     assert ga[(b[4] + b[5]) // 2] > 0.3 * BW
-    # VLO at both ends
+    # VLO at the three VLO events: the mass over the stance foot
+    k3 = int(np.argmin(np.abs(c.t_s - c.events_s[3])))
     assert c.state[0, 0] == pytest.approx(c.feet_m[0, 0], abs=1e-9)
+    assert c.state[k3, 0] == pytest.approx(c.feet_m[1, 0], abs=1e-9)
     assert c.state[-1, 0] == pytest.approx(c.feet_m[2, 0], abs=1e-9)
-    # durations within the soft bound plus a few ms
-    dur = np.diff(c.events_s[[0, 1, 2, 4, 5, 6]]) - np.diff(c.data_events_s[[0, 1, 2, 4, 5, 6]])
+    # segment durations within the soft bound plus a few ms
+    dur = np.diff(c.events_s) - np.diff(c.data_events_s)
     assert np.abs(dur).max() < fit.DURATION_TOL_S + 3e-3
     # the feet: the CoM x of the VLO events, the floors 0, -h, 0
     depth = int(key.removeprefix('un').removeprefix('exp')) / 1000

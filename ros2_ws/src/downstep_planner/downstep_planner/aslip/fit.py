@@ -12,15 +12,20 @@ Transcription (choices not in the paper; the planner README, "aSLIP fit", gives 
   the CoM state (x, z, x', z') is one chain of nodes across the phases (continuity by
   construction), each contact has its own (L, L', L'') nodes over its stance only; a leg in
   the air has no rest length (it is massless), its (L, L') at touchdown are free;
-- the phase durations T_i are decision variables with a soft bound (Eq. direct_collocation's
-  "soft bounds on the step duration"): |T_i - T_i^data| <= one sample + slack, slack^2 in the
-  cost; the nodes keep their phase fraction, and z^d at a node is the data at the same phase
-  fraction;
+- SSP2 is split at event 3 (the VLO over leg B) into two segments, six in all; their
+  durations T_i are decision variables with a soft bound (Eq. direct_collocation's "soft bounds
+  on the step duration" for the horizontal velocity): |T_i - T_i^data| <= one sample + slack,
+  slack^2 in the cost; the nodes keep their segment fraction, and z^d at a node is the data at
+  the same fraction;
 - cost: the integral of ((z - z^d) / 1 mm)^2 plus w times the integral of the L''^2 of the
   standing legs, plus the slack cost;
 - constraints: F_z >= 0 for every standing leg and node; F_z,sw = 0 at each touchdown and F_z,st
-  = 0 at each lift-off; the VLO at both ends (x = foot x); on flat ground (the K, D fit) also the
-  periodic VLO x_0(t0) = x_5(tf) in z, x', z' and leg A's (L, L'); K(L) >= K_MIN at every node.
+  = 0 at each lift-off; the VLO at the three VLO events (x = the stance foot's x at events 0,
+  3, 6: each step's mean horizontal velocity is the human's up to the duration bound); on flat
+  ground (the K, D fit) also the periodic VLO x_0(t0) = x_5(tf) in z, x', z' and leg A's (L,
+  L'); K_MIN <= K(L) <= K_MAX at every node, 0 <= D <= D_MAX. Forces enter the constraints in
+  body weights and K over K_MAX (order-1 constraints: IPOPT then ends with Solve_Succeeded
+  where it stopped at an acceptable level in N).
 - K(L) is fitted as c0 + c1 (L - L_REF) + c2 (L - L_REF)^2 (better conditioned than k0 + k1 L
   + k2 L^2 at L ~ 0.9 m) and reported as (k0, k1, k2).
 """
@@ -161,6 +166,7 @@ def fit_condition(
     params: model.AslipParams | None = None,
     w_input: float = W_INPUT,
     w_stiffness: float = W_STIFFNESS,
+    vlo_b: bool = True,
     periodic: bool | None = None,
     max_iter: int = 3000,
     verbose: bool = False,
@@ -179,12 +185,13 @@ def fit_condition(
     g = model.GRAVITY_MPS2
     nodes = event_nodes(trial)
     bounds = [nodes[e] for e in (0, 1, 2, 4, 5, 6)]
-    counts = np.diff(bounds)
+    # six segments: the five phases with SSP2 split at event 3 (the VLO over leg B)
+    counts = np.diff(nodes)
     n_int = int(bounds[-1])
     n = n_int + 1
     feet = feet_of(trial)
     z_data = np.asarray(trial.z_com_m[:n], float)
-    dur_data = np.array([trial.phase_bounds(i)[1] - trial.phase_bounds(i)[0] for i in range(5)])
+    dur_data = np.diff(np.asarray(trial.events_s, float))
 
     opti = ca.Opti()
     # stiffness and damping
@@ -215,15 +222,15 @@ def fit_condition(
     )
 
     # durations with their soft bound
-    T = opti.variable(5)
-    slack = opti.variable(5)
+    T = opti.variable(6)
+    slack = opti.variable(6)
     opti.subject_to(slack >= 0)
     opti.subject_to(T - dur_data <= DURATION_TOL_S + slack)
     opti.subject_to(dur_data - T <= DURATION_TOL_S + slack)
     opti.subject_to(T >= 0.5 * dur_data)
     opti.set_initial(T, dur_data)
     opti.set_initial(slack, 0.0)
-    h = ca.horzcat(*[ca.repmat(T[i] / int(counts[i]), 1, int(counts[i])) for i in range(5)])
+    h = ca.horzcat(*[ca.repmat(T[i] / int(counts[i]), 1, int(counts[i])) for i in range(6)])
 
     X = opti.variable(4, n)
     state0, rest0 = _initial_guess(trial, nodes, feet, k_guess, mass)
@@ -252,21 +259,24 @@ def fit_condition(
         hs = h[0, a:b]
         opti.subject_to(L[0, 1:] - L[0, :-1] - hs / 2 * (Ld[0, 1:] + Ld[0, :-1]) == 0)
         opti.subject_to(Ld[0, 1:] - Ld[0, :-1] - hs / 2 * (U[0, 1:] + U[0, :-1]) == 0)
-        opti.subject_to(fz >= 0)
-        opti.subject_to(opti.bounded(K_MIN, k_of(L), K_MAX))
+        opti.subject_to(fz / (mass * g) >= 0)  # in body weights: constraints of order 1
+        opti.subject_to(opti.bounded(K_MIN / K_MAX, k_of(L) / K_MAX, 1.0))
         legs[name] = (a, b, L, Ld, U, fz)
 
     # contact switches: the new leg starts, the old leg ends, without vertical force
-    opti.subject_to(legs['B'][5][0, 0] == 0)  # touchdown on the platform
-    opti.subject_to(legs['A1'][5][0, -1] == 0)  # lift-off of A
-    opti.subject_to(legs['A2'][5][0, 0] == 0)  # touchdown of A after the section
-    opti.subject_to(legs['B'][5][0, -1] == 0)  # lift-off of B
+    bw = mass * g
+    opti.subject_to(legs['B'][5][0, 0] / bw == 0)  # touchdown on the platform
+    opti.subject_to(legs['A1'][5][0, -1] / bw == 0)  # lift-off of A
+    opti.subject_to(legs['A2'][5][0, 0] / bw == 0)  # touchdown of A after the section
+    opti.subject_to(legs['B'][5][0, -1] / bw == 0)  # lift-off of B
 
     f = ca.vertcat(X[2, :], X[3, :], ax, az)
     opti.subject_to(X[:, 1:] - X[:, :-1] - ca.repmat(h / 2, 4, 1) * (f[:, 1:] + f[:, :-1]) == 0)
     # VLO at both ends
     opti.subject_to(X[0, 0] == feet[0, 0])
     opti.subject_to(X[0, -1] == feet[2, 0])
+    if vlo_b:
+        opti.subject_to(X[0, nodes[3]] == feet[1, 0])
     if periodic:
         opti.subject_to(X[1:, -1] == X[1:, 0])
         opti.subject_to(legs['A2'][2][0, -1] == legs['A1'][2][0, 0])
@@ -318,7 +328,7 @@ def fit_condition(
     grf_a, grf_b = vertical_grfs(out_params, t_s, Xv, rest['a'], rest['b'], feet, bounds)
     ev = np.zeros(7)
     ev[[0, 1, 2, 4, 5, 6]] = t_s[bounds]
-    ev[3] = float(np.interp(feet[1, 0], Xv[:, 0], t_s))
+    ev[3] = t_s[nodes[3]] if vlo_b else float(np.interp(feet[1, 0], Xv[:, 0], t_s))
     return ConditionFit(
         key=key,
         depth_m=trial.depth_m,
@@ -334,7 +344,7 @@ def fit_condition(
         grf_a_n=grf_a,
         grf_b_n=grf_b,
         cost=float(val(J)),
-        converged=bool(stats.get('success', False)),
+        converged=status == 'Solve_Succeeded',
         status=status,
         iterations=int(stats.get('iter_count', -1)),
         solve_s=solve_s,

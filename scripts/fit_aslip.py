@@ -168,6 +168,7 @@ def draw(results, trials, doc_dir: Path, leg_range):
         f'K(L) = {k0:.4g} {k1:+.4g} L {k2:+.4g} L$^2$ N/m,  D = {params.damping:.0f} N s/m',
         fontsize=8,
     )
+    ax.set_ylim(0.0, 1.3 * float(np.max(stiffness(params, L))) / 1e3)
     ax.set_xlabel('rest length L [m]')
     ax.set_ylabel('K [kN/m]')
     ax.legend(fontsize=8)

@@ -7,7 +7,8 @@ One .npz (derived numbers only, small enough to commit; the human data stay outs
     leg_length_range (2,)      [min, max] of the rest length L over the flat-ground fit [m]
     conditions (n,)            condition keys, 'exp00' ... 'unexp100'
     <cond>/t_s (k,)            time from the first VLO [s]
-    <cond>/events_s (7,)       the condition's gait events (human_data.PHASE_EVENTS) [s]
+    <cond>/events_s (7,)       the gait events of the fit (human_data.PHASE_EVENTS), within the
+                               fit's duration bound of the data's [s]
     <cond>/z_m (k,)            fitted vertical CoM [m]
     <cond>/grf_a_n (k,)        fitted vertical GRF of leg A (stands at the first VLO) [N]
     <cond>/grf_b_n (k,)        fitted vertical GRF of leg B (meets the downstep) [N]

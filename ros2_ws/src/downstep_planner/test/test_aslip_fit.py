@@ -242,3 +242,26 @@ def test_script_refuses_bad_input(tmp_path):
     assert r.returncode == 2 and 'unknown condition' in r.stderr
     r = run_script('--data-dir', str(tmp_path), '--doc-dir', 'none', '--out', str(tmp_path / 'x'))
     assert r.returncode == 2 and 'humanDataCoM.mat' in r.stderr
+
+
+def test_events_off_the_sample_grid_are_refused():
+    from downstep_planner.human_data import Trial
+
+    t = np.arange(0.0, 1.0, fit.SAMPLE_S)
+    trial = Trial(
+        kind='planned',
+        depth_m=0.0,
+        t_s=t,
+        x_com_m=1.5 * t,
+        z_com_m=0.9 + 0 * t,
+        dz_com_mps=None,
+        events_s=np.array([0.0, 0.2, 0.3, 0.5, 0.7, 0.8, 0.952]),
+    )
+    assert fit.event_nodes(trial) == [0, 50, 75, 125, 175, 200, 238]
+    for bad in ([0.0, 0.2, 0.3, 0.5, 0.7, 0.801, 0.952], [0.0, 0.2, 0.2, 0.5, 0.7, 0.8, 0.952]):
+        with pytest.raises(ValueError, match='multiples'):
+            fit.event_nodes(Trial(**{**trial.__dict__, 'events_s': np.array(bad)}))
+    with pytest.raises(ValueError, match='reach event 6'):
+        fit.event_nodes(
+            Trial(**{**trial.__dict__, 'events_s': np.array([0, 0.2, 0.3, 0.5, 0.7, 0.8, 1.2])})
+        )

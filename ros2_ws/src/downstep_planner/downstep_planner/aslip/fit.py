@@ -54,11 +54,11 @@ STIFFNESS_SPAN_M = 0.05
 STIFFNESS_SCALE = 1.0e4
 #: Scale of the tracking error in the cost [m].
 Z_SCALE_M = 1e-3
-#: Soft bound on each phase duration: free within this, the excess penalised [s].
+#: Soft bound on each segment duration: free within this, the excess penalised [s].
 DURATION_TOL_S = SAMPLE_S
 #: Scale of the duration excess in the cost [s].
 DURATION_SCALE_S = 1e-3
-#: Expansion point of the stiffness polynomial [m] and the lowest admissible K [N/m].
+#: Expansion point of the stiffness polynomial [m]; bounds of K [N/m] and D [N s/m].
 L_REF_M = 0.9
 K_MIN = 1.0e3
 K_MAX = 1.0e5
@@ -76,13 +76,13 @@ class ConditionFit:
     depth_m: float
     params: model.AslipParams
     t_s: np.ndarray  # node times (fitted durations) [s]
-    events_s: np.ndarray  # fitted events (event 3 = where x passes foot B) [s]
+    events_s: np.ndarray  # fitted events (event 3: the mass over foot B) [s]
     data_events_s: np.ndarray  # the data's events [s]
     state: np.ndarray  # (n, 4): x, z, x', z'
     rest_a: np.ndarray  # (n, 3): L, L', L'' of leg A (NaN in the air)
     rest_b: np.ndarray  # (n, 3): leg B
     feet_m: np.ndarray  # (3, 2): A1, B, A2 (x, z)
-    z_data_m: np.ndarray  # z^d at the nodes (same phase fraction) [m]
+    z_data_m: np.ndarray  # z^d at the nodes (same segment fraction) [m]
     grf_a_n: np.ndarray
     grf_b_n: np.ndarray
     cost: float
@@ -122,10 +122,10 @@ class ConditionFit:
 
 
 def event_nodes(trial: Trial) -> list[int]:
-    """Sample indices of the 7 events; refuses events off the 4 ms grid."""
+    """Sample indices of the 7 events; refuses events off the 4 ms grid or not increasing."""
     idx = np.asarray(trial.events_s) / SAMPLE_S
     n = np.rint(idx).astype(int)
-    if np.max(np.abs(idx - n)) > 1e-6 or np.any(np.diff(n[[0, 1, 2, 4, 5, 6]]) <= 0):
+    if np.max(np.abs(idx - n)) > 1e-6 or np.any(np.diff(n) <= 0):
         raise ValueError(f'events {trial.events_s} are not increasing multiples of {SAMPLE_S} s')
     if n[6] >= len(trial.t_s) or abs(trial.t_s[0]) > 1e-9:
         raise ValueError('the trial must start at event 0 and reach event 6')

@@ -265,3 +265,22 @@ def test_events_off_the_sample_grid_are_refused():
         fit.event_nodes(
             Trial(**{**trial.__dict__, 'events_s': np.array([0, 0.2, 0.3, 0.5, 0.7, 0.8, 1.2])})
         )
+
+
+def test_fitted_force_follows_the_data(committed, data_dir):
+    """Fitted total F_z against m (g + z'') of the data (quadratic Savitzky-Golay, 11 samples),
+    32 ms at each free end left out: within 0.1 BW RMS (measured 0.020-0.056), and the z^d
+    stored in the file is the data's."""
+    from downstep_planner.human_data import load_mat_trials
+
+    trials = load_mat_trials(data_dir)
+    for key, c in committed.conditions.items():
+        kind = 'planned' if key.startswith('exp') else 'unplanned'
+        depth = int(key.removeprefix('un').removeprefix('exp')) / 1000
+        trial = trials[(kind, depth)]
+        n = len(c.t_s)
+        np.testing.assert_allclose(c.z_data_m, trial.z_com_m[:n])
+        np.testing.assert_allclose(c.data_events_s, trial.events_s)
+        data = fit.data_total_force(trial, n, committed.params.mass_kg)
+        diff = (c.grf_a_n + c.grf_b_n - data)[8:-8] / BW
+        assert np.sqrt(np.mean(diff**2)) < 0.1, key

@@ -18,7 +18,8 @@ DEFAULT_OUT = PACKAGE_DIR / 'models'
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=(
-            'Write models/cassie.xml (robot) and models/scene.xml (robot + floor) of the '
+            'Write models/cassie.xml (robot), models/scene.xml (robot + floor) and '
+            'models/cassie.urdf (the robot for viewers) of the '
             'cassie_description package from the parameter table cassie_parameters.py. '
             'With --check, write nothing and exit 1 if the files differ from what the builder '
             'makes.'

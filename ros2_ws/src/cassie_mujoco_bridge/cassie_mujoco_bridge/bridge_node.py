@@ -13,6 +13,7 @@ from __future__ import annotations
 import sys
 import time
 
+from cassie_description.urdf import urdf_from_model
 from downstep_common import cdr, ros
 from downstep_msgs.msg import (
     CassieState,
@@ -26,15 +27,22 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Empty
+from std_msgs.msg import Empty, String
+from tf2_msgs.msg import TFMessage
+from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
+from . import visualization as viz
+from .frames import BodyFrames
 from .params import BridgeParams
 from .peaks import WindowPeak
 from .run_stats import RunStats
 from .scheduler import Scheduler
 from .sim import CassieSim
 from .terrain import Kind
+
+VIEW_QOS = ros.qos(100)  # /tf (tf2's dynamic broadcaster profile)
+LATCHED_ONE_QOS = ros.qos(1, transient_local=True)  # /tf_static, /robot_description
 
 
 class BridgeNode(Node):
@@ -74,6 +82,19 @@ class BridgeNode(Node):
         )
         self.pub_announce = pub(DownstepEvent, '/downstep/announce', ros.LATCHED_QOS)
         self.pub_terrain = pub(TerrainState, '/downstep/terrain', ros.DEFAULT_QOS)
+        # for viewers: the body frames (/tf at the ground-truth rate), the URDF and the terrain
+        self.frames = BodyFrames(sim.model)
+        self.tf = viz.TfWriter(self.frames.dynamic_names)
+        self.pub_tf = pub(TFMessage, '/tf', VIEW_QOS)
+        self.pub_tf_static = pub(TFMessage, '/tf_static', LATCHED_ONE_QOS)
+        f = self.frames
+        self.pub_tf_static.publish(
+            viz.TfWriter(f.static_names).pack(0, f.static_pos, f.static_quat_wxyz)
+        )
+        self.pub_description = pub(String, '/robot_description', LATCHED_ONE_QOS)
+        self.pub_description.publish(String(data=urdf_from_model(sim.model)))
+        self.pub_terrain_marker = pub(MarkerArray, '/downstep/terrain_marker', ros.DEFAULT_QOS)
+        self.terrain_markers = viz.TerrainMarkers()
         self.create_subscription(
             TorqueCommand, '/cassie/torque_command', self.on_command, lockstep, raw=True
         )
@@ -130,11 +151,13 @@ class BridgeNode(Node):
             self.pub_joints.publish(fill.fill_joints(obs))
             for pub, msg in zip(self.pub_wrench, fill.fill_wrenches(obs), strict=True):
                 pub.publish(msg)
+            self.pub_tf.publish(self.tf.pack(fill.stamp_ns(k), *self.frames.dynamic(sim.data)))
         if k % self.n_terrain == 0:
             self.check_warnings()
         if k % self.n_terrain == 0 or sim.terrain.geometry_version != self.terrain_version:
             self.terrain_version = sim.terrain.geometry_version
             self.pub_terrain.publish(fill.fill_terrain(sim.terrain.status(), k))
+            self.pub_terrain_marker.publish(self.terrain_markers.bytes_of(fill.terrain))
         self.sched.published(time.monotonic())
 
     def check_warnings(self) -> None:
@@ -197,6 +220,7 @@ class BridgeNode(Node):
         if section.kind is Kind.PLANNED:
             self.pub_announce.publish(conv.announce_event(section, fill.stamp_ns(sim.tick)))
         self.pub_terrain.publish(fill.fill_terrain(sim.terrain.status(), sim.tick))
+        self.pub_terrain_marker.publish(self.terrain_markers.bytes_of(fill.terrain))
         self.terrain_version = sim.terrain.geometry_version
 
     def poll(self, now: float) -> None:

@@ -66,6 +66,7 @@ class TopicSpec:
 
 _RELIABLE_1 = TopicQos(depth=1)
 _RELIABLE_10 = TopicQos(depth=10)
+_LATCHED_1 = TopicQos(depth=1, transient_local=True)
 
 GRAPH_TOPICS: dict[str, TopicSpec] = {
     spec.name: spec
@@ -87,6 +88,11 @@ GRAPH_TOPICS: dict[str, TopicSpec] = {
             TopicQos(depth=10, transient_local=True),
         ),
         TopicSpec('/downstep/terrain', 'downstep_msgs/msg/TerrainState', _RELIABLE_10),
+        # for viewers (Foxglove, RViz): body frames, the URDF (latched), the terrain as markers
+        TopicSpec('/tf', 'tf2_msgs/msg/TFMessage', TopicQos(depth=100)),
+        TopicSpec('/tf_static', 'tf2_msgs/msg/TFMessage', _LATCHED_1),
+        TopicSpec('/robot_description', 'std_msgs/msg/String', _LATCHED_1),
+        TopicSpec('/downstep/terrain_marker', 'visualization_msgs/msg/MarkerArray', _RELIABLE_10),
         TopicSpec(
             '/planner/reference',
             'downstep_msgs/msg/PlannerReference',

@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>tf2_msgs</name>
+  <version>0.36.0</version>
+  <description>tf2_msgs/msg/TFMessage (geometry_msgs/TransformStamped[] transforms) for /tf and /tf_static: the message of ROS 2 Jazzy's tf2_msgs, whose wheel is not on PyPI, with the same package, type name and definition, so that Foxglove, RViz and rosbags read it as the standard one. Only the message; the service and action of upstream tf2_msgs are not built.</description>
+  <maintainer email="engineering@downstep-robotics.dev">Downstep Robotics</maintainer>
+  <license>BSD-3-Clause</license>
+
+  <buildtool_depend>ament_cmake</buildtool_depend>
+  <buildtool_depend>rosidl_default_generators</buildtool_depend>
+
+  <depend>geometry_msgs</depend>
+
+  <exec_depend>rosidl_default_runtime</exec_depend>
+  <member_of_group>rosidl_interface_packages</member_of_group>
+
+  <export>
+    <build_type>ament_cmake</build_type>
+  </export>
+</package>

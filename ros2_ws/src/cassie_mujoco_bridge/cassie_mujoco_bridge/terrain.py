@@ -127,6 +127,25 @@ class TerrainStatus:
     drop_time_s: float  # sim time an unplanned section dropped, NaN otherwise [s]
 
 
+def ground_boxes(
+    half_length_m: float, x_start_m: float | None, x_end_m: float | None, depth_m: float
+) -> dict[str, tuple[float, float]]:
+    """Centre x and TOP z of the ground boxes ('before', 'section', 'after') of half length
+    `half_length_m` for a section over [x_start_m, x_end_m] (x_end_m inf: a curb) at depth
+    `depth_m`; x_start_m None: no section, flat over [-L, 3L] [m]."""
+    L = half_length_m
+    if x_start_m is None:
+        x0, x1, d = L, math.inf, 0.0
+    else:
+        x0, x1, d = x_start_m, x_end_m, depth_m
+    after_x = x1 + L if math.isfinite(x1) else x0 + 3.0 * L
+    return {
+        'before': (x0 - L, LEVEL_Z_M),
+        'section': (x0 + L, LEVEL_Z_M - d),
+        'after': (after_x, LEVEL_Z_M),
+    }
+
+
 class Terrain:
     """State machine of one downstep section at a time (see the README's `## Terrain`)."""
 
@@ -188,18 +207,11 @@ class Terrain:
 
     def ground_boxes(self) -> dict[str, tuple[float, float]]:
         """Centre x and TOP z of each ground box ('before', 'section', 'after') [m]."""
-        L = self.params.ground_half_length_m
         s = self._section
+        L = self.params.ground_half_length_m
         if s is None:
-            x0, x1, d = L, math.inf, 0.0  # flat over [-L, 3L]
-        else:
-            x0, x1, d = s.x_start_m, s.x_end_m, self._depth_now
-        after_x = x1 + L if math.isfinite(x1) else x0 + 3.0 * L
-        return {
-            'before': (x0 - L, LEVEL_Z_M),
-            'section': (x0 + L, LEVEL_Z_M - d),
-            'after': (after_x, LEVEL_Z_M),
-        }
+            return ground_boxes(L, None, None, 0.0)
+        return ground_boxes(L, s.x_start_m, s.x_end_m, self._depth_now)
 
     # --- events --------------------------------------------------------------------------------
 

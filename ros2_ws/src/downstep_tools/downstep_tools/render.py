@@ -89,12 +89,7 @@ def read_bag(bag: Path) -> BagStates:
         if present.get(TERRAIN_TOPIC):
             for _, _, _, m in reader.iter_decoded_messages(topics=[TERRAIN_TOPIC]):
                 s = m.header.stamp
-                terrain.append(
-                    (
-                        s.sec + 1e-9 * s.nanosec,
-                        (bool(m.active), m.x_start, m.x_end, m.current_depth),
-                    )
-                )
+                terrain.append((s.sec + 1e-9 * s.nanosec, terrain_fields(m)))
     order = np.argsort(t, kind='stable')
     terrain.sort(key=lambda row: row[0])
     return BagStates(
@@ -136,6 +131,49 @@ def tile_times(states: BagStates, t0: float, t1: float, n: int) -> np.ndarray:
     return np.linspace(t0, t1, n)
 
 
+def scene_model(model_path: str = ''):
+    """The bridge's model: the scene with its floor replaced by the three terrain boxes."""
+    from cassie_mujoco_bridge.params import TerrainParams
+    from cassie_mujoco_bridge.sim import _build_model, resolve_model_path
+
+    return _build_model(resolve_model_path(model_path), TerrainParams())
+
+
+class TerrainBoxes:
+    """Places the terrain boxes of a `scene_model` as the bridge does, from a TerrainState's
+    (active, x_start, x_end, current_depth)."""
+
+    def __init__(self, model):
+        from cassie_mujoco_bridge.params import TerrainParams
+        from cassie_mujoco_bridge.sim import TERRAIN_GEOMS
+        import mujoco
+
+        self.model = model
+        p = TerrainParams()
+        self.half_length_m, self.thickness_m = p.ground_half_length_m, p.ground_thickness_m
+        self.geoms = [
+            (n.removeprefix('terrain-'), mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n))
+            for n in TERRAIN_GEOMS
+        ]
+
+    def place(self, terrain) -> None:
+        from cassie_mujoco_bridge.terrain import ground_boxes
+
+        L, T = self.half_length_m, self.thickness_m
+        if terrain is None or not terrain[0] or not math.isfinite(terrain[1]):
+            boxes = ground_boxes(L, None, None, 0.0)
+        else:
+            boxes = ground_boxes(L, terrain[1], terrain[2], max(terrain[3], 0.0))
+        for name, gid in self.geoms:
+            x, top = boxes[name]
+            self.model.geom_pos[gid] = (x, 0.0, top - T / 2)
+
+
+def terrain_fields(m) -> tuple:
+    """(active, x_start, x_end, current_depth) of a downstep_msgs/TerrainState."""
+    return (bool(m.active), m.x_start, m.x_end, m.current_depth)
+
+
 class Scene:
     """The bridge's model (robot + terrain boxes) and an offscreen renderer."""
 
@@ -148,23 +186,14 @@ class Scene:
             raise NoGLContextError(
                 f'MuJoCo cannot load MUJOCO_GL={os.environ.get("MUJOCO_GL")}: {exc!r}'
             ) from exc
-        from cassie_mujoco_bridge.params import TerrainParams
-        from cassie_mujoco_bridge.sim import TERRAIN_GEOMS, _build_model, resolve_model_path
 
         self.mj = mujoco
-        self.terrain_params = TerrainParams()
-        self.model = _build_model(resolve_model_path(model_path), self.terrain_params)
+        self.model = scene_model(model_path)
         self.model.vis.quality.offsamples = 4
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, width)
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, height)
         self.data = mujoco.MjData(self.model)
-        self.geoms = [
-            (
-                n.removeprefix('terrain-'),
-                mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, n),
-            )
-            for n in TERRAIN_GEOMS
-        ]
+        self.terrain = TerrainBoxes(self.model)
         try:
             self.renderer = mujoco.Renderer(self.model, height, width)
         except Exception as exc:  # noqa: BLE001 - MuJoCo raises several kinds for this
@@ -179,23 +208,11 @@ class Scene:
         self.camera.azimuth = CAMERA_AZIMUTH_DEG
         self.camera.elevation = CAMERA_ELEVATION_DEG
 
-    def place_terrain(self, terrain) -> None:
-        from cassie_mujoco_bridge.terrain import ground_boxes
-
-        L, T = self.terrain_params.ground_half_length_m, self.terrain_params.ground_thickness_m
-        if terrain is None or not terrain[0] or not math.isfinite(terrain[1]):
-            boxes = ground_boxes(L, None, None, 0.0)
-        else:
-            boxes = ground_boxes(L, terrain[1], terrain[2], max(terrain[3], 0.0))
-        for name, gid in self.geoms:
-            x, top = boxes[name]
-            self.model.geom_pos[gid] = (x, 0.0, top - T / 2)
-
     def render(self, qpos: np.ndarray, terrain) -> np.ndarray:
         """(height, width, 3) uint8 of the robot at qpos on the terrain, camera on the pelvis."""
         mj, d = self.mj, self.data
         d.qpos[:] = qpos
-        self.place_terrain(terrain)
+        self.terrain.place(terrain)
         mj.mj_kinematics(self.model, d)
         mj.mj_camlight(self.model, d)
         self.camera.lookat[:] = (float(qpos[0]), float(qpos[1]), LOOKAT_Z_M)

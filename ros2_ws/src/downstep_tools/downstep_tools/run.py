@@ -24,7 +24,7 @@ import signal
 import sys
 import time
 
-from downstep_tools import domains, gait, graph, terrain_check
+from downstep_tools import domains, gait, graph, terrain_check, viewer
 from downstep_tools import summary as run_summary
 from downstep_tools.launch import REPO_ROOT, ProcessGroup
 from downstep_tools.params_cli import name_value_overrides
@@ -156,8 +156,17 @@ def parse_args(argv=None) -> argparse.Namespace:
         default=30.0,
         help='wall seconds without sim progress before the run is declared stalled [s]',
     )
+    p.add_argument(
+        '--viewer',
+        action='store_true',
+        help="open MuJoCo's passive viewer on the bridge's model, following the run (a process "
+        'of its own, downstep_tools.viewer; closing it does not end the run); needs a display, '
+        'refused (exit 2) without one',
+    )
     args = p.parse_args(argv)
     errors = []
+    if args.viewer and viewer.display_problem():
+        errors.append(f'--viewer: {viewer.display_problem()}')
     if not (0.0 <= args.height <= MAX_DEPTH_M) or math.isnan(args.height):
         errors.append(f'--height must be in [0, {MAX_DEPTH_M}] m, got {args.height}')
     if not (-1.5 <= args.speed <= 1.5):
@@ -346,6 +355,7 @@ def run_graph(args, bag: Path, domain_id: int) -> int:
     )
 
     group = ProcessGroup(log_dir=log_dir, env=env)
+    viewers = ProcessGroup(log_dir=log_dir, env=env)
     t_wall0 = time.monotonic()
     interrupted = {'flag': False}
 
@@ -414,6 +424,8 @@ def run_graph(args, bag: Path, domain_id: int) -> int:
                 'length': args.length,
                 'at': args.at,
             }
+        if args.viewer:  # its own group: a closed viewer window is not a dead node
+            viewers.start('viewer', [sys.executable, '-m', 'downstep_tools.viewer'])
         monitor = RunMonitor(event, sim_end_time(args), bridge_stats_path(bag))
         outcome = monitor.run(
             stop=lambda: interrupted['flag'],
@@ -437,9 +449,10 @@ def run_graph(args, bag: Path, domain_id: int) -> int:
         if monitor is not None:
             monitor.close()
         codes = group.stop(first=('bridge', 'composed'))
+        codes |= viewers.stop()
     wall_s = time.monotonic() - t_wall0
 
-    for proc in group.processes:
+    for proc in group.processes + viewers.processes:
         if codes.get(proc.name, 0) not in (0, -2, 130) and outcome != 'interrupted':
             print(
                 f'--- {proc.name} exited with {codes[proc.name]}; last lines of '

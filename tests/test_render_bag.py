@@ -95,7 +95,7 @@ def test_the_tiles_are_written(rendered):
 
     _, tiles, res = rendered
     image = matplotlib.image.imread(tiles)
-    tile_width = WIDTH - 2 * (WIDTH // 3)
+    tile_width = WIDTH - 2 * (WIDTH // 4)
     assert image.shape[:2] == (HEIGHT, N_TILES * tile_width)
     assert f'wrote {tiles} ({N_TILES} tiles' in res.stdout
     strips = [image[:, k * tile_width : (k + 1) * tile_width] for k in range(N_TILES)]

@@ -30,6 +30,7 @@ import warnings
 
 import numpy as np
 
+LEVEL_SECTION_M = 0.001  # a level section is drawn this far down (see TerrainBoxes) [m]
 TILE_MARGIN_M = 0.8  # the tiles start / end this far before / past the section [m]
 CAMERA_DISTANCE_M = 3.2
 CAMERA_AZIMUTH_DEG = 90.0  # looking along +y: x runs left to right in the picture
@@ -108,19 +109,22 @@ def frame_times(t0: float, t1: float, fps: float) -> np.ndarray:
 
 
 def tile_times(states: BagStates, t0: float, t1: float, n: int) -> np.ndarray:
-    """n snapshot times: the pelvis at evenly spaced x over the section (with margins), or
-    evenly in time over [t0, t1] without a section in the window."""
-    window = (states.t >= t0) & (states.t <= t1)
-    ts, xs = states.t[window], states.qpos[window, 0]
-    section = next(
+    """n snapshot times: the pelvis at evenly spaced x over the section (from TILE_MARGIN_M
+    before it, or from where the pelvis was when the section was placed, to TILE_MARGIN_M past
+    it), or evenly in time over [t0, t1] without a section in the window."""
+    placed = next(
         (
-            s
+            (tt, s)
             for tt, s in zip(states.terrain_t, states.terrain, strict=True)
             if s[0] and t0 <= tt <= t1 and math.isfinite(s[1])
         ),
         None,
     )
-    if section is not None and len(ts) > 1:
+    if placed is not None:  # from the placement on: the section is drawn in every tile
+        t0, section = placed
+    window = (states.t >= t0) & (states.t <= t1)
+    ts, xs = states.t[window], states.qpos[window, 0]
+    if placed is not None and len(ts) > 1:
         x_end = section[2] if math.isfinite(section[2]) else section[1] + 0.5
         lo = max(section[1] - TILE_MARGIN_M, float(xs.min()))
         hi = min(x_end + TILE_MARGIN_M, float(xs.max()))
@@ -162,8 +166,8 @@ class TerrainBoxes:
         L, T = self.half_length_m, self.thickness_m
         if terrain is None or not terrain[0] or not math.isfinite(terrain[1]):
             boxes = ground_boxes(L, None, None, 0.0)
-        else:
-            boxes = ground_boxes(L, terrain[1], terrain[2], max(terrain[3], 0.0))
+        else:  # a level section 1 mm down: drawn under the box after it, not z-fighting it
+            boxes = ground_boxes(L, terrain[1], terrain[2], max(terrain[3], LEVEL_SECTION_M))
         for name, gid in self.geoms:
             x, top = boxes[name]
             self.model.geom_pos[gid] = (x, 0.0, top - T / 2)
@@ -385,7 +389,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def write_tiles(scene: Scene, states: BagStates, t0, t1, n: int, out: Path, height: int) -> None:
-    """The gait tiles: n snapshots (the middle third of each rendered frame) side by side."""
+    """The gait tiles: n snapshots (the middle half of each rendered frame) side by side."""
     import matplotlib
 
     matplotlib.use('Agg')
@@ -398,7 +402,7 @@ def write_tiles(scene: Scene, states: BagStates, t0, t1, n: int, out: Path, heig
         i = states.index_at(t)
         image = scene.render(states.qpos[i], states.terrain_at(states.t[i]))
         w = image.shape[1]
-        strips.append(image[:, w // 3 : w - w // 3])
+        strips.append(image[:, w // 4 : w - w // 4])
         progress.update(k + 1)
     plt.imsave(out, np.concatenate(strips, axis=1))
     print(

@@ -36,6 +36,8 @@ def _hamilton_matrix() -> np.ndarray:
 
 _HAMILTON = _hamilton_matrix()
 _CONJUGATE = np.array([1.0, -1.0, -1.0, -1.0])  # of a unit quaternion
+# conj(a) (x) b = outer(a, b).ravel() @ _CONJUGATE_HAMILTON: the conjugate's signs on a's rows
+_CONJUGATE_HAMILTON = (_HAMILTON.reshape(4, 4, 4) * _CONJUGATE[:, None, None]).reshape(16, 4)
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -59,6 +61,7 @@ class BodyFrames:
         self.child = np.array(moving)  # body ids of the moving frames (the root first)
         # their parents' body ids (the root's is the world body, 0)
         self.parent = np.array([int(model.body_parentid[b]) for b in moving])
+        self._child_parent = np.concatenate((self.child, self.parent))
         self.dynamic_names = [(parent_name(b), names[b]) for b in moving]  # (parent, child)
         self.static_names = [(parent_name(b), names[b]) for b in welded]
         # a welded body's transform is its body_pos / body_quat in the parent frame
@@ -69,7 +72,10 @@ class BodyFrames:
     def dynamic(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """(n, 3) positions [m] and (n, 4) orientations (w x y z) of each moving child in its
         parent's frame, from the kinematics in `data` (xpos, xmat, xquat; read only)."""
-        c, p = self.child, self.parent
-        rot_p = data.xmat[p].reshape(-1, 3, 3)
-        pos = ((data.xpos[c] - data.xpos[p])[:, None, :] @ rot_p)[:, 0, :]  # R_p^T (x_c - x_p)
-        return pos, quat_mul(data.xquat[p] * _CONJUGATE, data.xquat[c])
+        n = len(self.child)
+        x = data.xpos[self._child_parent]  # children, then parents (one gather each)
+        q = data.xquat[self._child_parent]
+        rot_p = data.xmat[self.parent].reshape(n, 3, 3)
+        pos = ((x[:n] - x[n:])[:, None, :] @ rot_p)[:, 0, :]  # R_p^T (x_c - x_p)
+        outer = q[n:, :, None] * q[:n, None, :]
+        return pos, outer.reshape(n, 16) @ _CONJUGATE_HAMILTON  # conj(q_p) (x) q_c

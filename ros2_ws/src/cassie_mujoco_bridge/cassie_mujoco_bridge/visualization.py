@@ -55,22 +55,21 @@ class TfWriter:
             doubles.append(len(buf))
             buf.extend(b'\x00' * 56)  # translation x y z, rotation x y z w
         self._payload = buf
-        self._stamp_u32 = np.array([[s // 4, s // 4 + 1] for s in stamps], dtype=int)
-        self._double_f64 = (np.array(doubles)[:, None] // 8 + np.arange(7)).astype(int)
+        self._sec = np.array(stamps) // 4  # uint32 index of each stamp's sec (nanosec follows)
+        self._nsec = self._sec + 1
+        first = np.array(doubles)[:, None] // 8  # float64 index of each translation x
+        self._pos = first + np.arange(3)  # translation x y z
+        self._quat = first + np.array([6, 3, 4, 5])  # w x y z in the message's x y z w
         self._u32 = np.frombuffer(buf, dtype='<u4', count=len(buf) // 4)
         self._f64 = np.frombuffer(buf, dtype='<f8', count=len(buf) // 8)
-        self._xyzw = np.zeros((len(self.names), 7))
 
     def pack(self, t_ns: int, pos: np.ndarray, quat_wxyz: np.ndarray) -> bytes:
         """The message: transform i = (pos[i], quat_wxyz[i]) of names[i], stamped t_ns."""
         sec, nsec = divmod(int(t_ns), 1_000_000_000)
-        self._u32[self._stamp_u32[:, 0]] = sec
-        self._u32[self._stamp_u32[:, 1]] = nsec
-        v = self._xyzw
-        v[:, 0:3] = pos
-        v[:, 3:6] = quat_wxyz[:, 1:4]
-        v[:, 6] = quat_wxyz[:, 0]
-        self._f64[self._double_f64] = v
+        self._u32[self._sec] = sec
+        self._u32[self._nsec] = nsec
+        self._f64[self._pos] = pos
+        self._f64[self._quat] = quat_wxyz
         return ENCAPSULATION + bytes(self._payload)
 
 

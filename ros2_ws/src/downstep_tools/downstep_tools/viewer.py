@@ -72,14 +72,25 @@ def main(argv: list[str] | None = None) -> int:
     data = mujoco.MjData(model)
     terrain = TerrainBoxes(model)
     try:
-        handle = mujoco.viewer.launch_passive(model, data)
+        # the panels hidden (Tab and Shift+Tab show them): the view is the robot
+        handle = mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False)
     except Exception as exc:  # noqa: BLE001 - GLFW / GL failures come in several kinds
         print(f"viewer: MuJoCo's viewer could not open a window: {exc!r}", file=sys.stderr)
         return EXIT_VIEWER_FAILED
 
+    from cassie_description.constants import PELVIS_BODY
     from downstep_common import ros
     from downstep_common.cdr import StateDecoder
     from downstep_msgs.msg import CassieState, TerrainState
+
+    from downstep_tools.render import CAMERA_AZIMUTH_DEG, CAMERA_DISTANCE_M, CAMERA_ELEVATION_DEG
+
+    with handle.lock():  # follow the pelvis from the side, as render_bag.py's camera
+        handle.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+        handle.cam.trackbodyid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PELVIS_BODY)
+        handle.cam.distance = CAMERA_DISTANCE_M
+        handle.cam.azimuth = CAMERA_AZIMUTH_DEG
+        handle.cam.elevation = CAMERA_ELEVATION_DEG
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
@@ -115,9 +126,15 @@ def main(argv: list[str] | None = None) -> int:
             handle.sync()
             latest['qpos'] = None
     finally:
-        handle.close()
         node.destroy_node()
         rclpy.try_shutdown()
+        if stop['flag']:
+            # Stopped by the run (SIGINT/SIGTERM) with the window open: closing it from here
+            # races the viewer's render thread (GLXBadDrawable under Xvfb, then a hang until
+            # SIGKILL); the process ends at once instead and the window goes with it.
+            sys.stdout.flush()
+            os._exit(0)
+        handle.close()
     return 0
 
 

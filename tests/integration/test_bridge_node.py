@@ -234,8 +234,10 @@ def test_state_at_2khz_with_monotonic_clock_and_ground_truth(graph):
         np.testing.assert_array_equal(np.diff(st), 10 * DT_NS, err_msg=name)
     assert ctl.odom[-1].header.frame_id == 'world'
     assert len(ctl.joints[-1].name) == len(ctl.joints[-1].position) > 10
-    # The ground pushes up on the standing feet.
-    assert ctl.wrench['left'][-1].wrench.force.z > 0.0 or ctl.states[-1][5] > 0.0
+    # The ground pushes up on the feet once the hold is released (the unpowered robot bounces,
+    # so a foot may be in the air at any one sample: the largest force over the run counts).
+    assert max(m.wrench.force.z for m in ctl.wrench['left']) > 50.0
+    assert max(m.wrench.force.z for m in ctl.wrench['right']) > 50.0
     assert len(ctl.terrain) >= 10  # 10 Hz of sim time over 1 s
     # /cassie/foot_force_peak: the largest left-foot force of the 10 ticks up to its own (the
     # states carry every tick's force); the release at 0.5 s drops the robot onto its feet

@@ -2,7 +2,8 @@
 
 /clock and /cassie/state every tick (CDR bytes), the low-rate state and the ground-truth topics
 at their rates, the terrain and the downstep events; /cassie/torque_command (bytes),
-/cassie/release, /downstep/inject and (with wait_for_planner) /planner/ack come in. When to
+/cassie/release, /downstep/inject, (with wait_for_planner) /planner/ack and (with
+wait_for_recorder, the start gate) /recorder/ready come in. When to
 step (lockstep strict or pipelined, with or without the planner, realtime, watchdog, which
 commands count) is decided by `scheduler.Scheduler`; realtime's deadline books are
 `deadlines.DeadlineBook`.
@@ -43,6 +44,7 @@ from .terrain import Kind
 
 VIEW_QOS = ros.qos(100)  # /tf (tf2's dynamic broadcaster profile)
 LATCHED_ONE_QOS = ros.qos(1, transient_local=True)  # /tf_static, /robot_description
+RECORDER_READY_TOPIC = '/recorder/ready'  # the start gate (wait_for_recorder)
 
 
 class BridgeNode(Node):
@@ -116,10 +118,19 @@ class BridgeNode(Node):
             self.sched.deadlines,
             self.sched.wait_planner,
         )
+        # start gate: no command is taken before the recorder receives the states
+        self.recorder_ready = not p.wait_for_recorder
+        self.gated_command: bytes | None = None  # the latest command that came before it
+        if p.wait_for_recorder:
+            self.create_subscription(
+                Empty, RECORDER_READY_TOPIC, self.on_recorder_ready, ros.LATCHED_QOS
+            )
+            self.log.info(f'wait_for_recorder: stepping once {RECORDER_READY_TOPIC} arrives')
         self.safe_hold = False  # the pelvis hold of the watchdog's safe mode is on
         self.terrain_version = -1
         self.mj_warnings: dict[str, int] = {}
-        self.publish_tick()
+        if not p.wait_for_recorder:
+            self.publish_tick()  # gated: once a subscriber listens (poll), see `listened`
 
     def step(self, n: int = 1) -> None:
         """Step n ticks, each with the scheduler's torque for it: release when due, step,
@@ -169,7 +180,29 @@ class BridgeNode(Node):
             )
             self.mj_warnings = w
 
+    def on_recorder_ready(self, _msg: Empty) -> None:
+        """The start gate opens: the recorder receives the states; the command that came
+        meanwhile (if any) steps now."""
+        if self.recorder_ready:
+            return
+        self.recorder_ready = True
+        self.log.info(f'recorder ready ({RECORDER_READY_TOPIC}) at tick {self.sim.tick}')
+        raw, self.gated_command = self.gated_command, None
+        if raw is not None:
+            self.on_command(raw)
+
+    def listened(self) -> bool:
+        """The start gate publishes the pre-start states only once /clock and /cassie/state
+        have a subscriber (the run's recorder subscribes before the bridge starts), so that
+        none of them is published into the void and missing from the bag's head."""
+        return bool(
+            self.pub_clock.get_subscription_count() and self.pub_state.get_subscription_count()
+        )
+
     def on_command(self, raw: bytes) -> None:
+        if not self.recorder_ready:
+            self.gated_command = raw  # the start gate: taken when the recorder is ready
+            return
         sim = self.sim
         tick, tau, why = cdr.decode_command_checked(raw)
         d = self.sched.on_command(tick, tau, time.monotonic(), sim.tick)
@@ -226,7 +259,7 @@ class BridgeNode(Node):
     def poll(self, now: float) -> None:
         """Discovery re-publication, watchdog, and wall-clock stepping (realtime, damping)."""
         d = self.sched.poll(now, self.sim.tick)
-        if d.republish:
+        if d.republish and (self.recorder_ready or self.listened()):
             self.publish_tick()  # discovery: state k again until the first command (or answer)
         if d.silent_peer is not None:
             sim = self.sim

@@ -128,6 +128,10 @@ class BridgeParams:
     # (/planner/ack), so the controller evaluates the same references whatever the load; the
     # graph's scripts set it, runs without a planner leave it off. Realtime: unused.
     wait_for_planner: bool = False  # [-]
+    # start gate: take no command (step nothing) until the recorder says, on /recorder/ready,
+    # that it receives the states this bridge re-publishes before its first step, so the bag
+    # holds the run from tick 0; the run script sets it when it starts its recorder
+    wait_for_recorder: bool = False  # [-]
     stats_path: str = ''  # at exit, write the run's statistics (JSON) here; '' = do not [-]
     sim: SimParams = field(default_factory=SimParams)
     terrain: TerrainParams = field(default_factory=TerrainParams)

@@ -16,6 +16,7 @@
     max_sim_time_s: -1.0         # stop the node at this sim time; < 0 = until SIGINT/SIGTERM [s]
     command_latency_ticks: 0     # lockstep: 0 = strict; 1 = pipelined (tick k uses command k-1)
     wait_for_planner: false      # lockstep: step past a low-rate tick once the planner answered it
+    wait_for_recorder: false     # step nothing until the recorder says it receives the states (/recorder/ready)
     stats_path: ''               # write the run's statistics (JSON) here at exit; '' = do not
     sim:
       model_path: ''             # '' or 'project' = models/scene.xml, 'reference' = Menagerie, or a path

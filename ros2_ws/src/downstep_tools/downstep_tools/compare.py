@@ -26,6 +26,7 @@ import sys
 import numpy as np
 
 from downstep_tools import series as bag_series
+from downstep_tools.bags.recover import bag_problem
 
 DEPTH_COLOURS = {0.025: 'tab:green', 0.05: 'tab:blue', 0.075: 'tab:orange', 0.1: 'tab:red'}
 KIND_STYLE = {'planned': '-', 'unplanned': '--'}
@@ -182,8 +183,9 @@ def main(argv=None) -> int:
     a = parse_args(argv)
     records = []
     for i, bag in enumerate(a.bags, 1):
-        if not bag.is_file():
-            print(f'error: {bag}: no such file', file=sys.stderr)
+        problem = bag_problem(bag)
+        if problem:
+            print(f'error: {problem}', file=sys.stderr)
             return 2
         print(f'[{i}/{len(a.bags)}] reading {bag}', flush=True)
         try:

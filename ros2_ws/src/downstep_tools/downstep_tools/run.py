@@ -26,6 +26,7 @@ import time
 
 from downstep_tools import domains, gait, graph, terrain_check, viewer
 from downstep_tools import summary as run_summary
+from downstep_tools.bags.recover import BagError, bag_problem, recover_bag
 from downstep_tools.launch import REPO_ROOT, ProcessGroup
 from downstep_tools.params_cli import name_value_overrides
 
@@ -39,6 +40,7 @@ EXIT_CODES = {
     EXIT_INTERRUPTED: 'interrupted (Ctrl-C or SIGTERM); the bag and the summary are complete',
 }
 MAX_DEPTH_M = 0.3
+RECORDER_START_TIMEOUT_S = 30.0  # longest wait for the recorder's subscriptions [s wall]
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -280,6 +282,33 @@ def figures_line(bag: Path) -> str:
         return f'none (plotting failed: {exc}); retry with scripts/plot_bag.py {bag}'
 
 
+def recover_run_bag(bag: Path) -> dict | None:
+    """Recover the bag of a recorder that died (no summary, index or footer) in place: the
+    truncated file is kept as `<bag>.truncated`, the recovered bag (bags.recover) takes its
+    name, so that the summary and the figures come from it. Returns what was recovered (the
+    summary's `bag_recovery`), None when nothing could be (the truncated file stays)."""
+    kept = bag.with_name(bag.name + '.truncated')
+    bag.replace(kept)
+    try:
+        recovery = recover_bag(kept, bag)
+    except BagError as exc:
+        print(f'run_downstep: the recorder left a truncated bag: {exc}', file=sys.stderr)
+        return None
+    print(
+        f'run_downstep: the recorder left a truncated bag (no summary): {recovery.describe()}; '
+        f'the truncated file is kept as {kept}',
+        file=sys.stderr,
+    )
+    s = recovery.summary
+    return {
+        'truncated_bag': str(kept),
+        'messages': recovery.messages,
+        'chunks': recovery.chunks,
+        'bytes_dropped': recovery.bytes_dropped,
+        'last_log_time_s': None if s.end_time_ns is None else s.end_time_ns * 1e-9,
+    }
+
+
 def exit_code(outcome: str, fell: bool) -> int:
     """The run's exit code from the monitor's outcome and the summary's fall: the first fault
     decides, so a node that died (or a stall) before the robot fell is 4, not 3."""
@@ -371,7 +400,8 @@ def run_graph(args, bag: Path, domain_id: int) -> int:
     outcome = 'error'
     dead_nodes: list[str] = []
     try:
-        group.start(
+        ready_file = log_dir / 'recorder.ready'
+        recorder = group.start(
             'recorder',
             [
                 sys.executable,
@@ -380,12 +410,21 @@ def run_graph(args, bag: Path, domain_id: int) -> int:
                 '--all',
                 '--output',
                 bag,
+                '--ready-file',
+                ready_file,
                 *(['--exclude', args.record_exclude] if args.record_exclude else []),
             ],
         )
-        time.sleep(1.0)  # the recorder discovers topics as they appear
+        # The recorder's subscriptions exist before the graph's publishers: they match as the
+        # nodes start (the bridge's start gate then waits until the states arrive).
+        deadline = time.monotonic() + RECORDER_START_TIMEOUT_S
+        while not ready_file.exists() and recorder.alive() and time.monotonic() < deadline:
+            time.sleep(0.05)
         bridge_params = {
             **graph.RUN_PARAMS['bridge_node'],
+            # the start gate: the bridge steps once the recorder receives its states, so the
+            # bag holds the run from tick 0 (the recorder publishes /recorder/ready)
+            'wait_for_recorder': True,
             'mode': 'realtime' if args.realtime else 'lockstep',
             'stats_path': str(bridge_stats_path(bag)),
             'release_after_s': args.release_after,
@@ -459,8 +498,14 @@ def run_graph(args, bag: Path, domain_id: int) -> int:
                 f'{proc.log_path}:\n{proc.log_tail()}',
                 file=sys.stderr,
             )
-    if not bag.exists():
-        print(f'run_downstep: no bag was written ({outcome}); logs in {log_dir}', file=sys.stderr)
+    problem = bag_problem(bag)
+    recovery = None
+    if problem is not None and ' is truncated' in problem:  # the recorder died: no summary
+        recovery = recover_run_bag(bag)
+        problem = bag_problem(bag)
+    if problem is not None:
+        what = 'no bag was written' if not bag.exists() else f'no usable bag: {problem}'
+        print(f'run_downstep: {what} ({outcome}); logs in {log_dir}', file=sys.stderr)
         code = exit_code(outcome, fell=False)
         return EXIT_ERROR if code in (EXIT_OK, EXIT_FELL) else code  # no bag: not a result
 
@@ -475,6 +520,7 @@ def run_graph(args, bag: Path, domain_id: int) -> int:
         bridge_stats=bridge_stats_path(bag),
     )
     summary['domain_id'] = domain_id
+    summary['bag_recovery'] = recovery
     summary['outcome'] = outcome
     summary['dead_nodes'] = dead_nodes
     summary['hung_node'] = monitor.hung_node if monitor is not None else None

@@ -18,6 +18,8 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 
+from downstep_tools.bags.recover import check_bag
+
 CONTACT_FZ_N = 30.0  # vertical foot force above which a foot is loaded [N]
 DEBOUNCE_S = 0.05  # a touchdown needs the foot unloaded this long before [s]
 RECOVERY_TOL = 0.10  # "returned to nominal": within 10 % [-]
@@ -92,6 +94,7 @@ class Series:
 
 def load(bag: Path, status_decimate: int = STATUS_DECIMATE) -> Series:
     """Decode the bag's low-rate topics (the 2 kHz /controller/status decimated, peaks kept)."""
+    check_bag(bag)  # a truncated or empty bag: one line (BagError), not a reader's traceback
     raw = defaultdict(list)
     st_rows = []
     k = 0

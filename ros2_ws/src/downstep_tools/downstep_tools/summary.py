@@ -20,12 +20,15 @@ from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 
 from downstep_tools import series as bag_series
+from downstep_tools.bags.recover import check_bag
 from downstep_tools.gait import FALL_HEIGHT_M
 from downstep_tools.series import stamp_s
 
 
 def read_topics(bag: Path, topics: set[str]) -> dict:
-    """Decoded messages per topic, in log-time order: {topic: [(t_log_s, msg), ...]}."""
+    """Decoded messages per topic, in log-time order: {topic: [(t_log_s, msg), ...]}; a
+    truncated, empty or non-MCAP bag is a BagError (one line, pointing to recover_bag.py)."""
+    check_bag(bag)
     out = defaultdict(list)
     with open(bag, 'rb') as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
@@ -171,6 +174,7 @@ def recorder_counts(bag: Path) -> dict:
         'recorder_counts': c.get('counts'),
         'recorder_total': c.get('total'),
         'recorder_sequence_gaps': c.get('sequence_gaps'),
+        'recorder_head_missing': c.get('head_missing'),
     }
 
 

@@ -10,6 +10,8 @@ import sys
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
+from downstep_tools.bags.recover import bag_problem
+
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(
@@ -26,8 +28,10 @@ def main(argv=None) -> int:
         help='regular expression on the topic name',
     )
     args = p.parse_args(argv)
-    if not args.bag.is_file():
-        p.error(f'bag {args.bag} not found')
+    problem = bag_problem(args.bag)
+    if problem:
+        print(f'trim_bag: error: {problem}', file=sys.stderr)
+        raise SystemExit(2)  # as argparse's errors
     if args.output.exists():
         p.error(f'{args.output} exists')
     try:

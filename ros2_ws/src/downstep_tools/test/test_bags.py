@@ -579,8 +579,8 @@ def test_writer_counts_gaps_schemas_and_counts_json(tmp_path):
     for i, seq in enumerate([1, 2, 3, 6, 7]):  # 4 and 5 lost
         data = b'\x00\x01\x00\x00' + struct.pack('<iI', i, 0) + bytes(200)
         writer.write(clock, data, 1_000 + i, i * 10**9, sequence=seq)
-    writer.write(status, b'\x00\x01\x00\x00' + bytes(8), 999, sequence=5)
-    assert writer.sequence_gaps() == {'/clock': 2, '/controller/status': 0}
+    writer.write(status, b'\x00\x01\x00\x00' + bytes(8), 999, sequence=5)  # 1 to 4 lost
+    assert writer.sequence_gaps() == {'/clock': 2, '/controller/status': 4}
     for seq in (1, 2):  # a second publisher: its numbers interleave with the first one's
         writer.write(status, b'\x00\x01\x00\x00' + bytes(8), 1_000 + seq, sequence=seq)
     summary = writer.close(note='x')

@@ -13,6 +13,11 @@ from .schema import SCHEMA_ENCODING, MessageDefinitionSource, SchemaError, TypeN
 PROFILE = 'ros2'
 MESSAGE_ENCODING = 'cdr'
 COMPRESSIONS = ('auto', 'zstd', 'lz4', 'none')
+# The open chunk is written out (and the file flushed) once it spans this much log time (the sim
+# clock) or holds chunk_size bytes: a recorder killed at any moment loses at most this span plus
+# what it had not taken from DDS yet (see the downstep_tools README, "Crash safety").
+CHUNK_SPAN_NS = 500_000_000
+MESSAGE_RECORD_OVERHEAD = 31  # opcode, length, channel id, sequence, log and publish time [bytes]
 
 
 def resolve_compression(name: str) -> CompressionType:
@@ -55,6 +60,7 @@ class ChannelInfo:
     type_hash: str = ''  # RIHS01 hash in the channel metadata; '' if unknown
     count: int = 0
     sequence_gaps: int = 0  # messages missing by the publisher's sequence numbers [-]
+    head_missing: int = 0  # of them, before the first recorded one (its sequence number - 1) [-]
     last_sequence: int | None = None
     interleaved: bool = False  # sequence numbers went back: gaps cannot be told [-]
     first_log_time_ns: int | None = None
@@ -69,6 +75,7 @@ class BagSummary:
     counts: dict[str, int]
     types: dict[str, str]
     sequence_gaps: dict[str, int | None]
+    head_missing: dict[str, int | None]
     total: int
     start_time_ns: int | None
     end_time_ns: int | None
@@ -84,6 +91,7 @@ class BagSummary:
             'counts': self.counts,
             'types': self.types,
             'sequence_gaps': self.sequence_gaps,
+            'head_missing': self.head_missing,
             'total': self.total,
             'start_time_ns': self.start_time_ns,
             'end_time_ns': self.end_time_ns,
@@ -104,6 +112,11 @@ class BagWriter:
     channel per topic with rosbag2's metadata: `offered_qos_profiles` when the QoS is known and
     `topic_type_hash` (RIHS01, '' if the type has no installed type description).
     `write` takes the CDR bytes as received: nothing is decoded or re-encoded.
+
+    Crash safety: the open chunk is written and the file flushed to the OS once the chunk spans
+    `chunk_span_ns` of log time or holds `chunk_size` bytes, so the file always ends with whole
+    chunks but for the one being written; `recover.recover_bag` rebuilds the summary of a bag
+    whose writer died.
     """
 
     def __init__(
@@ -112,20 +125,29 @@ class BagWriter:
         compression: str = 'auto',
         chunk_size: int = 4 * 1024 * 1024,
         definitions: MessageDefinitionSource | None = None,
+        chunk_span_ns: int = CHUNK_SPAN_NS,
     ):
         if chunk_size < 1024:
             raise ValueError(f'chunk_size must be >= 1024 bytes, got {chunk_size}')
+        if chunk_span_ns <= 0:
+            raise ValueError(f'chunk_span_ns must be > 0, got {chunk_span_ns}')
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._compression = resolve_compression(compression)
         self._definitions = definitions or MessageDefinitionSource()
         self._file = open(self.path, 'wb', buffering=1024 * 1024)  # noqa: SIM115
+        # The chunks are closed here (`_chunk_full`), not by the mcap writer's own size rule.
         self._writer = Writer(
-            self._file, chunk_size=chunk_size, compression=self._compression, enable_crcs=True
+            self._file, chunk_size=2**62, compression=self._compression, enable_crcs=True
         )
+        self._chunk_size = chunk_size
+        self._chunk_span_ns = chunk_span_ns
+        self._chunk_bytes = 0  # message bytes in the open chunk
+        self._chunk_t0_ns: int | None = None  # the open chunk's first log time
         from mcap import __version__ as mcap_version
 
         self._writer.start(profile=PROFILE, library=f'downstep_tools (mcap {mcap_version})')
+        self._file.flush()  # a bag killed before its first chunk still says what it is
         self._schema_ids: dict[str, int] = {}
         self._channels: dict[str, ChannelInfo] = {}
         self._by_id: dict[int, ChannelInfo] = {}
@@ -164,6 +186,7 @@ class BagWriter:
             self._schema_ids[full] = self._writer.register_schema(
                 name=full, encoding=SCHEMA_ENCODING, data=text.encode()
             )
+            self._chunk_bytes += len(text)  # the schema record goes into the open chunk
         if type_hash is None:
             try:
                 type_hash = self._definitions.type_hash(full)
@@ -178,6 +201,35 @@ class BagWriter:
             metadata=metadata,
         )
         info = ChannelInfo(topic=topic, type_name=full, channel_id=channel_id, type_hash=type_hash)
+        self._channels[topic] = info
+        self._by_id[channel_id] = info
+        return channel_id
+
+    def copy_channel(
+        self, topic: str, schema_name: str, schema_encoding: str, schema_data: bytes, metadata
+    ) -> int:
+        """Register a topic with the schema and channel metadata of another bag, unchanged (bag
+        recovery); returns its channel id."""
+        if topic in self._channels:
+            return self._channels[topic].channel_id
+        key = f'{schema_encoding}:{schema_name}:{hash(schema_data)}'
+        if key not in self._schema_ids:
+            self._schema_ids[key] = self._writer.register_schema(
+                name=schema_name, encoding=schema_encoding, data=schema_data
+            )
+            self._chunk_bytes += len(schema_data)
+        channel_id = self._writer.register_channel(
+            topic=topic,
+            message_encoding=MESSAGE_ENCODING,
+            schema_id=self._schema_ids[key],
+            metadata=dict(metadata),
+        )
+        info = ChannelInfo(
+            topic=topic,
+            type_name=schema_name,
+            channel_id=channel_id,
+            type_hash=dict(metadata).get('topic_type_hash', ''),
+        )
         self._channels[topic] = info
         self._by_id[channel_id] = info
         return channel_id
@@ -200,7 +252,11 @@ class BagWriter:
         info = self._by_id[channel_id]
         if sequence is None:
             sequence = info.count
-        elif info.last_sequence is not None:
+        elif info.last_sequence is None:
+            # publishers number their messages from 1: a later first one means a missing head
+            info.head_missing = max(0, sequence - 1)
+            info.sequence_gaps += info.head_missing
+        else:
             if sequence <= info.last_sequence:  # several publishers (or one restarted)
                 info.interleaved = True
             elif sequence > info.last_sequence + 1:
@@ -217,6 +273,20 @@ class BagWriter:
         if info.first_log_time_ns is None:
             info.first_log_time_ns = log_time_ns
         info.last_log_time_ns = log_time_ns
+        if self._chunk_t0_ns is None:
+            self._chunk_t0_ns = log_time_ns
+        self._chunk_bytes += len(data) + MESSAGE_RECORD_OVERHEAD
+        if (
+            self._chunk_bytes >= self._chunk_size
+            or log_time_ns - self._chunk_t0_ns >= self._chunk_span_ns
+        ):
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the open chunk (with its message indexes) and flush the file to the OS."""
+        self._writer.flush()
+        self._chunk_bytes = 0
+        self._chunk_t0_ns = None
 
     def counts(self) -> dict[str, int]:
         return {topic: info.count for topic, info in sorted(self._channels.items())}
@@ -225,8 +295,17 @@ class BagWriter:
         return sum(info.count for info in self._by_id.values())
 
     def sequence_gaps(self) -> dict[str, int | None]:
+        """Messages missing per topic by the publisher's sequence numbers, the head (those
+        before the first recorded one) included; None when several publishers interleave."""
         return {
             topic: None if info.interleaved else info.sequence_gaps
+            for topic, info in sorted(self._channels.items())
+        }
+
+    def head_missing(self) -> dict[str, int | None]:
+        """Of the gaps, the messages before the first recorded one per topic."""
+        return {
+            topic: None if info.interleaved else info.head_missing
             for topic, info in sorted(self._channels.items())
         }
 
@@ -238,6 +317,7 @@ class BagWriter:
             counts=self.counts(),
             types={t: i.type_name for t, i in sorted(self._channels.items())},
             sequence_gaps=self.sequence_gaps(),
+            head_missing=self.head_missing(),
             total=sum(i.count for i in self._channels.values()),
             start_time_ns=min(firsts) if firsts else None,
             end_time_ns=max(lasts) if lasts else None,

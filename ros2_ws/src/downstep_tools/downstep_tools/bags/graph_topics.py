@@ -107,8 +107,25 @@ GRAPH_TOPICS: dict[str, TopicSpec] = {
     )
 }
 
+# The start gate (the bridge's wait_for_recorder): the recorder publishes one latched
+# std_msgs/Empty here once it has received each recorded START_TOPICS message.
+RECORDER_READY_TOPIC = '/recorder/ready'
+# What the bridge publishes with every state before its first step (tick 0 and its discovery
+# re-publications): a message of each proves that the bridge's writers reach the recorder.
+START_TOPICS = (
+    '/clock',
+    '/cassie/state',
+    '/cassie/state/low_rate',
+    '/cassie/odom',
+    '/cassie/joint_states',
+    '/cassie/foot_wrench/left',
+    '/cassie/foot_wrench/right',
+    '/cassie/foot_force_peak',
+    '/downstep/terrain',
+)
+
 # Topics every process has that a recording of the graph does not want.
-IGNORED_TOPICS = frozenset({'/rosout', '/parameter_events'})
+IGNORED_TOPICS = frozenset({'/rosout', '/parameter_events', RECORDER_READY_TOPIC})
 
 
 def adapt_qos(offered: list[TopicQos]) -> TopicQos:

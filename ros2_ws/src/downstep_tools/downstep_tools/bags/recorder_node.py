@@ -11,6 +11,7 @@ import time
 from downstep_tools.stopping import stop_on_signals
 
 from .bag_writer import COMPRESSIONS, BagWriter, counts_path
+from .graph_topics import RECORDER_READY_TOPIC
 from .log_clock import LOG_TIMES
 from .recorder import TopicSelection, fastdds_profile_xml
 from .recording import PUBLISH_TIMES, Recorder
@@ -177,11 +178,48 @@ def configure_fastdds(port_queue_capacity: int, directory: Path, log=print) -> P
     return path
 
 
+def publish_ready(node):
+    """The start gate: one latched std_msgs/Empty on /recorder/ready (the bridge's
+    wait_for_recorder steps from then on); returns the publisher, kept for late subscribers."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Empty
+
+    pub = node.create_publisher(
+        Empty,
+        RECORDER_READY_TOPIC,
+        QoSProfile(
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        ),
+    )
+    pub.publish(Empty())
+    print(f'recorder: ready: the start topics arrive ({RECORDER_READY_TOPIC} sent)', flush=True)
+    return pub
+
+
 def format_counts(counts: dict[str, int]) -> str:
     width = max((len(t) for t in counts), default=5)
     lines = [f'  {topic:<{width}}  {n:>9d}' for topic, n in counts.items()]
     lines.append(f'  {"total":<{width}}  {sum(counts.values()):>9d}')
     return '\n'.join(lines)
+
+
+def describe_gaps(gaps: dict, heads: dict) -> str:
+    """Warning lines on the messages missing by the publishers' sequence numbers: lost after
+    the first recorded one, and published before it (the head); '' when none is missing."""
+    lost = {t: n - (heads.get(t) or 0) for t, n in gaps.items() if n}  # None: several publishers
+    lost = {t: n for t, n in lost.items() if n}
+    head = {t: n for t, n in heads.items() if n}
+    text = ''
+    if lost:
+        text += f'recorder: WARNING: publisher sequence gaps (messages lost): {lost}\n'
+    if head:
+        text += (
+            'recorder: WARNING: messages published before the first one recorded (the '
+            f'head, missing from the bag): {head}\n'
+        )
+    return text
 
 
 def describe_time_axis(counts: dict) -> str:
@@ -229,6 +267,7 @@ def main(argv: list[str] | None = None) -> int:
         log=lambda text: print(text, flush=True),
     )
     time_facts = {}
+    ready_pub = None  # the start gate: /recorder/ready once the pre-start states arrive
     status = 0
     t_start = time.monotonic()
     try:
@@ -240,6 +279,8 @@ def main(argv: list[str] | None = None) -> int:
             args.ready_file.write_text(f'{os.getpid()}\n')
         while stop['why'] is None:
             recorder.spin_once(0.05, args.batch_delay)
+            if ready_pub is None and recorder.start_topics_received():
+                ready_pub = publish_ready(node)
             now = time.monotonic()
             if now >= t_discover:
                 recorder.discover()
@@ -256,20 +297,17 @@ def main(argv: list[str] | None = None) -> int:
             recorder.log_clock.finish()
             time_facts = recorder.log_clock.facts()
         recorder.destroy()
+        if ready_pub is not None:
+            node.destroy_publisher(ready_pub)
         summary = writer.close(
             stopped_by=stop['why'],
             wall_duration_s=round(time.monotonic() - t_start, 3),
             **time_facts,
         )
-        gaps = {t: n for t, n in summary.sequence_gaps.items() if n}  # None: several publishers
         print(
             f'recorder: closed {args.output} (stopped by {stop["why"]}); messages:\n'
             f'{format_counts(summary.counts)}\n'
-            + (
-                f'recorder: WARNING: publisher sequence gaps (messages lost): {gaps}\n'
-                if gaps
-                else ''
-            )
+            + describe_gaps(summary.sequence_gaps, summary.head_missing)
             + f'recorder: {describe_time_axis(summary.to_dict())}\n'
             + f'recorder: counts in {counts_path(args.output)}',
             flush=True,

@@ -8,7 +8,7 @@ import time
 
 from .bag_writer import BagWriter
 from .cdr import leading_stamp_ns
-from .graph_topics import GRAPH_TOPICS, TopicQos, adapt_qos
+from .graph_topics import GRAPH_TOPICS, START_TOPICS, TopicQos, adapt_qos
 from .log_clock import LogClock
 from .recorder import TopicSelection, compatible, subscription_qos
 from .schema import TypeName
@@ -62,10 +62,16 @@ class Recorder:
         self._skipped: set[str] = set()
         self._hash_warned: set[str] = set()
         self._clock_only = None  # the /clock subscription when /clock is not recorded
+        self.received: set[str] = set()  # topics with at least one message received
 
     @property
     def topics(self) -> list[str]:
         return sorted(self._recorded)
+
+    def start_topics_received(self) -> bool:
+        """A message of every recorded START_TOPICS topic has been received: the bridge's
+        writers of its pre-start states reach this recorder (the start gate may open)."""
+        return all(t in self.received for t in START_TOPICS if t in self._recorded)
 
     def spin_once(self, timeout_s: float, batch_delay_s: float = 0.0) -> int:
         return self._drainer.spin_once(timeout_s, batch_delay_s)
@@ -188,7 +194,7 @@ class Recorder:
         )
         stamped = self._publish_time == 'header' and has_leading_stamp(msg_class)
         self._drainer.add(
-            subscription, self._make_handler(channel_id, stamped, topic == CLOCK_TOPIC)
+            subscription, self._make_handler(channel_id, stamped, topic == CLOCK_TOPIC, topic)
         )
         self._recorded[topic] = _Recorded(topic, TypeName.parse(type_name).full, qos, subscription)
         self._log(
@@ -198,10 +204,11 @@ class Recorder:
             f'type hash {self._writer.type_hash(topic) or "unknown"}'
         )
 
-    def _make_handler(self, channel_id: int, stamped: bool, is_clock: bool):
+    def _make_handler(self, channel_id: int, stamped: bool, is_clock: bool, topic: str):
         message = self.log_clock.message
         clock = self.log_clock.clock
         publish_time = self._publish_time
+        received = self.received
 
         def handle(data: bytes, info: dict) -> None:
             t_ns = info['received_timestamp'] or time.time_ns()
@@ -218,6 +225,7 @@ class Recorder:
                 if t_clock is not None:
                     clock(max(t_clock, 0))  # a negative /clock logs at 0 (MCAP times are >= 0)
             message(channel_id, data, t_ns, t_pub, info['publication_sequence_number'])
+            received.add(topic)
 
         return handle
 

@@ -8,6 +8,7 @@ import os
 from mcap.reader import make_reader
 
 from .graph_topics import GRAPH_TOPICS, TopicQos
+from .recover import check_bag
 
 
 @dataclass(frozen=True)
@@ -23,6 +24,7 @@ class BagChannel:
 def bag_channels(path: str | os.PathLike) -> list[BagChannel]:
     """The bag's topics (from its summary): type from the schema name, QoS from rosbag2's
     `offered_qos_profiles` metadata, else the graph's, else reliable depth 10."""
+    check_bag(path)
     with open(path, 'rb') as f:
         summary = make_reader(f).get_summary()
     if summary is None:

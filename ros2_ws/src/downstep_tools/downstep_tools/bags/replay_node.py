@@ -7,6 +7,7 @@ import time
 
 from downstep_tools.stopping import stop_on_signals
 
+from .recover import bag_problem
 from .replay import Pacer, bag_channels, iter_bag_messages
 
 DESCRIPTION = """\
@@ -69,8 +70,10 @@ def build_parser() -> argparse.ArgumentParser:
 def parse_args(argv):
     parser = build_parser()
     args = parser.parse_args(argv)
-    if not args.bag.is_file():
-        parser.error(f'bag {args.bag} not found')
+    problem = bag_problem(args.bag)
+    if problem:  # one line, not argparse's usage: a truncated bag points to recover_bag.py
+        print(f'replay_bag: error: {problem}', file=sys.stderr)
+        sys.exit(2)
     if not args.rate > 0:
         parser.error(f'--rate must be > 0 (inf: as fast as possible), got {args.rate}')
     if args.delay < 0 or args.wait_for_subscribers < 0:

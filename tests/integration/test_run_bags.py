@@ -4,9 +4,10 @@ Claims:
 - the bridge steps nothing before the recorder receives its states (the start gate,
   wait_for_recorder + /recorder/ready): the bag's first /clock is tick 0 (sim time 0), every
   tick stepped is in it once (the /cassie/state messages after tick 0 number the ticks the
-  bridge stepped, its statistics' `ticks`), and the counts report no gap after the first
-  message (a head, counted, can only be copies of tick 0: the bridge's discovery
-  re-publications before the recorder matched);
+  bridge stepped, its statistics' `ticks`); every topic the graph publishes before its first
+  step (START_TOPICS) starts before it (log time 0) and has no gap after its first message (a
+  head, counted in `head_missing`, can only be copies published before the first step, to a
+  recorder that had not matched their writer yet);
 - a recorder killed with SIGKILL mid-run: exit 4 naming the recorder, the run script recovers
   the bag (no summary, index or footer) into a valid indexed MCAP that opens in the mcap
   seeking reader and in rosbags, whose last /clock is within 1 s of sim time of the kill (the
@@ -18,10 +19,12 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+import random
 import signal
 import subprocess
 import sys
 
+from downstep_tools.bags.graph_topics import START_TOPICS
 from downstep_tools.bags.recover import bag_problem
 from downstep_tools.paths import REPO_ROOT
 from downstep_tools.testing import (
@@ -37,7 +40,9 @@ import pytest
 
 pytestmark = [pytest.mark.ros]
 
-KILL_AT_S = 2.3  # sim time at which the recorder is killed (the pelvis released at 1 s) [s]
+# the recorder is killed at a random sim time in this window (the pelvis is released at 1 s,
+# the writer closes a chunk every 0.5 s of log time: any moment of a chunk's life) [s]
+KILL_WINDOW_S = (2.0, 2.5)
 LOSS_LIMIT_S = 1.0  # the most sim time a killed recorder may lose [s]
 
 
@@ -62,6 +67,14 @@ def per_tick(bag: Path) -> dict:
             else:
                 out['state_ticks'].append(msg.tick)
     return out
+
+
+def first_log_times(bag: Path) -> dict[str, int]:
+    firsts = {}
+    with open(bag, 'rb') as f:
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            firsts.setdefault(channel.topic, message.log_time)
+    return firsts
 
 
 def test_the_bag_holds_the_run_from_its_first_tick(ros_env, ros_domain, tmp_path):
@@ -95,12 +108,16 @@ def test_the_bag_holds_the_run_from_its_first_tick(ros_env, ros_domain, tmp_path
     assert len(got['state_ticks']) - got['state_ticks'].count(0) == ticks
     assert [t for t in got['clock_ns'] if t > 0] == [500_000 * k for k in range(1, ticks + 1)]
     counts = json.loads(bag.with_name('first.mcap.counts.json').read_text())
-    for topic in ('/clock', '/cassie/state', '/cassie/state/low_rate'):
-        # nothing lost after the first message; a head (the sequence number of the first one
-        # - 1) can only be copies of tick 0 that reached no recorder yet: tick 0 is first
+    firsts = first_log_times(bag)
+    for topic in START_TOPICS:
+        # nothing lost after the first message, and the first one is from before the first
+        # step (log time 0: the sim clock of tick 0): a head (the first one's sequence number
+        # - 1, counted) can only be copies of what the graph published before it stepped
         head = counts['head_missing'][topic]
-        assert counts['sequence_gaps'][topic] == head, counts
-        print(f'{topic}: {head} copies of tick 0 published before the recorder matched')
+        assert counts['sequence_gaps'][topic] == head, (topic, counts)
+        assert firsts[topic] == 0, (topic, firsts)
+        if head:
+            print(f'{topic}: {head} pre-start copies published before the recorder matched')
     log = bag.with_name('first-logs') / 'bridge.log'
     assert 'recorder ready (/recorder/ready) at tick 0' in log.read_text()
 
@@ -124,7 +141,8 @@ def test_a_killed_recorder_is_named_and_its_bag_recovered(ros_env, ros_domain, r
     proc = start_standing_run(ros_env, ros_domain, bag)
     try:
         wait_for_log(logs / 'bridge.log', 'pelvis released', proc, 120.0)
-        assert node.wait_for(lambda: seen['clock_ns'] >= KILL_AT_S * 1e9, 120.0), seen
+        kill_at_s = random.uniform(*KILL_WINDOW_S)
+        assert node.wait_for(lambda: seen['clock_ns'] >= kill_at_s * 1e9, 120.0), seen
         node.spin_once(0.0)
         kill_ns = seen['clock_ns']
         os.kill(pid_of('downstep_tools.bags.recorder_node', logs / 'ros'), signal.SIGKILL)

@@ -163,10 +163,13 @@ def test_scripts_refuse_a_truncated_bag_in_one_line_and_recover_bag_fixes_it(tmp
     write_ticks(writer, clock, pad, 0, 4000)
     bag = snapshot(tmp_path / 'live.mcap', tmp_path / 'run.mcap')
     writer.close()
+    empty = tmp_path / 'empty.mcap'
+    empty.write_bytes(b'')
     for name, args in (
         ('trim_bag.py', (bag, tmp_path / 'trimmed.mcap')),
         ('plot_bag.py', (bag,)),
         ('compare_downsteps.py', (bag,)),
+        ('replay_bag.py', (bag,)),
     ):
         result = run_script(name, *args)
         assert result.returncode != 0, (name, result)
@@ -174,11 +177,12 @@ def test_scripts_refuse_a_truncated_bag_in_one_line_and_recover_bag_fixes_it(tmp
         lines = result.stderr.strip().splitlines()
         assert len(lines) == 1 and 'is truncated' in lines[0], (name, result.stderr)
         assert 'recover_bag.py' in lines[0]
+        result = run_script(name, empty, *args[1:])
+        lines = result.stderr.strip().splitlines()
+        assert result.returncode != 0 and len(lines) == 1 and 'is empty' in lines[0], result
 
     help_text = run_script('recover_bag.py', '--help')
     assert help_text.returncode == 0 and '--out' in help_text.stdout
-    empty = tmp_path / 'empty.mcap'
-    empty.write_bytes(b'')
     result = run_script('recover_bag.py', empty)
     assert result.returncode == 2 and 'is empty' in result.stderr, result
     assert 'Traceback' not in result.stderr

@@ -108,10 +108,12 @@ GRAPH_TOPICS: dict[str, TopicSpec] = {
 }
 
 # The start gate (the bridge's wait_for_recorder): the recorder publishes one latched
-# std_msgs/Empty here once it has received each recorded START_TOPICS message.
+# std_msgs/Empty here once it has received a message of each START_TOPICS topic it records.
 RECORDER_READY_TOPIC = '/recorder/ready'
-# What the bridge publishes with every state before its first step (tick 0 and its discovery
-# re-publications): a message of each proves that the bridge's writers reach the recorder.
+# What the graph (bridge, planner and controller) publishes before its first step: the
+# bridge's state 0 with its low-rate topics, re-published until the first command is taken,
+# and the controller's and the planner's answers to each of them. A message of each proves that
+# its writer reaches the recorder, so that nothing stepped is published before it can be.
 START_TOPICS = (
     '/clock',
     '/cassie/state',
@@ -122,6 +124,10 @@ START_TOPICS = (
     '/cassie/foot_wrench/right',
     '/cassie/foot_force_peak',
     '/downstep/terrain',
+    '/cassie/torque_command',
+    '/controller/status',
+    '/planner/ack',
+    '/planner/reference',
 )
 
 # Topics every process has that a recording of the graph does not want.

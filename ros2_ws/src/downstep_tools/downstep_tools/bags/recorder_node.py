@@ -26,8 +26,11 @@ is the sim clock at receipt: the latest /clock received (subscribed for that eve
 recorded), never decreasing; messages received before the first /clock are written at its time
 (without any /clock: at their receive time; see --log-time). publish_time is the wall receive
 time (see --publish-time). Channels carry rosbag2's offered_qos_profiles and topic_type_hash.
-For a complete bag start the recorder before the graph: a publisher that starts sending within
-~0.3 s of matching the recorder can lose its first messages."""
+The open chunk is written out, and the file flushed, every 0.5 s of log time (or --chunk-size
+bytes): a recorder killed at any moment leaves whole chunks, which scripts/recover_bag.py turns
+into a complete bag. Once a message of each graph topic published before the graph's first step
+has arrived (the bridge's state 0, the controller's and the planner's answers), the recorder
+sends one latched /recorder/ready: a bridge with wait_for_recorder steps only then."""
 
 
 def default_bag_path() -> Path:
@@ -158,6 +161,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return args
 
 
+READY_NOTE_S = 10.0  # the recorder says which start topics it still waits for after this [s]
 PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 
 
@@ -267,7 +271,8 @@ def main(argv: list[str] | None = None) -> int:
         log=lambda text: print(text, flush=True),
     )
     time_facts = {}
-    ready_pub = None  # the start gate: /recorder/ready once the pre-start states arrive
+    ready_pub = None  # the start gate: /recorder/ready once the pre-start messages arrive
+    noted = False
     status = 0
     t_start = time.monotonic()
     try:
@@ -279,9 +284,17 @@ def main(argv: list[str] | None = None) -> int:
             args.ready_file.write_text(f'{os.getpid()}\n')
         while stop['why'] is None:
             recorder.spin_once(0.05, args.batch_delay)
-            if ready_pub is None and recorder.start_topics_received():
-                ready_pub = publish_ready(node)
             now = time.monotonic()
+            if ready_pub is None:
+                missing = recorder.start_topics_missing()
+                if not missing:
+                    ready_pub = publish_ready(node)
+                elif now - t_start > READY_NOTE_S and not noted:
+                    noted = True  # a gated bridge steps only once these arrive
+                    print(
+                        f'recorder: not ready after {READY_NOTE_S:g} s: no {missing} yet',
+                        flush=True,
+                    )
             if now >= t_discover:
                 recorder.discover()
                 t_discover = now + args.discovery_period

@@ -68,10 +68,10 @@ class Recorder:
     def topics(self) -> list[str]:
         return sorted(self._recorded)
 
-    def start_topics_received(self) -> bool:
-        """A message of every recorded START_TOPICS topic has been received: the bridge's
-        writers of its pre-start states reach this recorder (the start gate may open)."""
-        return all(t in self.received for t in START_TOPICS if t in self._recorded)
+    def start_topics_missing(self) -> list[str]:
+        """The recorded START_TOPICS topics without a message received yet; none: the graph's
+        pre-start messages reach this recorder (the start gate may open)."""
+        return [t for t in START_TOPICS if t in self._recorded and t not in self.received]
 
     def spin_once(self, timeout_s: float, batch_delay_s: float = 0.0) -> int:
         return self._drainer.spin_once(timeout_s, batch_delay_s)

@@ -259,8 +259,11 @@ class BridgeNode(Node):
     def poll(self, now: float) -> None:
         """Discovery re-publication, watchdog, and wall-clock stepping (realtime, damping)."""
         d = self.sched.poll(now, self.sim.tick)
-        if d.republish and (self.recorder_ready or self.listened()):
-            self.publish_tick()  # discovery: state k again until the first command (or answer)
+        if d.republish:
+            if self.recorder_ready or self.listened():
+                self.publish_tick()  # discovery: state k again until the first command (answer)
+            else:
+                self.sched.published(now)  # gated, no subscriber yet: look again in a period
         if d.silent_peer is not None:
             sim = self.sim
             self.safe_hold = self.safe_hold or not sim.held

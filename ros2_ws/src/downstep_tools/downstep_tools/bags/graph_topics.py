@@ -110,10 +110,13 @@ GRAPH_TOPICS: dict[str, TopicSpec] = {
 # The start gate (the bridge's wait_for_recorder): the recorder publishes one latched
 # std_msgs/Empty here once it has received a message of each START_TOPICS topic it records.
 RECORDER_READY_TOPIC = '/recorder/ready'
-# What the graph (bridge, planner and controller) publishes before its first step: the
-# bridge's state 0 with its low-rate topics, re-published until the first command is taken,
-# and the controller's and the planner's answers to each of them. A message of each proves that
-# its writer reaches the recorder, so that nothing stepped is published before it can be.
+# What the graph (bridge, planner and controller) publishes again and again before its first
+# step: the bridge's state 0 with its low-rate topics, re-published until the first command is
+# taken, and the controller's command and the planner's ack answering each copy. A message of
+# each proves that its writer reaches the recorder, so that nothing stepped is published before
+# it can be. Not waited for: /controller/status (the controller answers a repeated state with
+# its command only: a status missed once never comes again before the first step) and
+# /planner/reference (transient local: the recorder gets the history when it matches).
 START_TOPICS = (
     '/clock',
     '/cassie/state',
@@ -125,9 +128,7 @@ START_TOPICS = (
     '/cassie/foot_force_peak',
     '/downstep/terrain',
     '/cassie/torque_command',
-    '/controller/status',
     '/planner/ack',
-    '/planner/reference',
 )
 
 # Topics every process has that a recording of the graph does not want.

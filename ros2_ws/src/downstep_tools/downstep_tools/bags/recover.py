@@ -41,7 +41,7 @@ def bag_problem(path: str | os.PathLike) -> str | None:
     the MCAP magic (a closed bag)."""
     path = Path(path)
     if not path.exists():
-        return f'{path}: no such file'
+        return f'{path} not found (no such file)'
     if path.is_dir():
         return f'{path} is a folder, not an MCAP bag'
     size = path.stat().st_size

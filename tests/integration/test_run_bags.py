@@ -159,6 +159,10 @@ def test_a_killed_recorder_is_named_and_its_bag_recovered(ros_env, ros_domain, r
     assert bag_problem(bag) is None, report
 
     got = per_tick(bag)
+    with open(bag, 'rb') as f:  # the seeking reader, undecoded: the index covers every message
+        reader = make_reader(f)
+        counted = reader.get_summary().statistics.channel_message_counts
+        assert sum(1 for _ in reader.iter_messages()) == sum(counted.values())
     lost_s = (kill_ns - got['clock_ns'][-1]) * 1e-9
     print(f'killed at sim {kill_ns * 1e-9:.4f} s; last /clock recovered {lost_s:.3f} s before')
     assert lost_s < LOSS_LIMIT_S, (kill_ns, got['clock_ns'][-1])

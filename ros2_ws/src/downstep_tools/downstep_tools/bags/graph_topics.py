@@ -115,8 +115,9 @@ RECORDER_READY_TOPIC = '/recorder/ready'
 # taken, and the controller's command and the planner's ack answering each copy. A message of
 # each proves that its writer reaches the recorder, so that nothing stepped is published before
 # it can be. Not waited for: /controller/status (the controller answers a repeated state with
-# its command only: a status missed once never comes again before the first step) and
-# /planner/reference (transient local: the recorder gets the history when it matches).
+# its command only: a status missed once never comes again before the first step) and the
+# transient local topics (/planner/reference, /tf_static, /robot_description: the recorder gets
+# their history when it matches).
 START_TOPICS = (
     '/clock',
     '/cassie/state',
@@ -127,6 +128,8 @@ START_TOPICS = (
     '/cassie/foot_wrench/right',
     '/cassie/foot_force_peak',
     '/downstep/terrain',
+    '/tf',
+    '/downstep/terrain_marker',
     '/cassie/torque_command',
     '/planner/ack',
 )

@@ -34,6 +34,11 @@ def topic_of(token: int) -> str:
     return f'{_PREFIX}{token:016x}'
 
 
+def is_channel_topic(topic: str) -> bool:
+    """True for a command channel topic of any run (/cassie/torque_command/run_<16 hex>)."""
+    return _TOPIC_RE.match(topic) is not None
+
+
 def check_channel(token: int, topic: str) -> str:
     """'' when (token, topic) is a well-formed channel (the topic is token's), else why not."""
     m = _TOPIC_RE.match(topic)

@@ -115,8 +115,37 @@ GRAPH_TOPICS: dict[str, TopicSpec] = {
     )
 }
 
+# The start gate (the bridge's wait_for_recorder): the recorder publishes one latched
+# std_msgs/Empty here once it has received a message of each START_TOPICS topic it records.
+RECORDER_READY_TOPIC = '/recorder/ready'
+# What the graph (bridge, planner and controller) publishes again and again before its first
+# step: the bridge's state 0 with its low-rate topics, re-published until the first command is
+# taken, and the controller's command and the planner's ack answering each copy. A message of
+# each proves that its writer reaches the recorder, so that nothing stepped is published before
+# it can be. Not waited for: /controller/status (the controller answers a repeated state with
+# its command only: a status missed once never comes again before the first step) and the
+# transient local topics (/planner/reference, /tf_static, /robot_description: the recorder gets
+# their history when it matches).
+START_TOPICS = (
+    '/clock',
+    '/cassie/state',
+    '/cassie/state/low_rate',
+    '/cassie/odom',
+    '/cassie/joint_states',
+    '/cassie/foot_wrench/left',
+    '/cassie/foot_wrench/right',
+    '/cassie/foot_force_peak',
+    '/downstep/terrain',
+    '/tf',
+    '/downstep/terrain_marker',
+    '/planner/ack',
+)
+# ... and the controller's command, on the run's channel topic (its name is the run's token:
+# Recorder.start_topics_missing looks for any received command_channel.is_channel_topic).
+START_COMMAND = '/cassie/torque_command/run_<token>'
+
 # Topics every process has that a recording of the graph does not want.
-IGNORED_TOPICS = frozenset({'/rosout', '/parameter_events'})
+IGNORED_TOPICS = frozenset({'/rosout', '/parameter_events', RECORDER_READY_TOPIC})
 
 
 def adapt_qos(offered: list[TopicQos]) -> TopicQos:

@@ -11,6 +11,7 @@ import time
 from downstep_tools.stopping import stop_on_signals
 
 from .bag_writer import COMPRESSIONS, BagWriter, counts_path
+from .graph_topics import RECORDER_READY_TOPIC
 from .log_clock import LOG_TIMES
 from .recorder import TopicSelection, fastdds_profile_xml
 from .recording import PUBLISH_TIMES, Recorder
@@ -25,8 +26,11 @@ is the sim clock at receipt: the latest /clock received (subscribed for that eve
 recorded), never decreasing; messages received before the first /clock are written at its time
 (without any /clock: at their receive time; see --log-time). publish_time is the wall receive
 time (see --publish-time). Channels carry rosbag2's offered_qos_profiles and topic_type_hash.
-For a complete bag start the recorder before the graph: a publisher that starts sending within
-~0.3 s of matching the recorder can lose its first messages."""
+The open chunk is written out, and the file flushed, every 0.5 s of log time (or --chunk-size
+bytes): a recorder killed at any moment leaves whole chunks, which scripts/recover_bag.py turns
+into a complete bag. Once a message of each graph topic published before the graph's first step
+has arrived (the bridge's state 0, the controller's and the planner's answers), the recorder
+sends one latched /recorder/ready: a bridge with wait_for_recorder steps only then."""
 
 
 def default_bag_path() -> Path:
@@ -157,6 +161,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return args
 
 
+READY_NOTE_S = 10.0  # the recorder says which start topics it still waits for after this [s]
 PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 
 
@@ -177,11 +182,48 @@ def configure_fastdds(port_queue_capacity: int, directory: Path, log=print) -> P
     return path
 
 
+def publish_ready(node):
+    """The start gate: one latched std_msgs/Empty on /recorder/ready (the bridge's
+    wait_for_recorder steps from then on); returns the publisher, kept for late subscribers."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Empty
+
+    pub = node.create_publisher(
+        Empty,
+        RECORDER_READY_TOPIC,
+        QoSProfile(
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        ),
+    )
+    pub.publish(Empty())
+    print(f'recorder: ready: the start topics arrive ({RECORDER_READY_TOPIC} sent)', flush=True)
+    return pub
+
+
 def format_counts(counts: dict[str, int]) -> str:
     width = max((len(t) for t in counts), default=5)
     lines = [f'  {topic:<{width}}  {n:>9d}' for topic, n in counts.items()]
     lines.append(f'  {"total":<{width}}  {sum(counts.values()):>9d}')
     return '\n'.join(lines)
+
+
+def describe_gaps(gaps: dict, heads: dict) -> str:
+    """Warning lines on the messages missing by the publishers' sequence numbers: lost after
+    the first recorded one, and published before it (the head); '' when none is missing."""
+    lost = {t: n - (heads.get(t) or 0) for t, n in gaps.items() if n}  # None: several publishers
+    lost = {t: n for t, n in lost.items() if n}
+    head = {t: n for t, n in heads.items() if n}
+    text = ''
+    if lost:
+        text += f'recorder: WARNING: publisher sequence gaps (messages lost): {lost}\n'
+    if head:
+        text += (
+            'recorder: WARNING: messages published before the first one recorded (the '
+            f'head, missing from the bag): {head}\n'
+        )
+    return text
 
 
 def describe_time_axis(counts: dict) -> str:
@@ -229,6 +271,8 @@ def main(argv: list[str] | None = None) -> int:
         log=lambda text: print(text, flush=True),
     )
     time_facts = {}
+    ready_pub = None  # the start gate: /recorder/ready once the pre-start messages arrive
+    noted = False
     status = 0
     t_start = time.monotonic()
     try:
@@ -241,6 +285,16 @@ def main(argv: list[str] | None = None) -> int:
         while stop['why'] is None:
             recorder.spin_once(0.05, args.batch_delay)
             now = time.monotonic()
+            if ready_pub is None:
+                missing = recorder.start_topics_missing()
+                if not missing:
+                    ready_pub = publish_ready(node)
+                elif now - t_start > READY_NOTE_S and not noted:
+                    noted = True  # a gated bridge steps only once these arrive
+                    print(
+                        f'recorder: not ready after {READY_NOTE_S:g} s: no {missing} yet',
+                        flush=True,
+                    )
             if now >= t_discover:
                 recorder.discover()
                 t_discover = now + args.discovery_period
@@ -256,20 +310,17 @@ def main(argv: list[str] | None = None) -> int:
             recorder.log_clock.finish()
             time_facts = recorder.log_clock.facts()
         recorder.destroy()
+        if ready_pub is not None:
+            node.destroy_publisher(ready_pub)
         summary = writer.close(
             stopped_by=stop['why'],
             wall_duration_s=round(time.monotonic() - t_start, 3),
             **time_facts,
         )
-        gaps = {t: n for t, n in summary.sequence_gaps.items() if n}  # None: several publishers
         print(
             f'recorder: closed {args.output} (stopped by {stop["why"]}); messages:\n'
             f'{format_counts(summary.counts)}\n'
-            + (
-                f'recorder: WARNING: publisher sequence gaps (messages lost): {gaps}\n'
-                if gaps
-                else ''
-            )
+            + describe_gaps(summary.sequence_gaps, summary.head_missing)
             + f'recorder: {describe_time_axis(summary.to_dict())}\n'
             + f'recorder: counts in {counts_path(args.output)}',
             flush=True,

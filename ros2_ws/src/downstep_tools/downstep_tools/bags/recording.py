@@ -6,9 +6,11 @@ from dataclasses import dataclass
 from operator import itemgetter
 import time
 
+from downstep_common.command_channel import is_channel_topic, topic_of
+
 from .bag_writer import BagWriter
 from .cdr import leading_stamp_ns
-from .graph_topics import GRAPH_TOPICS, TopicQos, adapt_qos
+from .graph_topics import GRAPH_TOPICS, START_COMMAND, START_TOPICS, TopicQos, adapt_qos
 from .log_clock import LogClock
 from .recorder import TopicSelection, compatible, subscription_qos
 from .schema import TypeName
@@ -62,10 +64,21 @@ class Recorder:
         self._skipped: set[str] = set()
         self._hash_warned: set[str] = set()
         self._clock_only = None  # the /clock subscription when /clock is not recorded
+        self.received: set[str] = set()  # topics with at least one message received
 
     @property
     def topics(self) -> list[str]:
         return sorted(self._recorded)
+
+    def start_topics_missing(self) -> list[str]:
+        """The recorded START_TOPICS topics without a message received yet; none: the graph's
+        pre-start messages reach this recorder (the start gate may open)."""
+        missing = [t for t in START_TOPICS if t in self._recorded and t not in self.received]
+        if self._selection.wants(topic_of(1)) and not any(
+            is_channel_topic(t) for t in self.received
+        ):
+            missing.append(START_COMMAND)
+        return missing
 
     def spin_once(self, timeout_s: float, batch_delay_s: float = 0.0) -> int:
         return self._drainer.spin_once(timeout_s, batch_delay_s)
@@ -188,7 +201,7 @@ class Recorder:
         )
         stamped = self._publish_time == 'header' and has_leading_stamp(msg_class)
         self._drainer.add(
-            subscription, self._make_handler(channel_id, stamped, topic == CLOCK_TOPIC)
+            subscription, self._make_handler(channel_id, stamped, topic == CLOCK_TOPIC, topic)
         )
         self._recorded[topic] = _Recorded(topic, TypeName.parse(type_name).full, qos, subscription)
         self._log(
@@ -198,10 +211,11 @@ class Recorder:
             f'type hash {self._writer.type_hash(topic) or "unknown"}'
         )
 
-    def _make_handler(self, channel_id: int, stamped: bool, is_clock: bool):
+    def _make_handler(self, channel_id: int, stamped: bool, is_clock: bool, topic: str):
         message = self.log_clock.message
         clock = self.log_clock.clock
         publish_time = self._publish_time
+        received = self.received
 
         def handle(data: bytes, info: dict) -> None:
             t_ns = info['received_timestamp'] or time.time_ns()
@@ -218,6 +232,7 @@ class Recorder:
                 if t_clock is not None:
                     clock(max(t_clock, 0))  # a negative /clock logs at 0 (MCAP times are >= 0)
             message(channel_id, data, t_ns, t_pub, info['publication_sequence_number'])
+            received.add(topic)
 
         return handle
 

@@ -156,13 +156,15 @@ def plot(res: walker.WalkResult, trials, steps_h, m: dict, path: Path) -> None:
     t = L['t']
     ds = res.downstep_window()
     if ds is not None:
+        t_win = ds['t0']
         t0, t1 = ds['t0'] - 0.8, min(ds['t_end'] + 2.0, t[-1])
         kind = KIND_NAME[ds['kind']]
         tr = trials[human_key(kind, res.config.depth_m)]
         title = f'aSLIP, {kind} downstep of {res.config.depth_m * 100:.1f} cm'
     else:
-        t1 = t[-1]
-        t0 = max(0.0, t1 - 3.0)
+        full = [w for w in res.windows if math.isfinite(w.get('mean_speed', math.nan))]
+        t_win = full[-2]['t0'] if len(full) >= 2 else 0.0  # the human drawn from this VLO
+        t0, t1 = t_win - 0.8, min(t_win + 2.8, t[-1])
         tr = trials[('planned', 0.0)]
         title = 'aSLIP, flat ground'
     sel = (t >= t0) & (t <= t1)
@@ -170,7 +172,7 @@ def plot(res: walker.WalkResult, trials, steps_h, m: dict, path: Path) -> None:
     # (a) vertical CoM
     ax[0].plot(t[sel], L['zref'][sel], 'r-', lw=1.2, label='$z^d$ (human surfaces)')
     ax[0].plot(t[sel], L['z'][sel], 'b--', lw=1.2, label='$z$ aSLIP')
-    t_h = tr.t_s + (ds['t0'] if ds is not None else t0)
+    t_h = tr.t_s + (ds['t0'] if ds is not None else t_win)
     ax[0].plot(t_h, tr.z_com_m, 'k:', lw=1.2, label=f'human {tr.kind} {tr.depth_m * 100:g} cm')
     ax[0].set_ylabel('vertical CoM [m]')
     ax[0].set_title(f'{title}: (a) vertical CoM')
@@ -206,15 +208,20 @@ def plot(res: walker.WalkResult, trials, steps_h, m: dict, path: Path) -> None:
     # (d) step lengths
     steps = res.steps
     pit = [i for i, s in enumerate(steps) if s['z_foot'] < -1e-6]
-    k_ref = pit[0] if pit else len(steps) - 1
+    # step 0: leg B's landing in the drawn window (into the downstep, or the level window)
+    k_ref = pit[0] if pit else next(i for i, s in enumerate(steps) if s['t'] > t_win)
     idx = np.arange(len(steps)) - k_ref
     lengths = np.array([s['length'] for s in steps])
     keep = (idx >= -4) & (idx <= 6)
     ax[3].plot(idx[keep], lengths[keep], 'bo-', label='aSLIP')
-    hs = steps_h.get(human_key(tr.kind, tr.depth_m) if ds is not None else ('planned', 0.0))
+    hs = steps_h.get((tr.kind, tr.depth_m))
     if hs is not None:
         ax[3].plot(np.arange(len(hs)) - 1, hs, 'ks:', label='human (step 0 = onto the platform)')
-    ax[3].set_xlabel('step (0 = the step into the downstep)' if pit else 'step (0 = last)')
+    ax[3].set_xlabel(
+        'step (0 = the step into the downstep)'
+        if pit
+        else "step (0 = leg B's landing at the human's)"
+    )
     ax[3].set_ylabel('step length [m]')
     ax[3].set_title('(d) step lengths')
     ax[3].grid(alpha=0.3)
@@ -260,7 +267,8 @@ def main(argv=None) -> int:
     res = walker.walk(fit.params, surf, cfg)
     m = metrics(res, trials, steps_h)
     m['fit'] = str(args.fit)
-    print(f'{args.scenario} {args.height * 100:.1f} cm at {args.speed} m/s: fell {res.fell}')
+    what = 'flat' if args.scenario == 'flat' else f'{args.scenario} {args.height * 100:.1f} cm'
+    print(f'{what} at {args.speed} m/s: fell {res.fell}')
     print(
         f'  flat speed {m["flat_speed_mps"]:.3f} m/s; z tracking RMS {m["z_tracking_rms_mm"]:.2f}'
         f' mm, max {m["z_tracking_max_mm"]:.1f} mm; GRF min {m["grf_min_n"]:.1f} N; standing'

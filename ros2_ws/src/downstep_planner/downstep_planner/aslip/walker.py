@@ -28,7 +28,8 @@ Step placement. The H-LIP of the step's timing (the DSP after the landing and th
 from the surfaces) gives the orbit and K_db at the orbit speed; the pre-impact state is
 predicted by `reference_pendulum` (the mass pushed by F^d along the legs at the height z^d,
 which the BBF-QP tracks); the model difference w of x_k+1 = A x_k + B u_k + w (Sec. III-B) is
-taken into account with the same predictor over the next DSP and SSP (`w_feedforward`). A
+taken into account with the same predictor over the next DSP and SSP (`w_feedforward`, in a
+downstep window and the one after: on level ground alone it left the period-2 gait irregular). A
 speed loop corrects the orbit speed once per window (`speed_integral_gain`): the aSLIP's orbit
 is not the H-LIP's. After the expected touchdown the foot follows the H-LIP target for an impact
 now; a foot below the level stops at the pit's far wall. Steps are clipped to `step_range_m`.
@@ -36,8 +37,8 @@ now; a foot below the level stops at the pit's far wall. Steps are clipped to `s
 Slope (planner README "Slope theta", paper Sec. III-B). Planned: theta = atan(-h / u_prev) from
 the previous step size and the known depth, set at the VLO of the downstep window; the swing
 foot aims at the slope line's height at u_prev, u_prev tan(theta) = -h, the known floor. (Aimed
-at u tan(theta) under the new target, 5 cm below the floor for the 1.09 m step, the foot landed
-47 ms early and the walker fell, 10 cm, the package fit.) Unplanned: theta = atan(-d / u) from
+at u tan(theta) under the new target, 5 cm below the floor for the 1.10 m step, the foot landed
+49 ms early and the walker fell, 10 cm, the package fit.) Unplanned: theta = atan(-d / u) from
 the current step size and the penetration d of the swing foot below the expected ground, updated
 every step until the touchdown; the foot descends on where it is. The H-LIP map (A, B), orbit
 and K_db do not depend on theta (hlip.py).
@@ -166,6 +167,7 @@ class Window:
         self.level_start = level_start
         self.downstep = downstep
         self.descent = False  # unplanned, between the detection and the touchdown
+        self.recovery = False  # the window after a downstep window
         self.anchor: tuple[float, float, float, float] | None = None  # t, T, dz, dv
         self._dur_key = self._ends_key = None
         self.phase = 0
@@ -212,12 +214,20 @@ class Window:
 
     def sample(self, t: float) -> dict:
         """z^d (value and three derivatives) and per-leg F^d (value, rate) at t."""
-        T = self.durations()
-        T_i = T[self.phase]
-        phi_raw = (t - self.t_phase) / T_i
-        phi = min(max(phi_raw, 0.0), 1.0)
+        T_i = self.durations()[self.phase]
+        phi = min(max((t - self.t_phase) / T_i, 0.0), 1.0)
         held = t - self.t_phase > T_i + 1e-3  # a late touchdown waits at the phase end
-        raw = self.s.sample(self.kind, self.phase, phi, self.depth_m)
+        anchor = None
+        if self.anchor is not None and t - self.anchor[0] < self.anchor[1]:
+            ta, Ta, az, av = self.anchor
+            anchor = _blend(az, av, Ta, t - ta, False)
+        return self.at_phase(self.phase, phi, held, anchor)
+
+    def at_phase(self, phase: int, phi: float, held: bool = False, anchor=None) -> dict:
+        """The reference at (phase, phi) of this window with its closure blends (the walker's
+        predictions sample the phases ahead with this)."""
+        T = self.durations()
+        raw = self.s.sample(self.kind, phase, phi, self.depth_m)
         m, g = self.s.mass_kg, 9.81
         rate = 0.0 if held else 1.0
         fa, fb = raw['fa'], raw['fb']
@@ -228,18 +238,16 @@ class Window:
         # closure: the end blend over DSP2 + SSP3, the start blend over SSP1 (downstep)
         ends, start = self._ends()
         zc, vc = self.level_start
-        s_in = min(max(t - self.t_phase, 0.0), T_i)
+        s_in = phi * T[phase]
         c = (0.0, 0.0, 0.0, 0.0)
-        if self.phase >= 3:
-            s_end = s_in + (T[3] if self.phase == 4 else 0.0)
+        if phase >= 3:
+            s_end = s_in + (T[3] if phase == 4 else 0.0)
             c = _blend(zc - ends['z'], vc - ends['dz'], T[3] + T[4], s_end, rising=True)
-        elif self.phase == 0 and self.downstep:
+        elif phase == 0 and self.downstep:
             c = _blend(zc - start['z'], vc - start['dz'], T[0], s_in, rising=False)
         c = tuple(v * rate for v in c)
-        if self.anchor is not None and t - self.anchor[0] < self.anchor[1]:
-            ta, Ta, az, av = self.anchor
-            c = tuple(a + b for a, b in zip(c, _blend(az, av, Ta, t - ta, False), strict=True))
-            rate = 1.0
+        if anchor is not None:
+            c = tuple(a + b for a, b in zip(c, anchor, strict=True))
         z += c[0]
         dz += c[1]
         ddz += c[2]
@@ -341,6 +349,7 @@ class AslipWalker:
         self._hlips: dict[tuple[float, float], hlip.Hlip] = {}
         lv = surfaces.sample(0, 0, 0.0, 0.0)
         self.level_start = (lv['z'], lv['dz'])
+        self._level = Window(surfaces, 0, 0.0, 0.0, self.level_start, downstep=False)
 
     # ---- helpers ---------------------------------------------------------------------------
 
@@ -352,24 +361,23 @@ class AslipWalker:
             h = self._hlips[key] = hlip.Hlip(self.z0_m, key[0], key[1], self.p.g_mps2)
         return h
 
-    def next_segments(self, win: Window) -> list[tuple[int, int, float, float]]:
-        """The reference segments (kind, phase, depth, duration) from the swinging leg's
-        landing to the end of the SSP that follows it (the DSP, then the stance; the next
-        windows taken level)."""
+    def next_segments(self, win: Window) -> list[tuple[Window, int, float]]:
+        """The reference segments (window, phase, duration) from the swinging leg's landing to
+        the end of the SSP that follows it (the DSP, then the stance; the next window taken
+        level)."""
         T = win.durations()
-        lv = self.s.durations_s[0, :, 0]
-        k, h = win.kind, win.depth_m
+        lv, Tl = self._level, self._level.durations()
         if win.phase == 0:
-            return [(k, 1, h, T[1]), (k, 2, h, T[2])]
+            return [(win, 1, T[1]), (win, 2, T[2])]
         if win.phase == 2:
-            return [(k, 3, h, T[3]), (k, 4, h, T[4]), (0, 0, 0.0, lv[0])]
-        return [(0, 1, 0.0, lv[1]), (0, 2, 0.0, lv[2])]
+            return [(win, 3, T[3]), (win, 4, T[4]), (lv, 0, Tl[0])]
+        return [(lv, 1, Tl[1]), (lv, 2, Tl[2])]
 
     def step_timing(self, win: Window) -> tuple[float, float]:
         """(T_SSP, T_DSP) of Eq. HLIP_propagation for the step the swing leg makes now: the DSP
         after its landing and the SSP that follows it."""
         seg = self.next_segments(win)
-        return sum(x[3] for x in seg[1:]), seg[0][3]
+        return sum(x[2] for x in seg[1:]), seg[0][2]
 
     def next_step_timing(self, win: Window) -> tuple[float, float]:
         """(T_SSP, T_DSP) of the step after the one the swing leg makes now."""
@@ -386,20 +394,21 @@ class AslipWalker:
         vertical GRFs F^d_j along the legs at the reference height z^d (the BBF-QP tracks
         both): x'' = sum_j F^d_j (x - x_j) / (z^d - z_j) / m, j over the segment's standing
         legs (hlip.variable_height_lip_rhs for one leg, the two-leg DSP otherwise).
-        segments: (kind, phase, depth, T); feet: ((x_0, z_0), (x_1, z_1)) or None for a leg
-        in the air; t_offset: time already spent in the first segment."""
-        m, s = self.s.mass_kg, self.s
+        segments: (window, phase, T), sampled with Window.at_phase (closures included, the
+        anchors left out); feet: ((x_0, z_0), (x_1, z_1)) or None for a leg in the air;
+        t_offset: time already spent in the first segment (RK4, steps of about dt)."""
+        m = self.s.mass_kg
         x, v = float(x0), float(xd0)
 
-        def acc(kind, phase, phi, depth, x_):
-            r = s.sample(kind, phase, phi, depth)
+        def acc(win, phase, phi, x_):
+            r = win.at_phase(phase, phi)
             a = 0.0
-            for j, f in ((0, r['fa']), (1, r['fb'])):
+            for j in (0, 1):
                 if feet[j] is not None and PHASE_STANCE[phase][j]:
-                    a += f * (x_ - feet[j][0]) / (r['z'] - feet[j][1])
+                    a += r['fd'][j][0] * (x_ - feet[j][0]) / (r['z'] - feet[j][1])
             return a / m
 
-        for i, (kind, phase, depth, T) in enumerate(segments):
+        for i, (win, phase, T) in enumerate(segments):
             t0 = t_offset if i == 0 else 0.0
             span = T - t0
             if span <= 0.0:
@@ -410,10 +419,10 @@ class AslipWalker:
                 ta = (t0 + q * h) / T
                 tm = (t0 + (q + 0.5) * h) / T
                 tb = (t0 + (q + 1) * h) / T
-                k1x, k1v = v, acc(kind, phase, ta, depth, x)
-                k2x, k2v = v + 0.5 * h * k1v, acc(kind, phase, tm, depth, x + 0.5 * h * k1x)
-                k3x, k3v = v + 0.5 * h * k2v, acc(kind, phase, tm, depth, x + 0.5 * h * k2x)
-                k4x, k4v = v + h * k3v, acc(kind, phase, tb, depth, x + h * k3x)
+                k1x, k1v = v, acc(win, phase, ta, x)
+                k2x, k2v = v + 0.5 * h * k1v, acc(win, phase, tm, x + 0.5 * h * k1x)
+                k3x, k3v = v + 0.5 * h * k2v, acc(win, phase, tm, x + 0.5 * h * k2x)
+                k4x, k4v = v + h * k3v, acc(win, phase, tb, x + h * k3x)
                 x += h / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
                 v += h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
         return x, v
@@ -442,9 +451,9 @@ class AslipWalker:
         x, xd = float(state[0]), float(state[2])
         h = self.step_hlip(*self.step_timing(win))
         orbit = h.orbit_p1(self.v_orbit)
-        cur = [(win.kind, win.phase, win.depth_m, win.durations()[win.phase])]
+        cur = [(win, win.phase, win.durations()[win.phase])]
         if win.phase == 4:
-            cur.append((0, 0, 0.0, self.s.duration(0, 0, 0.0)))
+            cur.append((self._level, 0, self._level.durations()[0]))
         legs = [None, None]
         legs[st] = tuple(feet[st])
         if t_rem > 0.0:
@@ -454,7 +463,7 @@ class AslipWalker:
         x_pre = np.array([xe - feet[st][0], ve])
         u = h.step_size(x_pre, orbit.x_pre, orbit.u_m)
         lo, hi = self.cfg.step_range_m
-        if self.cfg.w_feedforward and t_rem > 0.0:
+        if self.cfg.w_feedforward and (win.downstep or win.recovery) and t_rem > 0.0:
             h2 = self.step_hlip(*self.next_step_timing(win))
             orbit2 = h2.orbit_p1(self.v_orbit)
             N = h2.A + np.outer(h2.B, h2.K_db)
@@ -573,7 +582,9 @@ class AslipWalker:
                         kind, depth, downstep = 0, cfg.depth_m, True
                         planned_pending = True
                         theta = hlip.slope_from_depth(cfg.depth_m, u_prev)
+                recovery = win.downstep
                 win = Window(self.s, kind, depth, t, self.level_start, downstep)
+                win.recovery = recovery  # the window after a downstep window
                 swing_u = None
                 snap = StartState(
                     p_m=float(state[0] - feet[0][0]),

@@ -5,7 +5,8 @@ Claims:
   one-line summary and in the summary JSON (`outcome` died, `dead_nodes`), even when the robot
   then collapses (the first fault decides);
 - Ctrl-C (SIGINT to the run script) ends it with exit 130 and a complete summary
-  (`outcome` interrupted).
+  (`outcome` interrupted);
+- a downstep that never came under a foot ends it with exit 5 and the reason.
 """
 
 from __future__ import annotations
@@ -63,3 +64,31 @@ def test_ctrl_c_ends_the_run_with_130_and_a_summary(ros_env, ros_domain, tmp_pat
     assert '[INTERRUPTED]' in out, report
     assert summary['outcome'] == 'interrupted' and summary['dead_nodes'] == [], summary
     assert summary['sim_time_s'] > 0.0 and summary['exit_code'] == 130, summary
+
+
+def test_a_downstep_that_never_comes_under_a_foot_is_not_realised_5(ros_env, ros_domain, tmp_path):
+    """An unplanned event 50 ms before the end: the bridge accepts it and places the section
+    at the next touchdown, which the run never reaches: exit 5, the reason on stderr, the
+    decision in the summary, [NOT REALISED] in its line (the old code said [ok] and 0)."""
+    import subprocess
+    import sys
+
+    from downstep_tools.paths import REPO_ROOT
+
+    bag = tmp_path.resolve() / 'late.mcap'
+    cmd = [
+        sys.executable,
+        str(REPO_ROOT / 'scripts' / 'run_downstep.py'),
+        *('--scenario', 'unplanned', '--height', '0.05', '--duration', '2', '--at', '3.95'),
+        *('--no-plots', '--domain-id', str(ros_domain), '--bag', str(bag)),
+    ]
+    result = subprocess.run(
+        cmd, capture_output=True, text=True, env=ros_env, cwd=REPO_ROOT, timeout=300
+    )
+    report = f'rc {result.returncode}\n{result.stdout}\n{result.stderr}'
+    assert result.returncode == 5, report
+    summary = json.loads(bag.with_suffix('.json').read_text())
+    assert summary['exit_code'] == 5 and not summary['fell'], summary
+    assert [e['accepted'] for e in summary['events']] == [True], summary['events']
+    assert summary['scenario_problem'] in result.stderr, report
+    assert '[NOT REALISED]' in result.stdout, report

@@ -30,13 +30,18 @@ from downstep_tools.bags.recover import BagError, bag_problem, recover_bag
 from downstep_tools.launch import REPO_ROOT, ProcessGroup
 from downstep_tools.params_cli import name_value_overrides
 
-EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_FELL, EXIT_STALLED, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_FELL, EXIT_STALLED, EXIT_NOT_REALISED = 0, 1, 2, 3, 4, 5
+EXIT_INTERRUPTED = 130
 EXIT_CODES = {
     EXIT_OK: 'the robot walked (or stood, with --stand) to the end',
     EXIT_ERROR: 'another error (a missing file, a failed start)',
     EXIT_USAGE: 'bad arguments',
     EXIT_FELL: 'the robot fell',
     EXIT_STALLED: 'a node died, or the graph did not come up or stalled (the node is named)',
+    EXIT_NOT_REALISED: (
+        'the scenario was not realised: the bridge rejected the event, no foot met the section, '
+        'or the foot that met it never stood on its floor (the reason is printed)'
+    ),
     EXIT_INTERRUPTED: 'interrupted (Ctrl-C or SIGTERM); the bag and the summary are complete',
 }
 MAX_DEPTH_M = 0.3
@@ -309,16 +314,20 @@ def recover_run_bag(bag: Path) -> dict | None:
     }
 
 
-def exit_code(outcome: str, fell: bool) -> int:
-    """The run's exit code from the monitor's outcome and the summary's fall: the first fault
-    decides, so a node that died (or a stall) before the robot fell is 4, not 3."""
+def exit_code(outcome: str, fell: bool, scenario_problem: str | None = None) -> int:
+    """The run's exit code from the monitor's outcome, the summary's fall and its
+    `scenario_problem`: the first fault decides, so a node that died (or a stall) before the
+    robot fell is 4, not 3; a fall (3) outranks a scenario not realised (5), which a fall
+    before the section leaves unrealised by itself."""
     if outcome == 'interrupted':
         return EXIT_INTERRUPTED
     if outcome in ('died', 'stalled'):
         return EXIT_STALLED
     if outcome == 'error':
         return EXIT_ERROR
-    return EXIT_FELL if fell or outcome == 'fell' else EXIT_OK
+    if fell or outcome == 'fell':
+        return EXIT_FELL
+    return EXIT_NOT_REALISED if scenario_problem else EXIT_OK
 
 
 def usage_error(text: str) -> int:
@@ -524,7 +533,7 @@ def run_graph(args, bag: Path, domain_id: int) -> int:
     summary['outcome'] = outcome
     summary['dead_nodes'] = dead_nodes
     summary['hung_node'] = monitor.hung_node if monitor is not None else None
-    code = exit_code(outcome, summary['fell'])
+    code = exit_code(outcome, summary['fell'], summary.get('scenario_problem'))
     summary['exit_code'] = code
     summary['exit_reason'] = EXIT_CODES[code]
     summary_path = bag.with_suffix('.json')
@@ -533,6 +542,8 @@ def run_graph(args, bag: Path, domain_id: int) -> int:
     print(f'bag: {bag}\nsummary: {summary_path}\nlogs: {log_dir}')
     if not args.no_plots:
         print(f'figures: {figures_line(bag)}')
+    if code == EXIT_NOT_REALISED:
+        print(f'run_downstep: {summary["scenario_problem"]}', file=sys.stderr)
     if code != EXIT_OK:
         print(f'run_downstep: exit {code}: {EXIT_CODES[code]}', file=sys.stderr)
     return code

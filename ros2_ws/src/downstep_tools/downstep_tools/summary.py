@@ -64,6 +64,7 @@ def summarise(
             '/cassie/foot_wrench/left',
             '/cassie/foot_wrench/right',
             '/controller/status',
+            '/downstep/decision',
         },
     )
     odom = data.get('/cassie/odom', [])
@@ -129,6 +130,10 @@ def summarise(
             fallback_ticks=int(sum(1 for _, m in status if m.fallback_in_use)),
             status_messages=len(status),
         )
+    summary['events'] = [
+        {'t_s': stamp_s(m), 'accepted': bool(m.accepted), 'reason': m.reason}
+        for _, m in data.get('/downstep/decision', [])
+    ]
     if scenario != 'flat':
         try:
             series = bag_series.load(bag)
@@ -137,7 +142,34 @@ def summarise(
             facts = {'present': False, 'error': f'{type(exc).__name__}: {exc}'}
         summary['downstep'] = facts
     summary.update(recorder_counts(bag))
+    summary['scenario_problem'] = scenario_problem(summary)
     return summary
+
+
+def scenario_problem(s: dict) -> str | None:
+    """Why a downstep run did not realise its scenario (the run script's exit 5), or None: the
+    bridge rejected a downstep event (its reason), the bag has no lowered section, no foot met
+    the section before the end, or the foot that met it never stood on its floor (it bridged
+    the near edge: `series.downstep_facts` 'floor_reached'). A flat run always realises it."""
+    if s.get('scenario') == 'flat':
+        return None
+    rejected = [e for e in s.get('events', []) if not e['accepted']]
+    if rejected:
+        e = rejected[0]
+        return f'the bridge rejected the downstep event at {e["t_s"]:.3f} s: {e["reason"]}'
+    d = s.get('downstep') or {}
+    if not d.get('present'):
+        why = f' ({d["error"]})' if d.get('error') else ''
+        return f'the bag holds no lowered section{why}'
+    met = d.get('met')
+    if not met:
+        return 'no foot met the lowered section before the run ended'
+    if not met.get('floor_reached', False):
+        return (
+            'the foot that met the section never stood on its floor (it bridged the near '
+            'edge; the robot did not step down)'
+        )
+    return None
 
 
 DEADLINE_KEYS = (
@@ -184,9 +216,11 @@ OUTCOME_TAGS = {'died': 'DIED', 'stalled': 'STALLED', 'interrupted': 'INTERRUPTE
 
 def one_line(s: dict) -> str:
     """The run in one line, tagged by its outcome: the first fault (a node died, a stall, an
-    interruption) before a fall, then [FELL] or [ok]; the node that died or went silent
-    (`hung_node`) is named."""
-    state = OUTCOME_TAGS.get(s.get('outcome')) or ('FELL' if s.get('fell') else 'ok')
+    interruption) before a fall, then [FELL], [NOT REALISED] (`scenario_problem`) or [ok];
+    the node that died or went silent (`hung_node`) is named."""
+    state = OUTCOME_TAGS.get(s.get('outcome')) or (
+        'FELL' if s.get('fell') else 'NOT REALISED' if s.get('scenario_problem') else 'ok'
+    )
     if s.get('dead_nodes'):
         state += ': ' + ', '.join(s['dead_nodes'])
     elif s.get('hung_node'):

@@ -28,3 +28,12 @@ def test_help_lists_the_exit_codes(capsys):
     for code in run.EXIT_CODES:
         assert f'{code} ' in text
     assert 'a node died' in text and 'interrupted' in text
+
+
+def test_a_scenario_not_realised_is_5_unless_a_fault_came_first():
+    why = 'no foot met the lowered section before the run ended'
+    assert run.exit_code('done', fell=False, scenario_problem=why) == 5
+    assert run.exit_code('done', fell=True, scenario_problem=why) == 3  # the fall says more
+    assert run.exit_code('died', fell=False, scenario_problem=why) == 4
+    assert run.exit_code('interrupted', fell=False, scenario_problem=why) == 130
+    assert run.exit_code('done', fell=False, scenario_problem=None) == 0

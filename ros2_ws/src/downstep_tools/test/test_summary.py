@@ -78,3 +78,35 @@ def test_one_line_says_what_the_bridge_refused():
     line = summary.one_line({**base, 'bridge': loud, 'recorder_counts': counts})
     assert '; 123 commands of 2 publisher(s) off the run channel ignored' in line
     assert '; events: 1 accepted, 2 rejected' in line
+
+
+def _downstep_run(**over):
+    met = {'t_s': 5.1, 'x_m': 2.4, 'leg': 'left', 'foot_z_m': -0.05, 'floor_reached': True}
+    s = {
+        'scenario': 'unplanned',
+        'fell': False,
+        'events': [{'t_s': 5.0, 'accepted': True, 'reason': 'section at x 2.20-2.80 m'}],
+        'downstep': {'present': True, 'kind': 'unplanned', 'depth_m': 0.1, 'met': met},
+    }
+    s.update(over)
+    return s
+
+
+def test_scenario_problem_names_what_was_not_realised():
+    assert summary.scenario_problem(_downstep_run()) is None
+    assert summary.scenario_problem({'scenario': 'flat'}) is None
+    rejected = _downstep_run(
+        events=[{'t_s': 5.0, 'accepted': False, 'reason': 'length 0.1 m below 0.25 m'}]
+    )
+    assert 'rejected' in summary.scenario_problem(rejected)
+    assert 'length 0.1 m below 0.25 m' in summary.scenario_problem(rejected)
+    absent = _downstep_run(downstep={'present': False})
+    assert 'no lowered section' in summary.scenario_problem(absent)
+    not_met = _downstep_run(downstep={'present': True, 'met': None})
+    assert 'no foot met' in summary.scenario_problem(not_met)
+    bridged = _downstep_run()
+    bridged['downstep']['met']['floor_reached'] = False
+    assert 'never stood on its floor' in summary.scenario_problem(bridged)
+    bridged['scenario_problem'] = summary.scenario_problem(bridged)
+    assert summary.one_line(bridged).startswith('[NOT REALISED]')
+    assert summary.one_line({**_downstep_run(), 'scenario_problem': None}).startswith('[ok]')

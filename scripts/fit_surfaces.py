@@ -1,10 +1,14 @@
 #!/usr/bin/env python3
-"""Fit the human downstep surfaces (z_com^d(t, h), F^d(t, h)), save data/surfaces.npz and a plot.
+"""Fit the human downstep surfaces z_com^d(t, h), F^d(t, h) (smoothstep and aSLIP) and plot them.
 
 Run under scripts/env.sh. Reads the human CoM means (.mat, see
 $DOWNSTEP_SHARED/data/human-downstep/README.md) or, with --csv-dir, one
 CSV per condition named {planned,unplanned}_{00,25,50,75,100}.csv (format: downstep_planner.
-human_data). Prints the human-to-Cassie scaling report (step time, speed, CoM height, peak GRF).
+human_data). Writes the smoothstep surfaces (F = m (g + z'') split by a smoothstep, planner
+`grf_split: smoothstep`) and, when the aSLIP fit file exists (--aslip-fit, default the
+package's data/aslip_fit.npz), the aSLIP ones (the human trials carrying the fit's per-leg
+GRFs, `grf_split: aslip`). Prints the human-to-Cassie scaling report (step time, speed, CoM
+height, peak GRF) and the downstep leg's peak force per kind and depth from both surfaces.
 """
 
 from __future__ import annotations
@@ -49,6 +53,32 @@ def parse_args(argv=None):
         default=PKG / 'doc' / 'surfaces.png',
         help="plot like the paper's Fig. 3 (default: package doc/surfaces.png)",
     )
+    ap.add_argument(
+        '--aslip-fit',
+        type=Path,
+        default=None,
+        help='aSLIP fit file (aslip.fit_file; default: the package data/aslip_fit.npz, '
+        'skipped with a note if absent; given and absent: exit 2)',
+    )
+    ap.add_argument(
+        '--aslip-out',
+        type=Path,
+        default=PKG / 'data' / 'surfaces_aslip.npz',
+        help='output npz of the aSLIP surfaces (default: the package data/surfaces_aslip.npz)',
+    )
+    ap.add_argument(
+        '--aslip-png',
+        type=Path,
+        default=PKG / 'doc' / 'surfaces_aslip.png',
+        help='plot of the aSLIP surfaces (default: package doc/surfaces_aslip.png)',
+    )
+    ap.add_argument(
+        '--split-png',
+        type=Path,
+        default=PKG / 'doc' / 'surfaces_split.png',
+        help='F^d of the downstep leg, both splits side by side (default: package '
+        'doc/surfaces_split.png)',
+    )
     ap.add_argument('--n-phi', type=int, default=21, help='knots per phase (default 21)')
     ap.add_argument(
         '--lam',
@@ -77,6 +107,58 @@ def load(args):
             path = args.csv_dir / f'{kind}_{human_data.DEPTH_SUFFIX[h]}.csv'
             trials[(kind, h)] = human_data.load_csv_trial(path, kind, h)
     return trials
+
+
+def plot_split(both: dict, mu: float, bw_c: float, path: Path) -> None:
+    """F^d of the downstep leg (Cassie scale) over the episode, per kind, both splits."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), dpi=70, sharey=True)
+    styles = {'smoothstep': '--', 'aslip': '-'}
+    for ax, kind in zip(axes, human_data.KINDS, strict=True):
+        ki = surfaces.kind_index(kind == 'planned')
+        for h, color in ((0.025, 'tab:blue'), (0.05, 'tab:green'), (0.1, 'tab:red')):
+            for split, hs in both.items():
+                T = [hs.duration(ki, i, h) for i in range(5)]
+                t_end = sum(T)
+                tt = np.linspace(0.0, t_end, 300)
+                fb = [mu * hs.at_time(ki, t, h)['fb'] / bw_c for t in tt]
+                ax.plot(
+                    tt, fb, styles[split], color=color, lw=1.2, label=f'{split} {h * 100:g} cm'
+                )
+            b = np.cumsum([0.0, *T])
+            ax.axvspan(b[1], b[2], color='0.9')
+            ax.axvspan(b[3], b[4], color='0.9')
+        ax.set_title(f'{kind}: F^d of the downstep leg (grey: DSP1, DSP2 at 10 cm)', fontsize=9)
+        ax.set_xlabel('t since the first VLO (human time) [s]')
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel('F_B / BW [-]')
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+
+
+def peak_table(both: dict, mu: float) -> str:
+    """The downstep leg's F^d peaks [N, Cassie scale] per kind and depth, both splits."""
+    splits = list(both)
+    head = ' '.join(f'{s + " DSP1":>16s} {s + " accept.":>18s}' for s in splits)
+    lines = [f'  {"kind":9s} {"depth":>6s} {head}']
+    for kind in human_data.KINDS:
+        ki = surfaces.kind_index(kind == 'planned')
+        for h in human_data.DEPTHS_M:
+            cells = []
+            for s in splits:
+                pk = surfaces.downstep_leg_peaks(both[s], ki, h)
+                cells.append(
+                    f'{mu * pk["dsp1_max_n"]:9.0f} @ {pk["dsp1_argmax_phi"]:4.2f} '
+                    f'{mu * pk["acceptance_max_n"]:18.0f}'
+                )
+            lines.append(f'  {kind:9s} {h * 100:4.1f}cm ' + ' '.join(cells))
+    return '\n'.join(lines)
 
 
 def plot(hs: surfaces.HumanSurfaces, path: Path) -> None:
@@ -112,6 +194,36 @@ def plot(hs: surfaces.HumanSurfaces, path: Path) -> None:
     fig.savefig(path)
 
 
+def aslip_surfaces(args, trials, lam):
+    """The surfaces of the trials carrying the aSLIP fit's per-leg GRFs, or None (no fit file
+    at the default path)."""
+    from downstep_planner.aslip.fit_file import AslipFit
+
+    path = args.aslip_fit or PKG / 'data' / 'aslip_fit.npz'
+    if not path.is_file():
+        if args.aslip_fit is not None:
+            raise SystemExit(f'error: no aSLIP fit file at {path}')
+        print(f'no aSLIP fit at {path}: only the smoothstep surfaces written')
+        return None
+    fit = AslipFit.load(path)
+    bad = sorted(k for k, c in fit.conditions.items() if not c.converged)
+    if bad:
+        print(f'note: the aSLIP fit did not converge for {bad}')
+    fitted = grf.trials_with_fitted_grf(trials, fit, args.human_mass)
+    hs = surfaces.fit_surfaces(fitted, args.human_mass, n_phi=args.n_phi, lam=lam)
+    resid = []
+    for key, tr in sorted(fitted.items()):
+        sp = grf.smoothing_spline(tr.t_s, tr.z_com_m, lam)
+        F, _ = grf.total_vertical_grf(sp, tr.t_s, args.human_mass)
+        rms = np.sqrt(np.mean((tr.grf_a_n + tr.grf_b_n - F) ** 2)) / (args.human_mass * 9.81)
+        resid.append(f'{key[0][0]}{key[1] * 100:g} {rms:.3f}')
+    print(
+        f"aSLIP fit {path.name}: the fit's total GRF against m (g + z'') of the human CoM, "
+        'RMS [BW]: ' + ', '.join(resid)
+    )
+    return hs
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     trials = load(args)
@@ -122,6 +234,15 @@ def main(argv=None) -> int:
     print(f'wrote {args.out} ({args.out.stat().st_size / 1024:.1f} kB)')
     plot(hs, args.png)
     print(f'wrote {args.png} ({args.png.stat().st_size / 1024:.1f} kB)')
+    both = {'smoothstep': hs}
+    hs_aslip = aslip_surfaces(args, trials, lam)
+    if hs_aslip is not None:
+        args.aslip_out.parent.mkdir(parents=True, exist_ok=True)
+        hs_aslip.save(args.aslip_out)
+        print(f'wrote {args.aslip_out} ({args.aslip_out.stat().st_size / 1024:.1f} kB)')
+        plot(hs_aslip, args.aslip_png)
+        print(f'wrote {args.aslip_png} ({args.aslip_png.stat().st_size / 1024:.1f} kB)')
+        both['aslip'] = hs_aslip
     hg = scaling.human_gait(trials[('planned', 0.0)])
     sc = scaling.CassieScaling.from_vlo_height(
         hg, args.cassie_vlo_height, args.cassie_mass, args.human_mass
@@ -159,6 +280,14 @@ def main(argv=None) -> int:
             f'  {kind:9s} {h * 100:5.1f} cm: {sc.mu * w["dsp1_total_max_n"]:4.0f} / '
             f'{sc.mu * w["ssp2_total_max_n"]:4.0f} / {sc.mu * w["leg_b_max_n"]:4.0f}'
         )
+    print(
+        'F^d peaks of the downstep leg from the surfaces, Cassie scale [N]: over DSP1 (@ its '
+        'phase) and over the weight acceptance (DSP1 and the first half of SSP2)'
+    )
+    print(peak_table(both, sc.mu))
+    if 'aslip' in both:
+        plot_split(both, sc.mu, args.cassie_mass * 9.81, args.split_png)
+        print(f'wrote {args.split_png} ({args.split_png.stat().st_size / 1024:.1f} kB)')
     return 0
 
 

@@ -121,7 +121,13 @@ class PlannerParams:
     # slope line z = z_stance + z0 + x tan(theta), x the sagittal step advanced linearly over
     # the step (the surfaces already carry the human CoM over the drop) [-]
     slope_in_references: bool = False
-    surfaces_file: str = ''  # path of surfaces.npz; '' = the package's data/surfaces.npz
+    # The per-leg F^d of the surfaces (planner README, "GRF and the leg split"): 'aslip' = the
+    # aSLIP fit's leg forces (paper Sec. II-C, scaled by Eq. grf_scaling; data/
+    # surfaces_aslip.npz), 'smoothstep' = F = m (g + z'') moved to the landing leg by a
+    # smoothstep over each DSP (data/surfaces.npz). In the 'relative' embedding the legs share
+    # its total as the chosen split shares the human's [-]
+    grf_split: str = 'smoothstep'
+    surfaces_file: str = ''  # path of a surfaces file; '' = the package's one of `grf_split`
     # How the surfaces become an episode's z_com^d and F^d, per kind (planner README,
     # "Embedding the surfaces at 0.6 m/s"): 'human' = the scaled human values as they are;
     # 'relative' = z_com^d is the human downstep MINUS the human's own 0 cm walk at the same
@@ -235,6 +241,8 @@ class PlannerParams:
                 f"deadbeat_gain_model must be 'nominal' or 'expected', got "
                 f'{self.deadbeat_gain_model!r}'
             )
+        if self.grf_split not in ('aslip', 'smoothstep'):
+            raise ValueError(f"grf_split must be 'aslip' or 'smoothstep', got {self.grf_split!r}")
         for name in ('episode_embedding_planned', 'episode_embedding_unplanned'):
             if getattr(self, name) not in ('human', 'relative'):
                 raise ValueError(

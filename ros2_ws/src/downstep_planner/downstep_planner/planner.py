@@ -22,7 +22,12 @@ from downstep_planner.episodes import Episode
 from downstep_planner.hlip import Hlip
 from downstep_planner.params import PlannerParams
 from downstep_planner.stepping import Step, Stepper
-from downstep_planner.surfaces import CassieSurfaces, HumanSurfaces, default_surfaces_path
+from downstep_planner.surfaces import (
+    LEG_FORCES,
+    CassieSurfaces,
+    HumanSurfaces,
+    default_surfaces_path,
+)
 from downstep_planner.terrain_belief import Section, TerrainBelief
 
 
@@ -33,8 +38,14 @@ class Planner:
         self.p = params or PlannerParams()
         p = self.p
         if surfaces is None and p.use_surfaces:
-            path = p.surfaces_file or default_surfaces_path()
+            path = p.surfaces_file or default_surfaces_path(p.grf_split)
             human = HumanSurfaces.load(path)
+            if human.leg_forces != LEG_FORCES[p.grf_split]:
+                raise ValueError(
+                    f'grf_split {p.grf_split!r} needs surfaces with {LEG_FORCES[p.grf_split]!r} '
+                    f'leg forces; {path} holds {human.leg_forces!r} ones (scripts/'
+                    'fit_surfaces.py writes both files)'
+                )
             human.h_extrapolate_m = p.surface_extrapolate_m
             surfaces = CassieSurfaces.for_cassie(human, p.z_com_m, p.mass_kg)
         self.surfaces: CassieSurfaces | None = surfaces

@@ -5,7 +5,10 @@ VLO before the downstep to the VLO after it, human_data.PHASE_EVENTS), depth nod
 (0, 2.5, 5, 7.5, 10) cm and a uniform grid of phase coordinates phi_n in [0, 1], we store the
 values and TIME derivatives of z_com, F_A (leg standing at the first VLO) and F_B (leg meeting
 the downstep), sampled from one smoothing spline per trial (grf.py), and the phase durations
-T_i(h_j).
+T_i(h_j). The per-leg forces (`leg_forces`) are either 'smoothstep', F = m (g + z'') split by
+grf.leg_split, or 'per_leg', the forces the trials carry (the aSLIP fit's, Sec. II-C:
+grf.trials_with_fitted_grf; data/surfaces_aslip.npz) as grf.per_leg_sampler splines: zero in
+the air, value and rate 0 at every touchdown and lift-off (F_sw(t0) = 0, F_st(t_f) = 0).
 
 Evaluation at (phase i, phi, h):
 - in phi: cubic Hermite through the knots with slopes dX/dphi = (dX/dt) T_i(h)  (C1 in phi);
@@ -101,6 +104,7 @@ class HumanSurfaces:
     leg_mean_m: float = math.nan  # Lbar_H of the level trial (scaling.py) [m]
     leg_vlo_m: float = math.nan  # L_s,H, CoM height at VLO of the level trial [m]
     h_extrapolate_m: float = 0.125  # linear extrapolation above the deepest node up to this [m]
+    leg_forces: str = 'smoothstep'  # 'smoothstep' (grf.leg_split) or 'per_leg' (the trials')
 
     def __post_init__(self) -> None:
         self._warned: set[int] = set()
@@ -132,12 +136,18 @@ class HumanSurfaces:
             mass_kg=self.mass_kg,
             leg_mean_m=self.leg_mean_m,
             leg_vlo_m=self.leg_vlo_m,
+            leg_forces=np.array(self.leg_forces),
             kinds=np.array(KINDS),
             phases=np.array(PHASE_NAMES),
         )
 
     @classmethod
     def load(cls, path: str | Path) -> HumanSurfaces:
+        if not Path(path).is_file():
+            raise FileNotFoundError(
+                f'no surfaces file at {path} (scripts/fit_surfaces.py writes data/surfaces.npz, '
+                'and data/surfaces_aslip.npz with --aslip-fit)'
+            )
         d = np.load(path)
         return cls(
             depths_m=d['depths_m'],
@@ -152,6 +162,7 @@ class HumanSurfaces:
             mass_kg=float(d['mass_kg']),
             leg_mean_m=float(d['leg_mean_m']),
             leg_vlo_m=float(d['leg_vlo_m']),
+            leg_forces=str(d['leg_forces']) if 'leg_forces' in d else 'smoothstep',
         )
 
     # ---- evaluation ------------------------------------------------------------------------
@@ -234,7 +245,15 @@ def fit_surfaces(
     lam: float | None = 1e-6,
     g_mps2: float = 9.81,
 ) -> HumanSurfaces:
-    """Sample each trial's smoothing spline and GRF split on the phase grid."""
+    """Sample each trial's smoothing spline and per-leg GRFs on the phase grid: the forces the
+    trials carry (all of them: leg_forces 'per_leg') or F = m (g + z'') split by the
+    smoothstep (none: 'smoothstep'); a mix is refused."""
+    carry = {key: tr.grf_a_n is not None and tr.grf_b_n is not None for key, tr in trials.items()}
+    if len(set(carry.values())) > 1:
+        raise ValueError(
+            'some trials carry per-leg GRFs and some do not: '
+            f'{sorted(k for k, v in carry.items() if v)} do'
+        )
     depths = np.array(DEPTHS_M)
     phi = np.linspace(0.0, 1.0, n_phi)
     H = len(depths)
@@ -252,7 +271,7 @@ def fit_surfaces(
                 ts = t0 + phi * (t1 - t0)
                 arrs['z'][ki, i, hi] = sp(ts)
                 arrs['dz'][ki, i, hi] = sp.derivative(1)(ts)
-                FA, dFA, FB, dFB = grf_at(ts)
+                FA, dFA, FB, dFB = grf_at(ts, phase=i)
                 arrs['fa'][ki, i, hi], arrs['dfa'][ki, i, hi] = FA, dFA
                 arrs['fb'][ki, i, hi], arrs['dfb'][ki, i, hi] = FB, dFB
     hg = human_gait(trials[('planned', 0.0)])
@@ -263,8 +282,24 @@ def fit_surfaces(
         mass_kg=mass_kg,
         leg_mean_m=hg.leg_mean_m,
         leg_vlo_m=hg.leg_vlo_m,
+        leg_forces='per_leg' if all(carry.values()) else 'smoothstep',
         **arrs,
     )
+
+
+def downstep_leg_peaks(hs: HumanSurfaces, kind: int, h_m: float, n: int = 200) -> dict:
+    """Peaks of F_B, the force of the leg that meets the downstep, on the surfaces at depth h
+    [N, human scale; x mu for Cassie, Eq. grf_scaling]: over DSP1 (the touchdown on the lowered
+    ground, both legs in contact) and over the weight acceptance (DSP1 and the first half of
+    SSP2), and where in DSP1 the first lies (phase coordinate)."""
+    phi = np.linspace(0.0, 1.0, n)
+    dsp1 = np.array([hs.sample(kind, 1, f, h_m)['fb'] for f in phi])
+    ssp2 = np.array([hs.sample(kind, 2, f, h_m)['fb'] for f in phi[: n // 2]])
+    return {
+        'dsp1_max_n': float(dsp1.max()),
+        'dsp1_argmax_phi': float(phi[int(np.argmax(dsp1))]),
+        'acceptance_max_n': float(max(dsp1.max(), ssp2.max())),
+    }
 
 
 class CassieSurfaces:
@@ -325,14 +360,23 @@ def kind_index(planned: bool) -> int:
     return 0 if planned else 1
 
 
-def default_surfaces_path() -> Path:
-    """The package's data/surfaces.npz (source tree, else the installed share folder)."""
-    src = Path(__file__).resolve().parents[1] / 'data' / 'surfaces.npz'
+#: The package's surfaces file of each planner `grf_split` and the leg forces it must hold.
+SURFACES_FILES = {'smoothstep': 'surfaces.npz', 'aslip': 'surfaces_aslip.npz'}
+LEG_FORCES = {'smoothstep': 'smoothstep', 'aslip': 'per_leg'}
+
+
+def default_surfaces_path(grf_split: str = 'smoothstep') -> Path:
+    """The package's surfaces file of a `grf_split` (data/surfaces.npz: 'smoothstep',
+    data/surfaces_aslip.npz: 'aslip'; source tree, else the installed share folder)."""
+    if grf_split not in SURFACES_FILES:
+        raise ValueError(f'grf_split must be one of {sorted(SURFACES_FILES)}, got {grf_split!r}')
+    name = SURFACES_FILES[grf_split]
+    src = Path(__file__).resolve().parents[1] / 'data' / name
     if src.is_file():
         return src
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        return Path(get_package_share_directory('downstep_planner')) / 'data' / 'surfaces.npz'
+        return Path(get_package_share_directory('downstep_planner')) / 'data' / name
     except Exception:  # not installed: report the source path
         return src

@@ -83,8 +83,10 @@ def relative_sample(v: dict, v0: dict, i: int, phi: float, T: float, p: PlannerP
     phase, dz_offset = dz(h) - dz(0), F_total = W + F_H,tot(h) - F_H,tot(0) (both scaled by
     paper Eq. grf_scaling: the total GRF difference is m_C times the difference of the vertical
     accelerations, so F^d stays consistent with z_com^d); leg A carries it in SSP1 and SSP3,
-    leg B in SSP2; in DSP1 (B lands) and DSP2 (A lands) the load moves to the landing leg by a
-    smoothstep over the first `episode_dsp_split_fraction` of the phase."""
+    leg B in SSP2; in DSP1 (B lands) and DSP2 (A lands) the legs share it as the surfaces at
+    depth h share theirs (`grf_split` 'aslip': the aSLIP fit's leg forces, paper Sec. II-C) or
+    by a smoothstep to the landing leg over the first `episode_dsp_split_fraction` of the
+    phase ('smoothstep')."""
     total = weight(p) + (v['fa'] + v['fb']) - (v0['fa'] + v0['fb'])
     dtotal = (v['dfa'] + v['dfb']) - (v0['dfa'] + v0['dfb'])
     out = dict(v)
@@ -92,6 +94,8 @@ def relative_sample(v: dict, v0: dict, i: int, phi: float, T: float, p: PlannerP
     out['ddz_offset'] = v['ddz_offset'] - v0['ddz_offset']
     if i in (0, 2, 4):
         a_share, da_share = float(i != 2), 0.0
+    elif p.grf_split == 'aslip':
+        a_share, da_share = leg_a_share(v, i)
     else:
         r = p.episode_dsp_split_fraction
         w, dw = smoothstep(phi / r)  # share of the landing leg
@@ -102,6 +106,18 @@ def relative_sample(v: dict, v0: dict, i: int, phi: float, T: float, p: PlannerP
     out['fb'] = total * (1.0 - a_share)
     out['dfb'] = dtotal * (1.0 - a_share) - total * da_share
     return out
+
+
+def leg_a_share(v: dict, i: int) -> tuple[float, float]:
+    """(s, ds/dt): leg A's share F_A / (F_A + F_B) of the surfaces' forces in DSP i (1 or 2),
+    clipped to [0, 1]; at a total of zero the trailing leg's 1."""
+    fa, fb = max(0.0, v['fa']), max(0.0, v['fb'])
+    tot = fa + fb
+    if tot <= 1e-9:
+        return float(i == 1), 0.0
+    dfa = v['dfa'] if v['fa'] > 0.0 else 0.0
+    dfb = v['dfb'] if v['fb'] > 0.0 else 0.0
+    return fa / tot, (dfa * tot - fa * (dfa + dfb)) / tot**2
 
 
 def surface_vertical(

@@ -17,8 +17,8 @@ import argparse
 from pathlib import Path
 import sys
 
-from downstep_planner import grf, human_data, scaling, surfaces
-from downstep_planner.params import CASSIE_MASS_KG, HUMAN_MASS_KG
+from downstep_planner import grf, human_data, scaling, surfaces, vertical
+from downstep_planner.params import CASSIE_MASS_KG, HUMAN_MASS_KG, PlannerParams
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -142,11 +142,27 @@ def plot_split(both: dict, mu: float, bw_c: float, path: Path) -> None:
     fig.savefig(path)
 
 
-def peak_table(both: dict, mu: float) -> str:
-    """The downstep leg's F^d peaks [N, Cassie scale] per kind and depth, both splits."""
+def planner_dsp1_peak(hs, split: str, kind: int, h: float, z_vlo: float, n: int = 200):
+    """The peak of the downstep leg's F^d over DSP1 that the planner commands with its default
+    embedding ('relative': W + the human total's difference to the 0 cm walk, shared as the
+    split shares it; vertical.relative_sample) [N, Cassie scale]."""
+    p = PlannerParams(grf_split=split)
+    cs = surfaces.CassieSurfaces.for_cassie(hs, z_vlo, p.mass_kg)
+    T = cs.duration(kind, 1, h)
+    fb = []
+    for phi in np.linspace(0.0, 1.0, n):
+        v, v0 = cs.sample_phase(kind, 1, phi, h, T), cs.sample_phase(kind, 1, phi, 0.0, T)
+        fb.append(vertical.relative_sample(v, v0, 1, phi, T, p)['fb'])
+    return float(max(fb))
+
+
+def peak_table(both: dict, mu: float, z_vlo: float) -> str:
+    """The downstep leg's F^d peaks [N, Cassie scale] per kind and depth, both splits: the
+    surfaces' over DSP1 (@ its phase) and over the weight acceptance, and the planner's over
+    DSP1 (its 'relative' embedding)."""
     splits = list(both)
-    head = ' '.join(f'{s + " DSP1":>16s} {s + " accept.":>18s}' for s in splits)
-    lines = [f'  {"kind":9s} {"depth":>6s} {head}']
+    head = ' | '.join(f'{s}: DSP1 @ phi, accept., planner DSP1' for s in splits)
+    lines = [f'| kind | depth | {head} |']
     for kind in human_data.KINDS:
         ki = surfaces.kind_index(kind == 'planned')
         for h in human_data.DEPTHS_M:
@@ -154,14 +170,15 @@ def peak_table(both: dict, mu: float) -> str:
             for s in splits:
                 pk = surfaces.downstep_leg_peaks(both[s], ki, h)
                 cells.append(
-                    f'{mu * pk["dsp1_max_n"]:9.0f} @ {pk["dsp1_argmax_phi"]:4.2f} '
-                    f'{mu * pk["acceptance_max_n"]:18.0f}'
+                    f'{mu * pk["dsp1_max_n"]:4.0f} @ {pk["dsp1_argmax_phi"]:4.2f}, '
+                    f'{mu * pk["acceptance_max_n"]:4.0f}, '
+                    f'{planner_dsp1_peak(both[s], s, ki, h, z_vlo):4.0f}'
                 )
-            lines.append(f'  {kind:9s} {h * 100:4.1f}cm ' + ' '.join(cells))
+            lines.append(f'| {kind} | {h * 100:4.1f} cm | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 
 
-def plot(hs: surfaces.HumanSurfaces, path: Path) -> None:
+def plot(hs: surfaces.HumanSurfaces, path: Path, split: str = 'smoothstep') -> None:
     import matplotlib
 
     matplotlib.use('Agg')
@@ -188,7 +205,8 @@ def plot(hs: surfaces.HumanSurfaces, path: Path) -> None:
             ax.set_xlabel('t since VLO [s]')
             ax.set_ylabel('h [cm]')
             ax.set_zlabel(lab)
-            ax.set_title(f'{kind}: {"z_CoM^d" if row == 0 else "F^d, downstep leg"}', fontsize=9)
+            what = 'z_CoM^d' if row == 0 else f'F^d, downstep leg ({split})'
+            ax.set_title(f'{kind}: {what}', fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
@@ -214,12 +232,14 @@ def aslip_surfaces(args, trials, lam):
     resid = []
     for key, tr in sorted(fitted.items()):
         sp = grf.smoothing_spline(tr.t_s, tr.z_com_m, lam)
-        F, _ = grf.total_vertical_grf(sp, tr.t_s, args.human_mass)
-        rms = np.sqrt(np.mean((tr.grf_a_n + tr.grf_b_n - F) ** 2)) / (args.human_mass * 9.81)
+        m = (tr.t_s >= tr.events_s[1]) & (tr.t_s <= tr.events_s[5])
+        F, _ = grf.total_vertical_grf(sp, tr.t_s[m], args.human_mass)
+        tot = tr.grf_a_n[m] + tr.grf_b_n[m]
+        rms = np.sqrt(np.mean((tot - F) ** 2)) / (args.human_mass * 9.81)
         resid.append(f'{key[0][0]}{key[1] * 100:g} {rms:.3f}')
     print(
-        f"aSLIP fit {path.name}: the fit's total GRF against m (g + z'') of the human CoM, "
-        'RMS [BW]: ' + ', '.join(resid)
+        f"aSLIP fit {path.name}: the fit's total GRF against m (g + z'') of the human CoM "
+        'from DSP1 to DSP2, RMS [BW]: ' + ', '.join(resid)
     )
     return hs
 
@@ -240,7 +260,7 @@ def main(argv=None) -> int:
         args.aslip_out.parent.mkdir(parents=True, exist_ok=True)
         hs_aslip.save(args.aslip_out)
         print(f'wrote {args.aslip_out} ({args.aslip_out.stat().st_size / 1024:.1f} kB)')
-        plot(hs_aslip, args.aslip_png)
+        plot(hs_aslip, args.aslip_png, 'aslip')
         print(f'wrote {args.aslip_png} ({args.aslip_png.stat().st_size / 1024:.1f} kB)')
         both['aslip'] = hs_aslip
     hg = scaling.human_gait(trials[('planned', 0.0)])
@@ -284,7 +304,7 @@ def main(argv=None) -> int:
         'F^d peaks of the downstep leg from the surfaces, Cassie scale [N]: over DSP1 (@ its '
         'phase) and over the weight acceptance (DSP1 and the first half of SSP2)'
     )
-    print(peak_table(both, sc.mu))
+    print(peak_table(both, sc.mu, args.cassie_vlo_height))
     if 'aslip' in both:
         plot_split(both, sc.mu, args.cassie_mass * 9.81, args.split_png)
         print(f'wrote {args.split_png} ({args.split_png.stat().st_size / 1024:.1f} kB)')

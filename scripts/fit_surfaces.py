@@ -156,12 +156,19 @@ def planner_dsp1_peak(hs, split: str, kind: int, h: float, z_vlo: float, n: int 
     return float(max(fb))
 
 
+def early_landing_share(hs, kind: int, h: float, n: int = 60) -> float:
+    """The landing leg's share of the force in the first third of DSP1 (the touchdown on the
+    lowered ground): int F_B / int (F_A + F_B) [-]."""
+    s = [hs.sample(kind, 1, phi, h) for phi in np.linspace(0.0, 1.0 / 3.0, n)]
+    return sum(v['fb'] for v in s) / sum(v['fa'] + v['fb'] for v in s)
+
+
 def peak_table(both: dict, mu: float, z_vlo: float) -> str:
     """The downstep leg's F^d peaks [N, Cassie scale] per kind and depth, both splits: the
-    surfaces' over DSP1 (@ its phase) and over the weight acceptance, and the planner's over
-    DSP1 (its 'relative' embedding)."""
+    surfaces' over DSP1 (@ its phase) and over the weight acceptance, the planner's over DSP1
+    (its 'relative' embedding), and the leg's share of the early DSP1 force."""
     splits = list(both)
-    head = ' | '.join(f'{s}: DSP1 @ phi, accept., planner DSP1' for s in splits)
+    head = ' | '.join(f'{s}: DSP1 @ phi, accept., planner DSP1, early share' for s in splits)
     lines = [f'| kind | depth | {head} |']
     for kind in human_data.KINDS:
         ki = surfaces.kind_index(kind == 'planned')
@@ -172,7 +179,8 @@ def peak_table(both: dict, mu: float, z_vlo: float) -> str:
                 cells.append(
                     f'{mu * pk["dsp1_max_n"]:4.0f} @ {pk["dsp1_argmax_phi"]:4.2f}, '
                     f'{mu * pk["acceptance_max_n"]:4.0f}, '
-                    f'{planner_dsp1_peak(both[s], s, ki, h, z_vlo):4.0f}'
+                    f'{planner_dsp1_peak(both[s], s, ki, h, z_vlo):4.0f}, '
+                    f'{early_landing_share(both[s], ki, h):4.2f}'
                 )
             lines.append(f'| {kind} | {h * 100:4.1f} cm | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
@@ -301,8 +309,10 @@ def main(argv=None) -> int:
             f'{sc.mu * w["ssp2_total_max_n"]:4.0f} / {sc.mu * w["leg_b_max_n"]:4.0f}'
         )
     print(
-        'F^d peaks of the downstep leg from the surfaces, Cassie scale [N]: over DSP1 (@ its '
-        'phase) and over the weight acceptance (DSP1 and the first half of SSP2)'
+        'F^d of the downstep leg from the surfaces, Cassie scale [N]: peak over DSP1 (@ its '
+        "phase), over the weight acceptance (DSP1 and the first half of SSP2), the planner's "
+        'peak over DSP1 (relative embedding) and the share of the force in the first third '
+        'of DSP1'
     )
     print(peak_table(both, sc.mu, args.cassie_vlo_height))
     if 'aslip' in both:

@@ -61,11 +61,11 @@
     detect_yield_mps2: 6.0  # unplanned: between the detection and the touchdown z_com^d falls at this rate, F^d = m (g - a), down to the human drop at the touchdown (README "The stance leg yields after a detection"; 0: off) [m/s^2]
     use_surfaces: true  # z_com / GRF from the human surfaces during downsteps [-]
     slope_in_references: false  # true: z_com^d of a step no surface window shapes follows the slope line z_stance + z0 + x tan(theta) (README "Slope theta") [-]
-    grf_split: smoothstep  # per-leg F^d of the surfaces: aslip (the aSLIP fit's leg forces, data/surfaces_aslip.npz) or smoothstep (m (g + z'') moved to the landing leg by a smoothstep, data/surfaces.npz); README "GRF and the leg split" [-]
+    grf_split: aslip  # per-leg F^d of the surfaces: aslip (the aSLIP fit's leg forces, data/surfaces_aslip.npz) or smoothstep (m (g + z'') moved to the landing leg by a smoothstep, data/surfaces.npz); README "GRF and the leg split" [-]
     surfaces_file: ''  # path of a surfaces file; '' = the package's one of grf_split
     episode_embedding_planned: relative  # 'human' | 'relative' (README "Embedding the surfaces at 0.6 m/s") [-]
     episode_embedding_unplanned: relative  # the same for unplanned episodes [-]
-    episode_dsp_split_fraction: 1.0  # 'relative': share of each episode DSP for the load transfer [-]
+    episode_dsp_split_fraction: 1.0  # 'relative' with grf_split smoothstep: share of each episode DSP for the load transfer [-]
     episode_ssp2_scale_planned: 0.8  # SSP2 (the step out of the section) = this x the scaled human SSP2 at 0 cm depth, linear to the 10 cm value (held beyond) [-]
     episode_ssp2_scale_planned_10cm: 0.6  # [-]
     episode_ssp2_scale_unplanned: 1.0  # the same for unplanned episodes [-]

@@ -126,18 +126,18 @@ class PlannerParams:
     # surfaces_aslip.npz), 'smoothstep' = F = m (g + z'') moved to the landing leg by a
     # smoothstep over each DSP (data/surfaces.npz). In the 'relative' embedding the legs share
     # its total as the chosen split shares the human's [-]
-    grf_split: str = 'smoothstep'
+    grf_split: str = 'aslip'
     surfaces_file: str = ''  # path of a surfaces file; '' = the package's one of `grf_split`
     # How the surfaces become an episode's z_com^d and F^d, per kind (planner README,
     # "Embedding the surfaces at 0.6 m/s"): 'human' = the scaled human values as they are;
     # 'relative' = z_com^d is the human downstep MINUS the human's own 0 cm walk at the same
     # phase (its 1.6 m/s vertical oscillation removed) over the flat H-LIP height, F^d = W +
-    # the same difference of the total human GRF, shared between the legs like a nominal step
-    # (stance leg in SSP, moving to the landing leg over the first
-    # `episode_dsp_split_fraction` of each episode DSP) [-]
+    # the same difference of the total human GRF, carried by the stance leg in SSP and shared
+    # in the DSPs as `grf_split` shares the human GRF (smoothstep: moving to the landing leg
+    # over the first `episode_dsp_split_fraction` of each episode DSP) [-]
     episode_embedding_planned: str = 'relative'
     episode_embedding_unplanned: str = 'relative'  # [-]
-    episode_dsp_split_fraction: float = 1.0  # 'relative': DSP share of the load transfer [-]
+    episode_dsp_split_fraction: float = 1.0  # 'relative', smoothstep: DSP share of transfer [-]
     episode_ssp2_scale_planned: float = 0.8  # SSP2 (the step out of the lowered section)
     # lasts this times the scaled human SSP2 at 0 cm depth, linear in the depth to
     # `episode_ssp2_scale_planned_10cm` at 10 cm (held beyond); the surfaces are time-scaled

@@ -74,7 +74,10 @@ def sample(pl, ep, t):
 
 @pytest.mark.parametrize('planned', [True, False])
 def test_relative_embedding_is_the_human_difference_to_its_own_flat_walk(planned):
-    pl = planner('relative', episode_dsp_split_fraction=0.4, episode_end_blend=0.0)
+    # the smoothstep split (its transfer fraction); the aSLIP split: test_surfaces_aslip.py
+    pl = planner(
+        'relative', grf_split='smoothstep', episode_dsp_split_fraction=0.4, episode_end_blend=0.0
+    )
     ep = episode(pl, planned)
     pl.episode = ep
     cs, kind = pl.surfaces, 0 if planned else 1
@@ -96,7 +99,7 @@ def test_relative_embedding_is_the_human_difference_to_its_own_flat_walk(planned
             landing = v[4] if i == 1 else v[2]
             assert landing == pytest.approx(total, abs=1e-6)  # transfer done at 40 %
     # the vertical oscillation of the human's 1.6 m/s walk is gone: the 0 cm depth is flat
-    pl0 = planner('relative', episode_end_blend=0.0)
+    pl0 = planner('relative', grf_split='smoothstep', episode_end_blend=0.0)
     ep0 = episode(pl0, planned)
     ep0.depth_m = 0.0
     pl0.episode = ep0
@@ -105,7 +108,7 @@ def test_relative_embedding_is_the_human_difference_to_its_own_flat_walk(planned
 
 
 def test_relative_grf_rates_match_finite_differences():
-    pl = planner('relative', episode_dsp_split_fraction=0.4)
+    pl = planner('relative', grf_split='smoothstep', episode_dsp_split_fraction=0.4)
     ep = episode(pl)
     pl.episode = ep
     b = ep.bounds()

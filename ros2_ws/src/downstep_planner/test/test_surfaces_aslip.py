@@ -254,6 +254,50 @@ def test_both_splits_reach_the_planners_references(split, surfaces_path):
         np.testing.assert_allclose(share, grf.smoothstep(phi)[0], atol=1e-9)
 
 
+@pytest.mark.parametrize('planned', [True, False])
+def test_aslip_relative_embedding_rates_match_central_differences(planned):
+    """The package's aSLIP surfaces in the planner's default embedding ('relative'): the
+    published rates of z_com^d and both legs' F^d are the time derivatives of their values
+    (central differences: the aSLIP forces bend fast after a touchdown), and the DSP shares
+    are the surfaces' (vertical.leg_a_share)."""
+    if not (PKG / 'data' / 'surfaces_aslip.npz').is_file():
+        pytest.skip('no data/surfaces_aslip.npz')
+    from downstep_common.reference_sample import Leg
+    from downstep_planner.episodes import Episode
+    from downstep_planner.stepping import Step
+
+    p = PlannerParams(grf_split='aslip')
+    cs = Planner(p).surfaces
+    h, kind = 0.1, 0 if planned else 1
+    ep = Episode(
+        planned=planned,
+        depth_m=h,
+        k0=5,
+        leg_a=Leg.LEFT,
+        t_vlo=10.0,
+        durations=cs.phase_durations(kind, h),
+    )
+    b = ep.bounds()
+    z3 = np.zeros(3)
+
+    def at(i, t):
+        st = Step(5, Leg.LEFT, b[i], p.t_ssp_s, p.t_dsp_s, z3, z3, z3, 0.0, 0.0)
+        return np.array(vertical.surface_vertical(st, ep, t, p, cs, 0.0))
+
+    dt = 1e-6
+    for i in range(5):
+        T = b[i + 1] - b[i]
+        for phi in (0.1, 0.3, 0.6, 0.9):
+            t = b[i] + phi * T
+            v, vm, vp = at(i, t), at(i, t - dt), at(i, t + dt)
+            for k in (0, 2, 4):
+                fd = (vp[k] - vm[k]) / (2 * dt)
+                assert v[k + 1] == pytest.approx(fd, rel=1e-4, abs=0.05), (i, phi, k)
+            if i in (1, 3):
+                share = vertical.leg_a_share(cs.sample_phase(kind, i, phi, h, T), i)[0]
+                assert v[2] / (v[2] + v[4]) == pytest.approx(share, abs=1e-9)
+
+
 def test_package_aslip_surfaces_match_a_fresh_build_from_the_package_fit(trials):
     fit_file, out = PKG / 'data' / 'aslip_fit.npz', PKG / 'data' / 'surfaces_aslip.npz'
     if not fit_file.is_file():

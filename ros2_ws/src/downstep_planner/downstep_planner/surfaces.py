@@ -32,7 +32,7 @@ import warnings
 
 import numpy as np
 
-from downstep_planner.grf import smoothing_spline, trial_grf_sampler
+from downstep_planner.grf import smoothing_spline, total_vertical_grf, trial_grf_sampler
 from downstep_planner.human_data import DEPTHS_M, KINDS, PHASE_NAMES, Trial
 from downstep_planner.scaling import CassieScaling, human_gait
 
@@ -105,6 +105,10 @@ class HumanSurfaces:
     leg_vlo_m: float = math.nan  # L_s,H, CoM height at VLO of the level trial [m]
     h_extrapolate_m: float = 0.125  # linear extrapolation above the deepest node up to this [m]
     leg_forces: str = 'smoothstep'  # 'smoothstep' (grf.leg_split) or 'per_leg' (the trials')
+    # 'per_leg' only: the whole-body F = m (g + z'') of the CoM spline and its rate, which a
+    # 'smoothstep' file holds as fa + fb (the 'relative' embedding's total, consistent with z)
+    fz: np.ndarray | None = None  # [N]
+    dfz: np.ndarray | None = None  # [N/s]
 
     def __post_init__(self) -> None:
         self._warned: set[int] = set()
@@ -137,6 +141,7 @@ class HumanSurfaces:
             leg_mean_m=self.leg_mean_m,
             leg_vlo_m=self.leg_vlo_m,
             leg_forces=np.array(self.leg_forces),
+            **({} if self.fz is None else {'fz': self.fz, 'dfz': self.dfz}),
             kinds=np.array(KINDS),
             phases=np.array(PHASE_NAMES),
         )
@@ -163,6 +168,8 @@ class HumanSurfaces:
             leg_mean_m=float(d['leg_mean_m']),
             leg_vlo_m=float(d['leg_vlo_m']),
             leg_forces=str(d['leg_forces']) if 'leg_forces' in d else 'smoothstep',
+            fz=d['fz'] if 'fz' in d else None,
+            dfz=d['dfz'] if 'dfz' in d else None,
         )
 
     # ---- evaluation ------------------------------------------------------------------------
@@ -214,7 +221,7 @@ class HumanSurfaces:
             3 * u**2 - 2 * u,
         )
         out = {}
-        for name in CHANNELS:
+        for name in CHANNELS if self.fz is None else (*CHANNELS, 'fz'):
             V = getattr(self, name)[kind, phase][:, n : n + 2].T @ w  # (2,) values at the knots
             D = getattr(self, 'd' + name)[kind, phase][:, n : n + 2].T @ w * T  # d/dphi
             val = b[0] * V[0] + b[1] * D[0] + b[2] * V[1] + b[3] * D[1]
@@ -258,7 +265,9 @@ def fit_surfaces(
     phi = np.linspace(0.0, 1.0, n_phi)
     H = len(depths)
     shape = (2, 5, H, n_phi)
-    arrs = {k: np.zeros(shape) for k in ('z', 'dz', 'fa', 'dfa', 'fb', 'dfb')}
+    per_leg = all(carry.values())
+    names = ('z', 'dz', 'fa', 'dfa', 'fb', 'dfb') + (('fz', 'dfz') if per_leg else ())
+    arrs = {k: np.zeros(shape) for k in names}
     durations = np.zeros((2, 5, H))
     for ki, kind in enumerate(KINDS):
         for hi, h in enumerate(depths):
@@ -274,6 +283,9 @@ def fit_surfaces(
                 FA, dFA, FB, dFB = grf_at(ts, phase=i)
                 arrs['fa'][ki, i, hi], arrs['dfa'][ki, i, hi] = FA, dFA
                 arrs['fb'][ki, i, hi], arrs['dfb'][ki, i, hi] = FB, dFB
+                if per_leg:
+                    F, dF = total_vertical_grf(sp, ts, mass_kg, g_mps2)
+                    arrs['fz'][ki, i, hi], arrs['dfz'][ki, i, hi] = F, dF
     hg = human_gait(trials[('planned', 0.0)])
     return HumanSurfaces(
         depths_m=depths,
@@ -282,7 +294,7 @@ def fit_surfaces(
         mass_kg=mass_kg,
         leg_mean_m=hg.leg_mean_m,
         leg_vlo_m=hg.leg_vlo_m,
-        leg_forces='per_leg' if all(carry.values()) else 'smoothstep',
+        leg_forces='per_leg' if per_leg else 'smoothstep',
         **arrs,
     )
 
@@ -337,7 +349,7 @@ class CassieSurfaces:
         r = T_h / T_c  # d/dt_C = (d/dt_H) T_H / T_C
         z_vlo = float(hs.z[kind, 0, :, 0] @ hs._weights(hs.effective_depth(h_m))[0])
         s, m = self.sigma, self.mu
-        return {
+        out = {
             'dz_offset': s * (raw['z'] - z_vlo),
             'ddz_offset': s * raw['dz'] * r,
             'fa': m * raw['fa'],
@@ -345,6 +357,9 @@ class CassieSurfaces:
             'fb': m * raw['fb'],
             'dfb': m * raw['dfb'] * r,
         }
+        if 'fz' in raw:  # m (g + z'') of the CoM ('per_leg' files), Eq. grf_scaling
+            out['fz'], out['dfz'] = m * raw['fz'], m * raw['dfz'] * r
+        return out
 
     def sample_time(self, kind: int, t_since_vlo_s: float, h_m: float) -> dict[str, float]:
         """Cassie values at a time since the first VLO with the scaled human timing."""

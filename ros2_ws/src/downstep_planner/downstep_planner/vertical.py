@@ -82,13 +82,18 @@ def relative_sample(v: dict, v0: dict, i: int, phi: float, T: float, p: PlannerP
     """`episode_embedding_*` 'relative': the downstep surface minus the 0 cm walk at the same
     phase, dz_offset = dz(h) - dz(0), F_total = W + F_H,tot(h) - F_H,tot(0) (both scaled by
     paper Eq. grf_scaling: the total GRF difference is m_C times the difference of the vertical
-    accelerations, so F^d stays consistent with z_com^d); leg A carries it in SSP1 and SSP3,
+    accelerations, so F^d stays consistent with z_com^d; per-leg surfaces carry that total as
+    `fz`, their fa + fb being the aSLIP's); leg A carries it in SSP1 and SSP3,
     leg B in SSP2; in DSP1 (B lands) and DSP2 (A lands) the legs share it as the surfaces at
     depth h share theirs (`grf_split` 'aslip': the aSLIP fit's leg forces, paper Sec. II-C) or
     by a smoothstep to the landing leg over the first `episode_dsp_split_fraction` of the
     phase ('smoothstep')."""
-    total = weight(p) + (v['fa'] + v['fb']) - (v0['fa'] + v0['fb'])
-    dtotal = (v['dfa'] + v['dfb']) - (v0['dfa'] + v0['dfb'])
+    if 'fz' in v:  # per-leg surfaces: the total from the CoM, F = m (g + z'')
+        total = weight(p) + v['fz'] - v0['fz']
+        dtotal = v['dfz'] - v0['dfz']
+    else:
+        total = weight(p) + (v['fa'] + v['fb']) - (v0['fa'] + v0['fb'])
+        dtotal = (v['dfa'] + v['dfb']) - (v0['dfa'] + v0['dfb'])
     out = dict(v)
     out['dz_offset'] = v['dz_offset'] - v0['dz_offset']
     out['ddz_offset'] = v['ddz_offset'] - v0['ddz_offset']

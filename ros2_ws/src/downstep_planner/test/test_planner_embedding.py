@@ -188,7 +188,9 @@ def test_embedding_is_chosen_per_kind():
         cs, kind = pl.surfaces, 0 if planned else 1
         T = b[3] - b[2]
         h, h0 = cs.sample_phase(kind, 2, 0.5, H, T), cs.sample_phase(kind, 2, 0.5, 0.0, T)
-        want = pl.weight + h['fb'] - h0['fb'] if rel else h['fb']
+        # in SSP2 leg B carries the total: fa + fb, or fz of per-leg (aSLIP) surfaces
+        tot, tot0 = h.get('fz', h['fb']), h0.get('fz', h0['fb'])
+        want = pl.weight + tot - tot0 if rel else h['fb']
         assert v[4] == pytest.approx(want, abs=1e-6)
 
 

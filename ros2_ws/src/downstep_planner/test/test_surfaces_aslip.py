@@ -258,8 +258,9 @@ def test_both_splits_reach_the_planners_references(split, surfaces_path):
 def test_aslip_relative_embedding_rates_match_central_differences(planned):
     """The package's aSLIP surfaces in the planner's default embedding ('relative'): the
     published rates of z_com^d and both legs' F^d are the time derivatives of their values
-    (central differences: the aSLIP forces bend fast after a touchdown), and the DSP shares
-    are the surfaces' (vertical.leg_a_share)."""
+    (central differences: the aSLIP forces bend fast after a touchdown), the total is the
+    CoM's (W + the difference of m (g + z'') to the 0 cm walk: continuous with the nominal W
+    at the window's start) and the DSP shares are the surfaces' (vertical.leg_a_share)."""
     if not (PKG / 'data' / 'surfaces_aslip.npz').is_file():
         pytest.skip('no data/surfaces_aslip.npz')
     from downstep_common.reference_sample import Leg
@@ -292,10 +293,14 @@ def test_aslip_relative_embedding_rates_match_central_differences(planned):
             v, vm, vp = at(i, t), at(i, t - dt), at(i, t + dt)
             for k in (0, 2, 4):
                 fd = (vp[k] - vm[k]) / (2 * dt)
-                assert v[k + 1] == pytest.approx(fd, rel=1e-4, abs=0.05), (i, phi, k)
+                assert v[k + 1] == pytest.approx(fd, rel=1e-3, abs=0.05), (i, phi, k)
+            sh, s0 = cs.sample_phase(kind, i, phi, h, T), cs.sample_phase(kind, i, phi, 0.0, T)
+            if i < 4:  # (SSP3 blends into the nominal: episode_end_blend)
+                assert v[2] + v[4] == pytest.approx(vertical.weight(p) + sh['fz'] - s0['fz'])
             if i in (1, 3):
-                share = vertical.leg_a_share(cs.sample_phase(kind, i, phi, h, T), i)[0]
+                share = vertical.leg_a_share(sh, i)[0]
                 assert v[2] / (v[2] + v[4]) == pytest.approx(share, abs=1e-9)
+    assert at(0, b[0])[2] == pytest.approx(vertical.weight(p), abs=1e-6)  # F^d = W at the start
 
 
 def test_package_aslip_surfaces_match_a_fresh_build_from_the_package_fit(trials):

@@ -39,17 +39,18 @@ def run_with_fault(ros_env, domain, bag, fault) -> tuple[int, str, str, dict | N
     return rc, out, err, json.loads(path.read_text()) if path.exists() else None
 
 
-def test_a_killed_controller_ends_the_run_with_4_and_is_named(ros_env, ros_domain, tmp_path):
-    def kill_controller(_proc, logs):
-        os.kill(pid_of('controller_node', logs / 'ros'), signal.SIGKILL)
+@pytest.mark.parametrize('node', ['controller', 'planner'])
+def test_a_killed_node_ends_the_run_with_4_and_is_named(ros_env, ros_domain, tmp_path, node):
+    def kill(_proc, logs):
+        os.kill(pid_of(f'{node}_node', logs / 'ros'), signal.SIGKILL)
 
     bag = tmp_path.resolve() / 'killed.mcap'
-    rc, out, err, summary = run_with_fault(ros_env, ros_domain, bag, kill_controller)
+    rc, out, err, summary = run_with_fault(ros_env, ros_domain, bag, kill)
     report = f'rc {rc}\n{out}\n{err}'
     assert rc == 4, report
-    assert 'controller exited during the run' in err, report
-    assert '[DIED: controller]' in out, report
-    assert summary['outcome'] == 'died' and summary['dead_nodes'] == ['controller'], summary
+    assert f'{node} exited during the run' in err, report
+    assert f'[DIED: {node}]' in out, report
+    assert summary['outcome'] == 'died' and summary['dead_nodes'] == [node], summary
     assert summary['exit_code'] == 4
 
 

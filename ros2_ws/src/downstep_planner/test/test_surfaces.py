@@ -105,6 +105,11 @@ def test_surfaces_reproduce_human_means(trials, hs):
 @pytest.mark.parametrize('kind', [0, 1])
 @pytest.mark.parametrize('h', [0.0, 0.03, 0.1, 0.11])
 def test_c1_across_phase_boundaries(hs, kind, h):
+    assert_c1_across_phases(hs, kind, h)
+
+
+def assert_c1_across_phases(hs, kind, h):
+    """z, F_A, F_B and their rates agree at every phase boundary (also test_surfaces_aslip)."""
     for i in range(4):
         end, start = hs.sample(kind, i, 1.0, h), hs.sample(kind, i + 1, 0.0, h)
         for name in ('z', 'fa', 'fb'):

@@ -19,6 +19,7 @@ from downstep_planner.params import HUMAN_MASS_KG, PlannerParams
 from downstep_planner.planner import Planner
 import numpy as np
 import pytest
+from test_surfaces import assert_c1_across_phases
 import yaml
 
 DATA = human_data.default_data_dir()
@@ -139,11 +140,7 @@ def human_data_keys():
 @pytest.mark.parametrize('kind', [0, 1])
 @pytest.mark.parametrize('h', [0.0, 0.03, 0.1, 0.11])
 def test_c1_across_phases_and_the_contact_constraints(hs, kind, h):
-    for i in range(4):
-        end, start = hs.sample(kind, i, 1.0, h), hs.sample(kind, i + 1, 0.0, h)
-        for name in ('z', 'fa', 'fb'):
-            assert end[name] == pytest.approx(start[name], abs=1e-6), (i, name)
-            assert end['d' + name] == pytest.approx(start['d' + name], rel=1e-6, abs=1e-6)
+    assert_c1_across_phases(hs, kind, h)
     # F_sw(t0) = 0 and F_st(t_f) = 0 in both DSPs (value and rate: C1 against the air)
     for i, lands, lifts in ((1, 'fb', 'fa'), (3, 'fa', 'fb')):
         t0, tf = hs.sample(kind, i, 0.0, h), hs.sample(kind, i, 1.0, h)
